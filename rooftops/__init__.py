@@ -1,0 +1,3 @@
+"""rooftops: UAV oblique images to building meshes and their roof planes."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,276 @@
+"""Typed parameter objects, one per stage, with documented defaults.
+
+Every number the segmentation uses lives here.  Lengths that depend on the
+mesh resolution are given as *factors of the median edge length* so that one
+configuration works for meshes of every density; the resolved absolute values
+are reported in ``segments.json``.
+
+The workflow's ``config/schema.yaml`` mirrors these classes (its ``segment``
+section is checked against :func:`json_schema` by the tests).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A configuration file or override is invalid."""
+
+
+@dataclass(frozen=True)
+class IntakeConfig:
+    #: vertices closer than this factor times the median edge length are merged
+    merge_tolerance: float = 1e-6
+    #: faces whose area is below this factor times the median face area are dropped
+    min_face_area: float = 1e-10
+
+
+@dataclass(frozen=True)
+class DenoiseConfig:
+    #: "auto": filter only meshes whose median dihedral angle exceeds
+    #: ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off" force it.
+    mode: str = "auto"
+    auto_threshold_deg: float = 6.0
+    #: bilateral normal filtering iterations (Zheng et al. 2011)
+    normal_iterations: int = 20
+    #: spatial Gaussian width, as a factor of the median edge length
+    sigma_spatial: float = 2.0
+    #: range Gaussian width on normal differences (|n_i - n_j|, 0..2)
+    sigma_normal: float = 0.35
+    #: vertex position update iterations (Sun et al. 2007)
+    vertex_iterations: int = 20
+    #: the first ``presmooth_iterations`` normal iterations ignore normal
+    #: differences (plain area-weighted averaging) to get past heavy noise
+    presmooth_iterations: int = 3
+
+
+@dataclass(frozen=True)
+class SharpConfig:
+    #: an edge is sharp when the angle between its two face normals exceeds this
+    angle_deg: float = 25.0
+    #: subdivide triangles whose three vertices are all sharp (ALGORITHM.md §1)
+    enrich: bool = True
+
+
+@dataclass(frozen=True)
+class CurvatureConfig:
+    #: "geodesic" (faces reached within ``radius``) or "ring" (n-ring)
+    neighbourhood: str = "geodesic"
+    #: geodesic radius as a factor of the median edge length
+    radius_factor: float = 2.5
+    #: n for the ring neighbourhood
+    rings: int = 2
+    #: include sharp edges in the tensor of the vertex classification.  Off by
+    #: default: sharp edges bound regions by themselves, and leaving them out
+    #: keeps planes next to a crease at curvature 0 instead of a band of
+    #: "bent" vertices along every ridge.  The boundary curvature c_ij used in
+    #: merging always includes them.
+    include_sharp_edges: bool = False
+
+
+@dataclass(frozen=True)
+class ClassifyConfig:
+    #: K of the K-means on (|K_min|, |K_max|)
+    clusters: int = 5
+    #: cluster regularisation: centres closer than this (in curvature x radius,
+    #: dimensionless) are merged
+    merge_tolerance: float = 0.15
+    #: K-means restarts
+    n_init: int = 3
+    max_iter: int = 100
+
+
+@dataclass(frozen=True)
+class GrowConfig:
+    #: how unlabelled leftovers are assigned: to the neighbour region whose
+    #: normal agrees best (they join across non-sharp edges first)
+    leftover_max_iterations: int = 1000
+
+
+@dataclass(frozen=True)
+class MergeConfig:
+    #: stop when the smallest D_ij exceeds this (dimensionless, see README)
+    threshold: float = 0.25
+    #: or when this many regions remain (0 = no target)
+    target_regions: int = 0
+    #: S_ij reference area, as a fraction of the total mesh area
+    small_area_fraction: float = 0.01
+    #: planarity guard: refuse merges of two planar regions whose normals
+    #: differ by more than ``guard_angle_deg`` or whose merged plane has an RMS
+    #: distance above ``guard_rms_factor`` x median edge length
+    guard: bool = True
+    guard_angle_deg: float = 12.0
+    guard_rms_factor: float = 0.35
+    #: regions smaller than this many faces are exempt from the guard
+    #: (too small for a trustworthy plane)
+    guard_min_faces: int = 30
+    #: regions with fewer faces than this are merged into their best
+    #: neighbour after the main merging, whatever their distance
+    min_region_faces: int = 30
+    #: boundary rectification passes: boundary faces move to the adjacent
+    #: region whose plane fits them better (0 disables)
+    rectify_iterations: int = 8
+
+
+@dataclass(frozen=True)
+class RoofConfig:
+    #: segments whose normal is within this of vertical are roof candidates
+    max_tilt_deg: float = 70.0
+    #: minimum roof-plane area as a fraction of the largest candidate's area
+    min_area_fraction: float = 0.005
+    #: ground: near-horizontal segments whose mean height is within this of
+    #: the mesh's lowest point, as a fraction of the mesh height
+    ground_height_fraction: float = 0.05
+
+
+@dataclass(frozen=True)
+class SegmentConfig:
+    seed: int = 0
+    up: str = "z"
+    intake: IntakeConfig = field(default_factory=IntakeConfig)
+    denoise: DenoiseConfig = field(default_factory=DenoiseConfig)
+    sharp: SharpConfig = field(default_factory=SharpConfig)
+    curvature: CurvatureConfig = field(default_factory=CurvatureConfig)
+    classify: ClassifyConfig = field(default_factory=ClassifyConfig)
+    grow: GrowConfig = field(default_factory=GrowConfig)
+    merge: MergeConfig = field(default_factory=MergeConfig)
+    roof: RoofConfig = field(default_factory=RoofConfig)
+
+    def __post_init__(self):
+        _check(self)
+
+
+_CHOICES = {
+    ("SegmentConfig", "up"): ("z", "y"),
+    ("DenoiseConfig", "mode"): ("auto", "on", "off"),
+    ("CurvatureConfig", "neighbourhood"): ("geodesic", "ring"),
+}
+_POSITIVE = {"radius_factor", "rings", "clusters", "n_init", "max_iter", "sigma_spatial", "sigma_normal"}
+
+
+def _check(cfg) -> None:
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(value):
+            _check(value)
+            continue
+        choices = _CHOICES.get((type(cfg).__name__, f.name))
+        if choices and value not in choices:
+            raise ConfigError(f"{type(cfg).__name__}.{f.name}: {value!r} is not one of {choices}")
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if value < 0 or (f.name in _POSITIVE and value <= 0):
+                raise ConfigError(f"{type(cfg).__name__}.{f.name}: {value!r} must be positive")
+
+
+def _field_types(cls) -> dict:
+    return typing.get_type_hints(cls)
+
+
+def _coerce(cls, name: str, value, where: str):
+    kind = _field_types(cls)[name]
+    if dataclasses.is_dataclass(kind):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping")
+        return from_dict(kind, value, where)
+    if kind is bool:
+        if isinstance(value, str) and value.lower() in ("true", "false", "yes", "no", "on", "off", "1", "0"):
+            return value.lower() in ("true", "yes", "on", "1")
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if kind is int:
+        try:
+            if isinstance(value, bool) or float(value) != int(float(value)):
+                raise ValueError
+            return int(float(value))
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}") from None
+    if kind is float:
+        try:
+            if isinstance(value, bool):
+                raise ValueError
+            return float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{where}: expected a number, got {value!r}") from None
+    return str(value)
+
+
+def from_dict(cls, data: dict, where: str = ""):
+    """Build ``cls`` from a (possibly partial) nested mapping; unknown keys are errors."""
+    names = {f.name for f in fields(cls)}
+    kwargs = {}
+    for key, value in (data or {}).items():
+        path = f"{where}.{key}" if where else key
+        if key not in names:
+            raise ConfigError(f"unknown configuration key {path!r} (known: {', '.join(sorted(names))})")
+        kwargs[key] = _coerce(cls, key, value, path)
+    return cls(**kwargs)
+
+
+def to_dict(cfg) -> dict:
+    return dataclasses.asdict(cfg)
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``key.sub=value`` strings (values parsed as YAML scalars) to a nested dict."""
+    data = dict(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected key=value")
+        key, raw = item.split("=", 1)
+        parts = key.strip().split(".")
+        node = data
+        for part in parts[:-1]:
+            node[part] = dict(node.get(part) or {})
+            node = node[part]
+        node[parts[-1]] = yaml.safe_load(raw)
+    return data
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None, **top) -> SegmentConfig:
+    """Read a YAML file (optional), apply ``--set`` overrides and top-level values."""
+    data: dict = {}
+    if path is not None:
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: configuration file not found") from None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"{path}: expected a mapping at the top level")
+        # a workflow config.yaml keeps the segmentation under "segment"
+        if "segment" in data and isinstance(data["segment"], dict):
+            data = data["segment"]
+    data = apply_overrides(data, overrides or [])
+    for key, value in top.items():
+        if value is not None:
+            data[key] = value
+    return from_dict(SegmentConfig, data)
+
+
+def json_schema(cls=SegmentConfig) -> dict:
+    """JSON Schema of a config class (the workflow schema mirrors it)."""
+    props = {}
+    for f in fields(cls):
+        kind = _field_types(cls)[f.name]
+        if dataclasses.is_dataclass(kind):
+            props[f.name] = json_schema(kind)
+            continue
+        entry = {bool: {"type": "boolean"}, int: {"type": "integer"}, float: {"type": "number"}}.get(
+            kind, {"type": "string"}
+        )
+        entry = dict(entry)
+        choices = _CHOICES.get((cls.__name__, f.name))
+        if choices:
+            entry["enum"] = list(choices)
+        entry["default"] = f.default
+        props[f.name] = entry
+    return {"type": "object", "additionalProperties": False, "properties": props}
