@@ -80,7 +80,7 @@ class ClassifyConfig:
     clusters: int = 5
     #: cluster regularisation: centres closer than this (in curvature x radius,
     #: dimensionless) are merged
-    merge_tolerance: float = 0.15
+    merge_tolerance: float = 0.04
     #: K-means restarts
     n_init: int = 3
     max_iter: int = 100
@@ -127,6 +127,8 @@ class RoofConfig:
     #: ground: near-horizontal segments whose mean height is within this of
     #: the mesh's lowest point, as a fraction of the mesh height
     ground_height_fraction: float = 0.05
+    #: ground segments are at most this far from horizontal
+    ground_max_tilt_deg: float = 10.0
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,297 @@
+"""Region merging on the region adjacency graph (ALGORITHM.md §5).
+
+Edge weight between adjacent regions i and j::
+
+    D_ij  = DC_ij * N_ij * S_ij
+    DC_ij = |c_i - c_ij| + |c_j - c_ij|
+
+c_i, c_j  region curvature values, (|K_min|, |K_max|) x radius (dimensionless),
+          area-weighted as regions merge; c_ij the mean boundary curvature of
+          the vertices on the edges the two regions share (the real boundary),
+          from the full tensor including sharp edges.
+N_ij      nesting: 1 - L_ij / (2 min(P_i, P_j)), where L_ij is the length of
+          the common border and P the perimeters.  From 1 (touching at a
+          point) down to 0.5 (one region enclosed by the other): a long
+          common border makes a merge cheaper.
+S_ij      size: min(1, min(A_i, A_j) / A_ref), A_ref a fraction of the mesh
+          area (``small_area_fraction``): merges that absorb a small region
+          are cheaper, so small patches go first.
+
+The pair with the smallest D_ij is merged until the smallest exceeds
+``threshold`` or ``target_regions`` remain.  The optional planarity guard
+refuses a merge of two regions (each with at least ``guard_min_faces``
+faces) whose planes differ by more than ``guard_angle_deg`` or whose merged
+plane has an RMS above the distance limit.  Afterwards regions below
+``min_region_faces`` join their cheapest neighbour, and boundary
+rectification moves boundary faces to the adjacent region whose plane fits
+them better.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import MergeConfig
+from .topology import Topology
+
+
+@dataclass
+class Moments:
+    """Area moments per region, enough for an exact area-weighted plane fit.
+
+    area (r,), first (r, 3) = ∫x dA, second (r, 3, 3) = ∫x xᵀ dA
+    """
+
+    area: np.ndarray
+    first: np.ndarray
+    second: np.ndarray
+
+    @staticmethod
+    def of_faces(triangles: np.ndarray, areas: np.ndarray) -> "Moments":
+        """Exact moments of triangles (m, 3, 3)."""
+        centre = triangles.mean(axis=1)
+        second = (areas / 12.0)[:, None, None] * (
+            9.0 * np.einsum("mi,mj->mij", centre, centre) + np.einsum("mki,mkj->mij", triangles, triangles)
+        )
+        return Moments(areas.copy(), areas[:, None] * centre, second)
+
+    def reduce(self, label: np.ndarray, n: int) -> "Moments":
+        """Sum face moments per label (0..n-1)."""
+        area = np.bincount(label, weights=self.area, minlength=n)
+        first = np.stack([np.bincount(label, weights=self.first[:, d], minlength=n) for d in range(3)], axis=1)
+        second = np.stack(
+            [np.bincount(label, weights=self.second[:, i, j], minlength=n) for i in range(3) for j in range(3)], axis=1
+        ).reshape(n, 3, 3)
+        return Moments(area, first, second)
+
+
+def plane_fit(area, first, second):
+    """Area-weighted least-squares planes from moments (broadcasts over leading axes).
+
+    Returns unit normal (..., 3), centroid (..., 3) and RMS distance (...).
+    """
+    area = np.maximum(np.asarray(area, float), 1e-300)
+    mu = first / area[..., None]
+    cov = second / area[..., None, None] - mu[..., :, None] * mu[..., None, :]
+    w, v = np.linalg.eigh(cov)
+    return v[..., :, 0], mu, np.sqrt(np.maximum(w[..., 0], 0.0))
+
+
+@dataclass(frozen=True)
+class MergeResult:
+    label: np.ndarray  # (m,) final region per face, 0..r-1
+    value: np.ndarray  # (r, 2) region curvature values
+    merges: int
+    refused_by_guard: int
+
+
+def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarray, lengths: np.ndarray):
+    """Per adjacent region pair (i < j): common border length, and the sum and
+    count of the boundary vertices' values.  Also per-region perimeter (r,).
+    """
+    r = int(label.max()) + 1
+    ef = topo.edge_faces
+    man = topo.manifold
+    li = np.where(man, label[np.maximum(ef[:, 0], 0)], -1)
+    lj = np.where(man, label[np.maximum(ef[:, 1], 0)], -1)
+    cross = man & (li != lj)
+    perimeter = np.zeros(r)
+    # border edges: mesh boundary, non-manifold, and edges between regions
+    m_faces = np.repeat(np.arange(len(topo.face_edges)), 3)
+    edge_ids = topo.face_edges.reshape(-1)
+    border = ~man[edge_ids] | cross[edge_ids]
+    np.add.at(perimeter, label[m_faces[border]], lengths[edge_ids[border]])
+    a, b = np.minimum(li[cross], lj[cross]), np.maximum(li[cross], lj[cross])
+    key = a * r + b
+    uniq, inv = np.unique(key, return_inverse=True)
+    length = np.bincount(inv, weights=lengths[cross])
+    ends = topo.edges[cross]
+    vsum = np.stack([np.bincount(inv, weights=vertex_value[ends, d].sum(axis=1)) for d in range(vertex_value.shape[1])], axis=1)
+    vcount = np.bincount(inv) * 2.0
+    return uniq // r, uniq % r, length, vsum, vcount, perimeter
+
+
+def merge_regions(
+    label: np.ndarray,
+    value: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    topo: Topology,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    boundary_value: np.ndarray,
+    scale: float,
+    config: MergeConfig = MergeConfig(),
+) -> MergeResult:
+    """Greedy RAG merging, small-region clean-up and boundary rectification.
+
+    label    : (m,) region per face from growing, 0..r-1
+    value    : (r, 2) region curvature values (dimensionless)
+    vertices (n, 3), faces (m, 3), normals (m, 3), areas (m,)
+    boundary_value : (n, 2) per-vertex boundary curvature (dimensionless)
+    scale    : median edge length (unit of the guard's RMS limit)
+    """
+    label = np.asarray(label, dtype=np.int64)
+    r = int(label.max()) + 1
+    value = np.asarray(value, float).copy()
+    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
+    face_moments = Moments.of_faces(vertices[faces], areas)
+    mom = face_moments.reduce(label, r)
+    count = np.bincount(label, minlength=r)
+    ri, rj, length, vsum, vcount, perimeter = region_boundaries(label, topo, boundary_value, lengths)
+
+    adj: list[dict] = [dict() for _ in range(r)]
+    for a, b, L, s, c in zip(ri.tolist(), rj.tolist(), length.tolist(), vsum.tolist(), vcount.tolist()):
+        rec = [L, np.array(s), c]
+        adj[a][b] = rec
+        adj[b][a] = rec
+
+    a_ref = config.small_area_fraction * float(areas.sum())
+    max_cos = np.cos(np.radians(config.guard_angle_deg))
+    rms_limit = config.guard_rms_factor * scale
+    alive = np.ones(r, dtype=bool)
+    version = np.zeros(r, dtype=np.int64)
+    normal, _, rms = plane_fit(mom.area, mom.first, mom.second)
+
+    def weight(i, j, rec):
+        L, s, c = rec
+        cij = s / max(c, 1.0)
+        dc = np.linalg.norm(value[i] - cij) + np.linalg.norm(value[j] - cij)
+        n_ij = 1.0 - L / (2.0 * max(min(perimeter[i], perimeter[j]), 1e-300))
+        s_ij = min(1.0, min(mom.area[i], mom.area[j]) / a_ref) if a_ref > 0 else 1.0
+        return dc * n_ij * s_ij
+
+    def guarded(i, j):
+        if not config.guard or min(count[i], count[j]) < config.guard_min_faces:
+            return False
+        if abs(float(normal[i] @ normal[j])) < max_cos:
+            return True
+        _, _, merged_rms = plane_fit(mom.area[i] + mom.area[j], mom.first[i] + mom.first[j], mom.second[i] + mom.second[j])
+        return float(merged_rms) > rms_limit
+
+    heap = []
+    for i in range(r):
+        for j, rec in adj[i].items():
+            if i < j:
+                heap.append((weight(i, j, rec), i, j, 0, 0))
+    heapq.heapify(heap)
+    parent = np.arange(r)
+    regions, merges, refused = r, 0, 0
+    target = max(config.target_regions, 1)
+
+    def absorb(i, j):
+        """Merge region j into i."""
+        a_i, a_j = mom.area[i], mom.area[j]
+        value[i] = (value[i] * a_i + value[j] * a_j) / max(a_i + a_j, 1e-300)
+        L_ij = adj[i][j][0]
+        perimeter[i] = perimeter[i] + perimeter[j] - 2.0 * L_ij
+        mom.area[i] += a_j
+        mom.first[i] += mom.first[j]
+        mom.second[i] += mom.second[j]
+        count[i] += count[j]
+        del adj[i][j]
+        del adj[j][i]
+        for k, rec in adj[j].items():
+            del adj[k][j]
+            if k in adj[i]:
+                old = adj[i][k]
+                merged = [old[0] + rec[0], old[1] + rec[1], old[2] + rec[2]]
+            else:
+                merged = rec
+            adj[i][k] = merged
+            adj[k][i] = merged
+        adj[j] = {}
+        alive[j] = False
+        parent[j] = i
+        n_i, _, rms_i = plane_fit(mom.area[i], mom.first[i], mom.second[i])
+        normal[i], rms[i] = n_i, rms_i
+        version[i] += 1
+        version[j] += 1
+
+    def push_all(i):
+        for k, rec in adj[i].items():
+            a, b = (i, k) if i < k else (k, i)
+            heapq.heappush(heap, (weight(a, b, rec), a, b, version[a], version[b]))
+
+    while heap and regions > target:
+        d, i, j, vi, vj = heapq.heappop(heap)
+        if not (alive[i] and alive[j]) or vi != version[i] or vj != version[j]:
+            continue
+        if d > config.threshold:
+            break
+        if guarded(i, j):
+            refused += 1
+            continue
+        absorb(i, j)
+        regions -= 1
+        merges += 1
+        push_all(i)
+
+    # small regions join their cheapest neighbour, whatever the distance
+    small = [i for i in np.argsort(count, kind="stable") if alive[i] and count[i] < config.min_region_faces]
+    for i in small:
+        if not alive[i] or count[i] >= config.min_region_faces or not adj[i]:
+            continue
+        j = min(adj[i], key=lambda k: (weight(min(i, k), max(i, k), adj[i][k]), k))
+        big, little = (j, i)
+        absorb(big, little)
+        merges += 1
+
+    # resolve the union-find and renumber by decreasing area
+    root = parent.copy()
+    while True:
+        nxt = root[root]
+        if np.array_equal(nxt, root):
+            break
+        root = nxt
+    final = root[label]
+    if config.rectify_iterations:
+        final = rectify(final, vertices, faces, topo, normals, face_moments, scale, config)
+    uniq, final = np.unique(final, return_inverse=True)
+    area = np.bincount(final, weights=areas)
+    order = np.argsort(-area, kind="stable")
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    final = rank[final]
+    out_value = np.zeros((len(order), value.shape[1]))
+    out_value[rank] = value[uniq]
+    return MergeResult(final, out_value, merges, refused)
+
+
+def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale, config: MergeConfig):
+    """Boundary rectification: move faces on region borders to the adjacent
+    planar region that fits them better (mean distance of the three corners to
+    the region's plane).  Only planar regions (RMS under the guard limit)
+    compete, so curved parts keep their borders.
+    """
+    label = label.copy()
+    limit = config.guard_rms_factor * scale
+    nb = topo.neighbour
+    tri = vertices[faces]
+    for _ in range(config.rectify_iterations):
+        r = int(label.max()) + 1
+        mom = face_moments.reduce(label, r)
+        normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
+        planar = rms <= limit
+        nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
+        border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
+        if len(border) == 0:
+            break
+        cands = np.concatenate([label[border, None], nbl[border]], axis=1)  # (b, 4)
+        valid = cands >= 0
+        c = np.maximum(cands, 0)
+        dist = np.abs(np.einsum("bkj,bcj->bck", tri[border], normal[c]) - np.einsum("bcj,bcj->bc", centre[c], normal[c])[:, :, None]).mean(axis=2)
+        facing = np.abs(np.einsum("bj,bcj->bc", normals[border], normal[c]))
+        cost = dist + scale * (1.0 - facing)
+        cost = np.where(valid & planar[c], cost, np.inf)
+        own = cost[:, 0]
+        best = np.argmin(cost[:, 1:], axis=1) + 1
+        best_cost = cost[np.arange(len(border)), best]
+        move = (best_cost < 0.5 * own) & np.isfinite(best_cost) & planar[label[border]]
+        if not move.any():
+            break
+        label[border[move]] = cands[np.arange(len(border)), best][move]
+    return label

@@ -1,0 +1,184 @@
+"""The segmentation pipeline: intake -> (denoise) -> sharp features ->
+curvature -> vertex classes -> region growing -> merging -> roof planes.
+
+:func:`segment_mesh` is what the CLI, the workflow scripts and the tests
+call; each stage is a function of its own module.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import config as cfgmod
+from .classify import classify_vertices
+from .config import SegmentConfig
+from .curvature import curvature_tensor
+from .denoise import denoise_mesh
+from .grow import grow_regions
+from .merge import merge_regions
+from .mesh import Intake, intake
+from .roofs import roof_plane_labels, segment_planes
+from .sharp import enriched_mesh, undo_enrichment
+from .topology import face_normals
+
+
+class Progress:
+    """Prints one line per stage with its time (to stderr); ``quiet`` silences it."""
+
+    def __init__(self, quiet: bool = False, stream=None):
+        self.quiet = quiet
+        self.stream = stream or sys.stderr
+        self.timings: dict[str, float] = {}
+        self._t = None
+        self._name = None
+
+    def stage(self, name: str):
+        self.done()
+        self._name, self._t = name, time.perf_counter()
+        if not self.quiet:
+            print(f"[rooftops] {name} ...", end="", file=self.stream, flush=True)
+
+    def done(self, note: str = ""):
+        if self._name is None:
+            return
+        dt = time.perf_counter() - self._t
+        self.timings[self._name] = round(dt, 4)
+        if not self.quiet:
+            print(f" {dt:.2f} s{(' ' + note) if note else ''}", file=self.stream, flush=True)
+        self._name = None
+
+
+@dataclass
+class Segmentation:
+    """Result of :func:`segment_mesh`, aligned with the *input* faces.
+
+    segment    : (m_in,) segment id per input face, 0..k-1 by decreasing area
+    roof_plane : (m_in,) roof-plane id per input face, -1 off roof planes
+    segments   : per-segment records (id, faces, area, curvature, plane)
+    params     : the configuration used, with scale-relative values resolved
+    timings    : seconds per stage
+    """
+
+    segment: np.ndarray
+    roof_plane: np.ndarray
+    segments: list
+    params: dict
+    timings: dict
+    stats: dict = field(default_factory=dict)
+    intake: Intake | None = None
+
+
+def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progress: Progress | None = None, name="mesh"):
+    """Segment a triangle mesh (vertices (n, 3), faces (m, 3)) into surface segments."""
+    progress = progress or Progress(quiet=True)
+    progress.stage("intake")
+    taken = intake(vertices, faces, config.intake, up=config.up, name=name)
+    mesh = taken.mesh
+    scale = taken.stats["median_edge_length"]
+    progress.done(f"({len(mesh.faces)} faces, median edge {scale:.4g})")
+    return _segment_intake(taken, config, progress, scale)
+
+
+def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, scale: float) -> Segmentation:
+    mesh = taken.mesh
+    progress.stage("denoise")
+    verts, denoise_info = denoise_mesh(mesh.vertices, mesh.faces, config.denoise, scale)
+    progress.done(denoise_info["applied"] and "(applied)" or "(not needed)")
+
+    progress.stage("sharp features")
+    enr, topo, normals, areas, sharp = enriched_mesh(verts, mesh.faces, config.sharp)
+    progress.done(f"({int(sharp.edge.sum())} sharp edges, {enr.n_added} triangles enriched)")
+
+    progress.stage("curvature")
+    curv = curvature_tensor(enr.vertices, enr.faces, topo, normals, areas, sharp.edge, config.curvature, scale)
+    unit = curv.radius if np.isfinite(curv.radius) else scale * (config.curvature.rings + 0.5)
+    progress.done()
+
+    progress.stage("vertex classification")
+    cluster, centres = classify_vertices(curv.features * unit, sharp.vertex, config.classify, config.seed)
+    progress.done(f"({len(centres)} clusters)")
+
+    progress.stage("region growing")
+    grown, values = grow_regions(enr.faces, topo, sharp.edge, cluster, normals, config.grow.leftover_max_iterations)
+    region_value = np.where(values[:, None] >= 0, centres[np.maximum(values, 0)], 0.0) if len(centres) else np.zeros((len(values), 2))
+    if (values < 0).any():  # leftover components: their mean vertex feature
+        feat = curv.features * unit
+        for r in np.flatnonzero(values < 0):
+            region_value[r] = feat[np.unique(enr.faces[grown == r])].mean(axis=0)
+    progress.done(f"({len(values)} regions)")
+
+    progress.stage("region merging")
+    merged = merge_regions(
+        grown, region_value, enr.vertices, enr.faces, topo, normals, areas, curv.boundary * unit, scale, config.merge
+    )
+    kept_label = undo_enrichment(merged.label, areas, enr.parent, len(mesh.faces))
+    _, kept_label = np.unique(kept_label, return_inverse=True)
+    progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
+
+    progress.stage("roof planes")
+    seg_area, seg_normal, seg_offset, seg_rms, seg_height = segment_planes(
+        kept_label, verts, mesh.faces, *face_normals(verts, mesh.faces)
+    )
+    # renumber segments by decreasing area (stable), then the roof planes
+    order = np.argsort(-seg_area, kind="stable")
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    kept_label = rank[kept_label]
+    seg_area, seg_normal, seg_offset, seg_rms, seg_height = (x[order] for x in (seg_area, seg_normal, seg_offset, seg_rms, seg_height))
+    z = verts[:, 2]
+    roof_of_segment = roof_plane_labels(seg_area, seg_normal, seg_height, (z.min(), z.max()), config.roof)
+    segment = kept_label[taken.input_to_kept]
+    roof_plane = roof_of_segment[segment]
+    # per-segment curvature: area-weighted region values carried through merging
+    merged_value = np.zeros((len(order), 2))
+    w = np.zeros(len(order))
+    kept_areas = face_normals(verts, mesh.faces)[1]
+    # value of the merged region each kept face came from (first sub-triangle)
+    face_value = merged.value[merged.label[: len(mesh.faces)]]
+    np.add.at(merged_value, kept_label, face_value * kept_areas[:, None])
+    np.add.at(w, kept_label, kept_areas)
+    merged_value /= np.maximum(w, 1e-300)[:, None]
+    counts = np.bincount(segment, minlength=len(order))
+    progress.done(f"({int((roof_of_segment >= 0).sum())} roof planes)")
+
+    # planes back to world coordinates: n_w = R^T n, d_w = d + n_w . origin
+    world_n = seg_normal @ mesh.rotation
+    world_d = seg_offset + world_n @ mesh.origin
+    segments = [
+        {
+            "id": int(i),
+            "faces": int(counts[i]),
+            "area": float(seg_area[i]),
+            "curvature": [float(merged_value[i, 0]), float(merged_value[i, 1])],
+            "plane": {"normal": [float(x) for x in world_n[i]], "offset": float(world_d[i]), "rms": float(seg_rms[i])},
+            "roof_plane": int(roof_of_segment[i]),
+        }
+        for i in range(len(order))
+    ]
+    params = cfgmod.to_dict(config)
+    params["resolved"] = {
+        "median_edge_length": scale,
+        "curvature_radius": float(curv.radius) if np.isfinite(curv.radius) else None,
+        "curvature_unit": float(unit),
+        "guard_rms_distance": config.merge.guard_rms_factor * scale,
+        "merge_reference_area": config.merge.small_area_fraction * float(areas.sum()),
+        "denoise_applied": bool(denoise_info["applied"]),
+        "median_dihedral_deg": denoise_info["median_dihedral_deg"],
+        "clusters": [[float(a), float(b)] for a, b in centres],
+    }
+    stats = dict(taken.stats)
+    stats.update(
+        sharp_edges=int(sharp.edge.sum()),
+        enriched_triangles=int(enr.n_added),
+        grown_regions=int(len(values)),
+        merges=int(merged.merges),
+        guard_refusals=int(merged.refused_by_guard),
+        segments=int(len(order)),
+        roof_planes=int((roof_of_segment >= 0).sum()),
+    )
+    progress.done()
+    return Segmentation(segment, roof_plane, segments, params, dict(progress.timings), stats, taken)
