@@ -43,8 +43,6 @@ class DenoiseConfig:
     sigma_spatial: float = 2.0
     #: range Gaussian width on normal differences (|n_i - n_j|, 0..2)
     sigma_normal: float = 0.35
-    #: vertex position update iterations (Sun et al. 2007)
-    vertex_iterations: int = 20
     #: the first ``presmooth_iterations`` normal iterations ignore normal
     #: differences (plain area-weighted averaging) to get past heavy noise
     presmooth_iterations: int = 3
@@ -101,12 +99,15 @@ class MergeConfig:
     target_regions: int = 0
     #: S_ij reference area, as a fraction of the total mesh area
     small_area_fraction: float = 0.01
-    #: planarity guard: refuse merges of two planar regions whose normals
-    #: differ by more than ``guard_angle_deg`` or whose merged plane has an RMS
-    #: distance above ``guard_rms_factor`` x median edge length
+    #: planarity guard: refuse merges of two regions whose plane normals
+    #: differ by more than ``guard_angle_deg``, or whose merged plane's RMS
+    #: distance exceeds sqrt((guard_rms_factor x median edge)^2 +
+    #: (guard_rms_ratio x the two regions' own area-weighted RMS)^2) — the
+    #: second term lets noisy meshes merge pieces of one plane
     guard: bool = True
     guard_angle_deg: float = 12.0
     guard_rms_factor: float = 0.35
+    guard_rms_ratio: float = 1.5
     #: regions smaller than this many faces are exempt from the guard
     #: (too small for a trustworthy plane)
     guard_min_faces: int = 30
@@ -114,8 +115,11 @@ class MergeConfig:
     #: neighbour after the main merging, whatever their distance
     min_region_faces: int = 30
     #: boundary rectification passes: boundary faces move to the adjacent
-    #: region whose plane fits them better (0 disables)
-    rectify_iterations: int = 8
+    #: planar region whose plane fits them better (0 disables)
+    rectify_iterations: int = 24
+    #: a region is planar for rectification when this share of its area has
+    #: normals within ``guard_angle_deg`` of its plane
+    planar_fraction: float = 0.8
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,8 @@ The pair with the smallest D_ij is merged until the smallest exceeds
 ``threshold`` or ``target_regions`` remain.  The optional planarity guard
 refuses a merge of two regions (each with at least ``guard_min_faces``
 faces) whose planes differ by more than ``guard_angle_deg`` or whose merged
-plane has an RMS above the distance limit.  Afterwards regions below
+plane has an RMS above a limit (an absolute part, scale-relative, and a part
+relative to the two regions' own RMS, for noisy meshes).  Afterwards regions below
 ``min_region_faces`` join their cheapest neighbour, and boundary
 rectification moves boundary faces to the adjacent region whose plane fits
 them better.
@@ -130,15 +131,48 @@ def merge_regions(
 
     label    : (m,) region per face from growing, 0..r-1
     value    : (r, 2) region curvature values (dimensionless)
-    vertices (n, 3), faces (m, 3), normals (m, 3), areas (m,)
+    vertices (n, 3), faces (m, 3), normals (m, 3) (filtered on noisy meshes), areas (m,)
     boundary_value : (n, 2) per-vertex boundary curvature (dimensionless)
     scale    : median edge length (unit of the guard's RMS limit)
+
+    With rectification on, the merging runs twice: rectification dissolves
+    the bands of bent faces that dense or noisy meshes leave along creases
+    (they fit neither plane, so the guard keeps them apart), after which the
+    pieces of one plane that the band separated can meet and merge.
     """
     label = np.asarray(label, dtype=np.int64)
+    face_moments = Moments.of_faces(vertices[faces], areas)
+    args = (vertices, topo, areas, boundary_value, scale, config, face_moments)
+    label, value, merges, refused = _greedy(label, np.asarray(value, float), *args)
+    if config.rectify_iterations:
+        label = rectify(label, vertices, faces, topo, normals, face_moments, scale, config)
+        label, value, m2, r2 = _greedy(*_compact(label, value), *args)
+        merges, refused = merges + m2, refused + r2
+        label = rectify(label, vertices, faces, topo, normals, face_moments, scale, config)
+        label, value = _compact(label, value)
+    label, value = _compact(label, value)
+    area = np.bincount(label, weights=areas)
+    order = np.argsort(-area, kind="stable")
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    return MergeResult(rank[label], value[order], merges, refused)
+
+
+def _compact(label, value):
+    """Renumber labels to 0..k-1 (keeping their values)."""
+    uniq, label = np.unique(label, return_inverse=True)
+    return label.reshape(-1), value[uniq]
+
+
+def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, face_moments):
+    """One pass of greedy merging plus the small-region clean-up.
+
+    Returns face labels (indices into the returned values), region values,
+    and the numbers of merges and guard refusals.
+    """
     r = int(label.max()) + 1
     value = np.asarray(value, float).copy()
     lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
-    face_moments = Moments.of_faces(vertices[faces], areas)
     mom = face_moments.reduce(label, r)
     count = np.bincount(label, minlength=r)
     ri, rj, length, vsum, vcount, perimeter = region_boundaries(label, topo, boundary_value, lengths)
@@ -169,8 +203,10 @@ def merge_regions(
             return False
         if abs(float(normal[i] @ normal[j])) < max_cos:
             return True
-        _, _, merged_rms = plane_fit(mom.area[i] + mom.area[j], mom.first[i] + mom.first[j], mom.second[i] + mom.second[j])
-        return float(merged_rms) > rms_limit
+        a_i, a_j = mom.area[i], mom.area[j]
+        _, _, merged_rms = plane_fit(a_i + a_j, mom.first[i] + mom.first[j], mom.second[i] + mom.second[j])
+        own = (a_i * rms[i] ** 2 + a_j * rms[j] ** 2) / max(a_i + a_j, 1e-300)
+        return float(merged_rms) ** 2 > rms_limit**2 + config.guard_rms_ratio**2 * own
 
     heap = []
     for i in range(r):
@@ -247,50 +283,54 @@ def merge_regions(
         if np.array_equal(nxt, root):
             break
         root = nxt
-    final = root[label]
-    if config.rectify_iterations:
-        final = rectify(final, vertices, faces, topo, normals, face_moments, scale, config)
-    uniq, final = np.unique(final, return_inverse=True)
-    area = np.bincount(final, weights=areas)
-    order = np.argsort(-area, kind="stable")
-    rank = np.empty(len(order), dtype=np.int64)
-    rank[order] = np.arange(len(order))
-    final = rank[final]
-    out_value = np.zeros((len(order), value.shape[1]))
-    out_value[rank] = value[uniq]
-    return MergeResult(final, out_value, merges, refused)
+    return root[label], value, merges, refused
 
 
 def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale, config: MergeConfig):
-    """Boundary rectification: move faces on region borders to the adjacent
-    planar region that fits them better (mean distance of the three corners to
-    the region's plane).  Only planar regions (RMS under the guard limit)
-    compete, so curved parts keep their borders.
+    """Boundary rectification (the second stage of Lavoué et al. 2005, made planar).
+
+    A region is *planar* when at least ``planar_fraction`` of its area has
+    face normals within ``guard_angle_deg`` of its plane.  A face on a region
+    border moves to an adjacent planar region when it fits that plane (normal
+    within the guard angle, distance within the guard's RMS limit) clearly
+    better than its own; faces of non-planar regions (the bent bands along
+    creases) move to the nearest adjacent plane they lie on, whatever their
+    normal.  Plane fits are refreshed
+    every few passes.
     """
     label = label.copy()
-    limit = config.guard_rms_factor * scale
     nb = topo.neighbour
-    tri = vertices[faces]
-    for _ in range(config.rectify_iterations):
-        r = int(label.max()) + 1
-        mom = face_moments.reduce(label, r)
-        normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
-        planar = rms <= limit
+    centre = vertices[faces].mean(axis=1)
+    max_cos = np.cos(np.radians(config.guard_angle_deg))
+    for it in range(config.rectify_iterations):
+        if it % 4 == 0:
+            r = int(label.max()) + 1
+            mom = face_moments.reduce(label, r)
+            normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
+            agree = np.abs(np.einsum("ij,ij->i", normals, normal[label])) >= max_cos
+            share = np.bincount(label, weights=face_moments.area * agree, minlength=r) / np.maximum(mom.area, 1e-300)
+            planar = share >= config.planar_fraction
+            offset = np.einsum("ij,ij->i", normal, mu)
+            # the distance a face may lie from a plane: the guard's RMS limit
+            dist_limit = np.sqrt((config.guard_rms_factor * scale) ** 2 + (config.guard_rms_ratio * rms) ** 2)
         nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
         border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
         if len(border) == 0:
             break
-        cands = np.concatenate([label[border, None], nbl[border]], axis=1)  # (b, 4)
-        valid = cands >= 0
+        cands = np.concatenate([label[border, None], nbl[border]], axis=1)  # (b, 4): own, then neighbours
         c = np.maximum(cands, 0)
-        dist = np.abs(np.einsum("bkj,bcj->bck", tri[border], normal[c]) - np.einsum("bcj,bcj->bc", centre[c], normal[c])[:, :, None]).mean(axis=2)
+        dist = np.abs(np.einsum("bj,bcj->bc", centre[border], normal[c]) - offset[c])
         facing = np.abs(np.einsum("bj,bcj->bc", normals[border], normal[c]))
-        cost = dist + scale * (1.0 - facing)
-        cost = np.where(valid & planar[c], cost, np.inf)
+        # faces of planar regions move between planes only when their normal
+        # agrees; faces of bent bands go to the nearest plane they lie on
+        leaving = ~planar[label[border]][:, None]
+        fits = (cands >= 0) & planar[c] & (dist <= 2.0 * dist_limit[c]) & ((facing >= max_cos) | leaving)
+        cost = dist / np.maximum(dist_limit[c], 1e-300) + np.where(leaving, 0.0, (1.0 - facing) / (1.0 - max_cos))
+        cost = np.where(fits, cost, np.inf)
         own = cost[:, 0]
         best = np.argmin(cost[:, 1:], axis=1) + 1
         best_cost = cost[np.arange(len(border)), best]
-        move = (best_cost < 0.5 * own) & np.isfinite(best_cost) & planar[label[border]]
+        move = np.isfinite(best_cost) & (best_cost < 0.5 * own)
         if not move.any():
             break
         label[border[move]] = cands[np.arange(len(border)), best][move]

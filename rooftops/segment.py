@@ -17,7 +17,7 @@ from . import config as cfgmod
 from .classify import classify_vertices
 from .config import SegmentConfig
 from .curvature import curvature_tensor
-from .denoise import denoise_mesh
+from .denoise import filter_normals
 from .grow import grow_regions
 from .merge import merge_regions
 from .mesh import Intake, intake
@@ -85,12 +85,13 @@ def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progr
 
 def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, scale: float) -> Segmentation:
     mesh = taken.mesh
-    progress.stage("denoise")
-    verts, denoise_info = denoise_mesh(mesh.vertices, mesh.faces, config.denoise, scale)
+    verts = mesh.vertices
+    progress.stage("normal filtering")
+    face_normal, denoise_info = filter_normals(verts, mesh.faces, config.denoise, scale)
     progress.done(denoise_info["applied"] and "(applied)" or "(not needed)")
 
     progress.stage("sharp features")
-    enr, topo, normals, areas, sharp = enriched_mesh(verts, mesh.faces, config.sharp)
+    enr, topo, normals, areas, sharp = enriched_mesh(verts, mesh.faces, config.sharp, face_normal)
     progress.done(f"({int(sharp.edge.sum())} sharp edges, {enr.n_added} triangles enriched)")
 
     progress.stage("curvature")

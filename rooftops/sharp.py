@@ -88,13 +88,15 @@ def undo_enrichment(labels: np.ndarray, areas: np.ndarray, parent: np.ndarray, n
     return out
 
 
-def enriched_mesh(vertices, faces, config: SharpConfig = SharpConfig()):
+def enriched_mesh(vertices, faces, config: SharpConfig = SharpConfig(), normals=None):
     """Detect sharp features, enrich, and recompute them on the enriched mesh.
 
+    normals : (m, 3) face normals to use (e.g. filtered ones); geometric if None.
     Returns (Enrichment, Topology, normals, areas, Sharp) of the enriched mesh.
     The centroid vertices lie on no sharp edge, so the sharp edges stay the same.
     """
-    normals, areas = face_normals(vertices, faces)
+    geometric, areas = face_normals(vertices, faces)
+    normals = geometric if normals is None else normals
     topo = topology(faces)
     sharp = sharp_features(normals, topo, len(vertices), config)
     if not config.enrich:
@@ -102,7 +104,8 @@ def enriched_mesh(vertices, faces, config: SharpConfig = SharpConfig()):
     enr = enrich(vertices, faces, sharp.vertex)
     if enr.n_added == 0:
         return enr, topo, normals, areas, sharp
-    normals, areas = face_normals(enr.vertices, enr.faces)
+    normals = normals[enr.parent]  # sub-triangles are coplanar with their parent
+    areas = face_normals(enr.vertices, enr.faces)[1]
     topo = topology(enr.faces)
     sharp = sharp_features(normals, topo, len(enr.vertices), config)
     return enr, topo, normals, areas, sharp

@@ -96,7 +96,9 @@ def dihedral_angles(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     """Signed dihedral angle (e,) between face normals at manifold edges.
 
     Positive on convex edges, negative on concave ones, 0 on boundary and
-    non-manifold edges.
+    non-manifold edges.  The sign comes from the normals alone — convex when
+    (n0 x n1) points along the edge as face 0 traverses it — so it stays
+    right on noisy geometry with filtered normals.
     """
     beta = np.zeros(len(topo.edges))
     man = np.flatnonzero(topo.manifold)
@@ -104,14 +106,9 @@ def dihedral_angles(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     n0, n1 = normals[f0], normals[f1]
     cos = np.clip(np.einsum("ij,ij->i", n0, n1), -1.0, 1.0)
     angle = np.arccos(cos)
-    # convex when the far vertex of f1 lies below the plane of f0
-    far = _far_vertex(faces, topo, man, f1)
-    d = np.einsum("ij,ij->i", vertices[far] - vertices[topo.edges[man, 0]], n0)
-    beta[man] = np.where(d <= 0, angle, -angle)
+    slot = np.argmax(topo.face_edges[f0] == man[:, None], axis=1)
+    start = faces[f0, (slot + 1) % 3]
+    end = faces[f0, (slot + 2) % 3]
+    d = np.einsum("ij,ij->i", np.cross(n0, n1), vertices[end] - vertices[start])
+    beta[man] = np.where(d >= 0, angle, -angle)
     return beta
-
-
-def _far_vertex(faces, topo, edge_ids, face_ids):
-    """Vertex of ``face_ids`` opposite to edge ``edge_ids`` (same length)."""
-    slots = np.argmax(topo.face_edges[face_ids] == edge_ids[:, None], axis=1)
-    return faces[face_ids, slots]
