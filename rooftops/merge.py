@@ -290,18 +290,19 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     """Boundary rectification (the second stage of Lavoué et al. 2005, made planar).
 
     A region is *planar* when at least ``planar_fraction`` of its area has
-    face normals within ``guard_angle_deg`` of its plane.  A face on a region
-    border moves to an adjacent planar region when it fits that plane (normal
-    within the guard angle, distance within the guard's RMS limit) clearly
-    better than its own; faces of non-planar regions (the bent bands along
-    creases) move to the nearest adjacent plane they lie on, whatever their
-    normal.  Plane fits are refreshed
-    every few passes.
+    face normals within ``guard_angle_deg`` of its plane.  First, the faces
+    of non-planar regions — the bent bands that noisy or rounded creases
+    leave — go to the nearest plane among the planar regions adjacent to
+    their region, when they lie within its distance limit.  Then, repeatedly,
+    a face on a border between planar regions moves to the neighbouring
+    region whose plane fits it clearly better (normal within the guard
+    angle, smaller distance).  Plane fits are refreshed every few passes.
     """
     label = label.copy()
     nb = topo.neighbour
     centre = vertices[faces].mean(axis=1)
     max_cos = np.cos(np.radians(config.guard_angle_deg))
+    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
     for it in range(config.rectify_iterations):
         if it % 4 == 0:
             r = int(label.max()) + 1
@@ -311,8 +312,10 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
             share = np.bincount(label, weights=face_moments.area * agree, minlength=r) / np.maximum(mom.area, 1e-300)
             planar = share >= config.planar_fraction
             offset = np.einsum("ij,ij->i", normal, mu)
-            # the distance a face may lie from a plane: the guard's RMS limit
-            dist_limit = np.sqrt((config.guard_rms_factor * scale) ** 2 + (config.guard_rms_ratio * rms) ** 2)
+            # the distance a face may lie from a plane: twice the guard's RMS limit
+            dist_limit = 2.0 * np.sqrt((config.guard_rms_factor * scale) ** 2 + (config.guard_rms_ratio * rms) ** 2)
+            if it == 0:
+                label = _dissolve_bands(label, centre, topo, lengths, planar, normal, offset, dist_limit, 4 * config.rectify_iterations)
         nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
         border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
         if len(border) == 0:
@@ -321,17 +324,67 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
         c = np.maximum(cands, 0)
         dist = np.abs(np.einsum("bj,bcj->bc", centre[border], normal[c]) - offset[c])
         facing = np.abs(np.einsum("bj,bcj->bc", normals[border], normal[c]))
-        # faces of planar regions move between planes only when their normal
-        # agrees; faces of bent bands go to the nearest plane they lie on
-        leaving = ~planar[label[border]][:, None]
-        fits = (cands >= 0) & planar[c] & (dist <= 2.0 * dist_limit[c]) & ((facing >= max_cos) | leaving)
-        cost = dist / np.maximum(dist_limit[c], 1e-300) + np.where(leaving, 0.0, (1.0 - facing) / (1.0 - max_cos))
-        cost = np.where(fits, cost, np.inf)
+        fits = (cands >= 0) & planar[c] & (dist <= dist_limit[c]) & (facing >= max_cos)
+        cost = np.where(fits, dist / np.maximum(dist_limit[c], 1e-300) + (1.0 - facing) / (1.0 - max_cos), np.inf)
         own = cost[:, 0]
         best = np.argmin(cost[:, 1:], axis=1) + 1
         best_cost = cost[np.arange(len(border)), best]
-        move = np.isfinite(best_cost) & (best_cost < 0.5 * own)
+        move = np.isfinite(best_cost) & (best_cost < 0.5 * own) & planar[label[border]]
         if not move.any():
             break
         label[border[move]] = cands[np.arange(len(border)), best][move]
     return label
+
+
+def _dissolve_bands(label, centre, topo, lengths, planar, normal, offset, dist_limit, passes):
+    """Faces of non-planar regions go to the nearest adjacent plane they lie on.
+
+    Each band face's target is the nearest plane among the planar regions
+    adjacent to its band; the planes then grow into the band front by front,
+    a face joining when its target region reaches it, so that no face jumps
+    to a distant part of an infinite plane.
+    """
+    dummy = np.zeros((int(topo.edges.max()) + 1, 1))
+    ri, rj, *_ = region_boundaries(label, topo, dummy, lengths)
+    a = np.concatenate([ri, rj])
+    b = np.concatenate([rj, ri])
+    pick = ~planar[a] & planar[b]
+    a, b = a[pick], b[pick]
+    if len(a) == 0:
+        return label
+    # every face of a band region x every planar neighbour of that region
+    order = np.argsort(a, kind="stable")
+    a, b = a[order], b[order]
+    band_faces = np.flatnonzero(~planar[label])
+    fl = label[band_faces]
+    starts = np.searchsorted(a, fl, side="left")
+    counts = np.searchsorted(a, fl, side="right") - starts
+    face = np.repeat(band_faces, counts)
+    cand = b[np.repeat(starts, counts) + _ranges(counts)]
+    dist = np.abs(np.einsum("ij,ij->i", centre[face], normal[cand]) - offset[cand])
+    ok = dist <= dist_limit[cand]
+    face, cand, dist = face[ok], cand[ok], dist[ok]
+    o = np.lexsort((dist, face))
+    first = np.ones(len(o), dtype=bool)
+    first[1:] = face[o][1:] != face[o][:-1]
+    target = np.full(len(label), -1, dtype=np.int64)
+    target[face[o][first]] = cand[o][first]
+    label = label.copy()
+    nb = topo.neighbour
+    pending = np.flatnonzero(target >= 0)
+    for _ in range(passes):
+        if len(pending) == 0:
+            break
+        nbl = np.where(nb[pending] >= 0, label[np.maximum(nb[pending], 0)], -1)
+        reached = (nbl == target[pending, None]).any(axis=1)
+        if not reached.any():
+            break
+        label[pending[reached]] = target[pending[reached]]
+        pending = pending[~reached]
+    return label
+
+
+def _ranges(counts):
+    """Concatenated aranges: [0..c0-1, 0..c1-1, ...]."""
+    counts = np.asarray(counts, dtype=np.int64)
+    return np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)

@@ -1,0 +1,88 @@
+"""Command-line interface: ``rooftops segment | synth-building``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+
+EXIT_BAD_INPUT = 2
+
+
+def _segment(args) -> int:
+    from .config import load_config
+    from .export import write_segmentation
+    from .mesh import read_mesh
+    from .segment import Progress, segment_mesh
+
+    config = load_config(args.config, args.set, up=args.up, seed=args.seed)
+    vertices, faces = read_mesh(args.mesh)
+    progress = Progress(quiet=args.quiet)
+    seg = segment_mesh(vertices, faces, config, progress, name=str(args.mesh))
+    paths = write_segmentation(args.output, seg, args.mesh)
+    if not args.quiet:
+        roofs = int(seg.roof_plane.max()) + 1
+        print(f"[rooftops] {len(seg.segments)} segments, {roofs} roof planes -> {', '.join(map(str, paths))}", file=sys.stderr)
+    return 0
+
+
+def _synth_building(args) -> int:
+    from .export import segment_colours, write_labelled_ply
+    from .synth.buildings import KINDS, building_mesh
+
+    b = building_mesh(args.archetype, target_faces=args.faces, seed=args.seed, noise=args.noise)
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    write_labelled_ply(tmp, b.vertices, b.faces, {"gt_plane": b.plane, "kind": b.kind}, segment_colours(b.plane))
+    tmp.replace(out)
+    if not args.quiet:
+        print(f"[rooftops] {args.archetype}: {len(b.faces)} faces, {b.n_planes} roof planes, kinds {KINDS} -> {out}", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .synth.buildings import ARCHETYPES
+
+    parser = argparse.ArgumentParser(prog="rooftops", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"rooftops {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    seg = sub.add_parser("segment", help="find the planar segments and roof planes of a building mesh")
+    seg.add_argument("mesh", type=Path, help="OBJ, PLY, OFF, STL, GLB or glTF mesh")
+    seg.add_argument("-o", "--output", type=Path, required=True, help="output folder")
+    seg.add_argument("--config", type=Path, help="YAML file with parameters (see config/config.yaml, section 'segment')")
+    seg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter, e.g. merge.threshold=0.3")
+    seg.add_argument("--up", choices=("z", "y"), help="up axis of the input (default z)")
+    seg.add_argument("--seed", type=int, help="random seed (K-means)")
+    seg.add_argument("--quiet", action="store_true", help="no progress output")
+    seg.set_defaults(func=_segment)
+
+    syn = sub.add_parser("synth-building", help="write a synthetic building mesh with ground-truth plane labels (PLY)")
+    syn.add_argument("archetype", choices=ARCHETYPES)
+    syn.add_argument("-o", "--output", type=Path, required=True, help="output PLY")
+    syn.add_argument("--faces", type=int, default=50_000, help="approximate face count")
+    syn.add_argument("--noise", type=float, default=0.0, help="Gaussian vertex noise, fraction of the building size")
+    syn.add_argument("--seed", type=int, default=0)
+    syn.add_argument("--quiet", action="store_true")
+    syn.set_defaults(func=_synth_building)
+    return parser
+
+
+def main(argv=None) -> int:
+    from .config import ConfigError
+    from .mesh import MeshError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (MeshError, ConfigError) as exc:
+        print(f"rooftops: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
