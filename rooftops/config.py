@@ -37,15 +37,14 @@ class DenoiseConfig:
     #: ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off" force it.
     mode: str = "auto"
     auto_threshold_deg: float = 6.0
-    #: bilateral normal filtering iterations (Zheng et al. 2011)
-    normal_iterations: int = 20
+    #: radius of the plane patches of the robust normals, x median edge length
+    patch_radius_factor: float = 4.0
+    #: bilateral normal filtering iterations after the patch normals
+    normal_iterations: int = 5
     #: spatial Gaussian width, as a factor of the median edge length
     sigma_spatial: float = 2.0
     #: range Gaussian width on normal differences (|n_i - n_j|, 0..2)
-    sigma_normal: float = 0.35
-    #: the first ``presmooth_iterations`` normal iterations ignore normal
-    #: differences (plain area-weighted averaging) to get past heavy noise
-    presmooth_iterations: int = 3
+    sigma_normal: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -86,6 +85,9 @@ class ClassifyConfig:
 
 @dataclass(frozen=True)
 class GrowConfig:
+    #: a triangle joins a region only if its normal is within this angle of the
+    #: seed triangle's normal (0 = the thesis's rule alone; see README)
+    max_normal_angle_deg: float = 15.0
     #: how unlabelled leftovers are assigned: to the neighbour region whose
     #: normal agrees best (they join across non-sharp edges first)
     leftover_max_iterations: int = 1000
@@ -120,6 +122,10 @@ class MergeConfig:
     #: a region is planar for rectification when this share of its area has
     #: normals within ``guard_angle_deg`` of its plane
     planar_fraction: float = 0.8
+    #: rectification cost of keeping a face in a non-planar region
+    outlier_cost: float = 9.0
+    #: rectification cost per neighbour with another label
+    smoothness: float = 1.0
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,9 @@
 """Feature-preserving normal filtering for noisy (photogrammetric) meshes.
 
-Bilateral filtering of face normals (Zheng et al., "Bilateral normal filtering
-for mesh denoising", TVCG 2011) over the faces that share a vertex.  The
-filtered normals drive the sharp-edge test and the
+Face normals from the most planar nearby patch (in the spirit of robust
+normal estimation by neighbourhood selection), refined by bilateral
+filtering (Zheng et al., "Bilateral normal filtering for mesh denoising",
+TVCG 2011) over the faces that share a vertex.  The filtered normals drive the sharp-edge test and the
 curvature tensor, while plane fits keep the measured vertex positions
 (moving vertices to match the normals, as Sun et al. 2007 do, folds
 triangles at this noise level).  It is not part of the thesis's method: on a noisy mesh
@@ -32,18 +33,61 @@ def median_dihedral_deg(vertices: np.ndarray, faces: np.ndarray) -> float:
     return _median_dihedral(face_normals(vertices, faces)[0], vertices, faces)
 
 
+def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float) -> np.ndarray:
+    """Robust face normals (m, 3) from the most planar nearby patch.
+
+    Every vertex has a patch: the vertices reached within ``radius`` along the
+    mesh (:func:`rooftops.curvature.neighbourhoods`), with its least-squares
+    plane and residual (smallest covariance eigenvalue).  Each vertex adopts
+    the best (lowest-residual) patch among its neighbours' and each face the
+    best of its three vertices' — near a crease that is a patch lying wholly
+    on the face's own side, so the crease stays sharp while the noise is
+    averaged over the whole patch.
+    """
+    from .config import CurvatureConfig
+    from .curvature import neighbourhoods
+
+    n = len(vertices)
+    w = neighbourhoods(vertices, topo, CurvatureConfig(neighbourhood="geodesic"), radius)
+    count = np.asarray(w.sum(axis=1)).reshape(-1)
+    x = vertices - vertices.mean(axis=0)
+    mu = (w @ x) / count[:, None]
+    pairs = np.einsum("ni,nj->nij", x, x).reshape(n, 9)
+    cov = (w @ pairs).reshape(n, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
+    values, vectors = np.linalg.eigh(cov)
+    normal, residual = vectors[:, :, 0], values[:, 0]
+    # orient each patch plane along the patch's summed face normals (single
+    # noisy faces may be folded over; the patch sum is not)
+    geometric, areas = face_normals(vertices, faces)
+    facing = w @ (vertex_face_matrix(faces, n) @ (geometric * areas[:, None]))
+    normal *= np.where(np.einsum("ij,ij->i", normal, facing) < 0, -1.0, 1.0)[:, None]
+    # best patch among each vertex's neighbours (sparse row-wise argmin)
+    rows = np.repeat(np.arange(n), np.diff(w.indptr))
+    order = np.lexsort((residual[w.indices], rows))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = rows[order][1:] != rows[order][:-1]
+    best = np.empty(n, dtype=np.int64)
+    best[rows[order][first]] = w.indices[order][first]
+    cand = best[faces]
+    pick = cand[np.arange(len(faces)), np.argmin(residual[cand], axis=1)]
+    return normal[pick]
+
+
 def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float):
     """Face normals for the analysis: (m, 3) unit normals and an info dict.
 
-    The geometric normals when the mesh is clean (or ``mode`` is off),
-    bilateral-filtered ones when it is noisy.
+    The geometric normals when the mesh is clean (or ``mode`` is off); on a
+    noisy mesh, :func:`patch_normals` refined by a few bilateral iterations.
     """
     normals, areas = face_normals(vertices, faces)
-    med = _median_dihedral(normals, vertices, faces)
+    topo = topology(faces)
+    beta = np.abs(dihedral_angles(normals, vertices, faces, topo))[topo.manifold]
+    med = float(np.degrees(np.median(beta))) if len(beta) else 0.0
     apply = config.mode == "on" or (config.mode == "auto" and med > config.auto_threshold_deg)
     info = {"applied": bool(apply), "median_dihedral_deg": med}
     if not apply:
         return normals, info
+    normals = patch_normals(vertices, faces, topo, config.patch_radius_factor * scale)
     n, m = len(vertices), len(faces)
     vf = vertex_face_matrix(faces, n)
     ff = (vf.T @ vf).tocoo()  # faces sharing at least one vertex (incl. itself)
@@ -51,14 +95,10 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
     centre = vertices[faces].mean(axis=1)
     ds2 = np.einsum("ij,ij->i", centre[i] - centre[j], centre[i] - centre[j])
     ws = areas[j] * np.exp(-ds2 / (2.0 * (config.sigma_spatial * scale) ** 2))
-    for it in range(config.normal_iterations):
-        if it < config.presmooth_iterations:
-            w = ws
-        else:
-            dn2 = np.einsum("ij,ij->i", normals[i] - normals[j], normals[i] - normals[j])
-            w = ws * np.exp(-dn2 / (2.0 * config.sigma_normal**2))
-        mat = sp.csr_matrix((w, (i, j)), shape=(m, m))
-        normals = mat @ normals
+    for _ in range(config.normal_iterations):
+        dn2 = np.einsum("ij,ij->i", normals[i] - normals[j], normals[i] - normals[j])
+        w = ws * np.exp(-dn2 / (2.0 * config.sigma_normal**2))
+        normals = sp.csr_matrix((w, (i, j)), shape=(m, m)) @ normals
         normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
     info["filtered_median_dihedral_deg"] = _median_dihedral(normals, vertices, faces)
     return normals, info

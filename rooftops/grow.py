@@ -4,8 +4,11 @@ A triangle is a seed when (a) its three vertices share cluster c, (b) it has
 two sharp vertices (value: the third vertex's cluster), or (c) two vertices
 share c and the third is sharp.  A region grows from an unlabelled seed:
 across every non-sharp edge e of its triangles, the neighbour t' joins when
-its vertex opposite e is sharp or in the region's cluster.  Seeds are taken
-in face order; triangles left unlabelled join the neighbouring region whose
+its vertex opposite e is sharp or in the region's cluster (and, optionally,
+its normal is within an angle of the seed's: a noisy crease whose curvature
+band has a gap then does not let a region leak onto the next plane).  Seeds are
+taken flattest first (lowest curvature of their vertices), ties in face order,
+so regions start inside planes rather than on creases; triangles left unlabelled join the neighbouring region whose
 normal agrees best.
 
 The growth of one region is a breadth-first search whose frontier is
@@ -56,11 +59,18 @@ def grow_regions(
     cluster: np.ndarray,
     normals: np.ndarray,
     max_leftover_iterations: int = 1000,
+    max_normal_angle_deg: float = 0.0,
+    seed_score: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Region label per face (m,) and each region's cluster value (r,).
 
     cluster : (n,) vertex cluster, -1 on sharp vertices
     normals : (m, 3) face normals, to place leftovers
+    max_normal_angle_deg : if > 0, a triangle also needs its normal within
+        this angle of the seed triangle's normal to join (our addition; 0
+        gives the thesis's rule exactly)
+    seed_score : (m,) optional; seeds are taken in increasing score (e.g. the
+        curvature of their vertices: flattest first), ties in face order
     """
     m = len(faces)
     nb = topo.neighbour
@@ -71,7 +81,11 @@ def grow_regions(
     seeds = seed_values(faces, cluster)
     label = np.full(m, -1, dtype=np.int64)
     values = []
-    for s in np.flatnonzero(seeds >= 0):
+    min_cos = np.cos(np.radians(max_normal_angle_deg)) if max_normal_angle_deg > 0 else -2.0
+    order = np.flatnonzero(seeds >= 0)
+    if seed_score is not None:
+        order = order[np.argsort(seed_score[order], kind="stable")]
+    for s in order:
         if label[s] >= 0:
             continue
         c = seeds[s]
@@ -84,6 +98,8 @@ def grow_regions(
             ok = passable[frontier] & (opp_sharp[frontier] | (opp_cluster[frontier] == c))
             cand = cand[ok]
             cand = cand[label[cand] < 0]
+            if min_cos > -2.0:
+                cand = cand[normals[cand] @ normals[s] >= min_cos]
             if len(cand) == 0:
                 break
             cand = np.unique(cand)

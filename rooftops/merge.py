@@ -198,10 +198,25 @@ def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, 
         s_ij = min(1.0, min(mom.area[i], mom.area[j]) / a_ref) if a_ref > 0 else 1.0
         return dc * n_ij * s_ij
 
+    def off_plane(j, i):
+        """Mean squared distance of region j's surface to region i's plane."""
+        n = normal[i]
+        d = float(n @ mom.first[i]) / max(mom.area[i], 1e-300)
+        return float(n @ mom.second[j] @ n - 2.0 * d * (n @ mom.first[j]) + d * d * mom.area[j]) / max(mom.area[j], 1e-300)
+
     def guarded(i, j):
-        if not config.guard or min(count[i], count[j]) < config.guard_min_faces:
+        if not config.guard:
             return False
-        if abs(float(normal[i] @ normal[j])) < max_cos:
+        big, small = (i, j) if count[i] >= count[j] else (j, i)
+        if count[big] < config.guard_min_faces:
+            return False
+        tol = lambda k: rms_limit**2 + config.guard_rms_ratio**2 * rms[k] ** 2  # noqa: E731
+        # a small region (too small for a trustworthy normal) must lie on the big one's plane
+        if off_plane(small, big) > tol(big):
+            return True
+        if count[small] < config.guard_min_faces:
+            return False
+        if abs(float(normal[i] @ normal[j])) < max_cos or off_plane(big, small) > tol(small):
             return True
         a_i, a_j = mom.area[i], mom.area[j]
         _, _, merged_rms = plane_fit(a_i + a_j, mom.first[i] + mom.first[j], mom.second[i] + mom.second[j])
@@ -287,22 +302,29 @@ def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, 
 
 
 def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale, config: MergeConfig):
-    """Boundary rectification (the second stage of Lavoué et al. 2005, made planar).
+    """Boundary rectification by iterated conditional modes on plane models.
 
-    A region is *planar* when at least ``planar_fraction`` of its area has
-    face normals within ``guard_angle_deg`` of its plane.  First, the faces
-    of non-planar regions — the bent bands that noisy or rounded creases
-    leave — go to the nearest plane among the planar regions adjacent to
-    their region, when they lie within its distance limit.  Then, repeatedly,
-    a face on a border between planar regions moves to the neighbouring
-    region whose plane fits it clearly better (normal within the guard
-    angle, smaller distance).  Plane fits are refreshed every few passes.
+    The thesis dropped the boundary rectification of Lavoué et al. (2005);
+    this is a planar version of it.  Every *planar* region (at least
+    ``guard_min_faces`` faces, ``planar_fraction`` of its area with normals
+    within ``guard_angle_deg`` of its plane) is a plane model.  Each face on
+    a region border takes, among its own and its neighbours' labels, the one
+    with the lowest cost::
+
+        (d / sigma)^2 + (1 - |n_f . n_L|) / (1 - cos guard_angle)
+            + smoothness * (number of its 3 neighbours with another label)
+
+    d is the distance of the face centroid to the plane, sigma the guard's
+    absolute RMS limit combined with the planes' median RMS (the noise
+    level).  A non-planar label costs ``outlier_cost`` instead of the data
+    term, so the bent bands that noisy or rounded creases leave dissolve
+    into the planes beside them, and borders settle where the planes meet.
+    Plane fits are refreshed every few passes.
     """
     label = label.copy()
     nb = topo.neighbour
     centre = vertices[faces].mean(axis=1)
     max_cos = np.cos(np.radians(config.guard_angle_deg))
-    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
     for it in range(config.rectify_iterations):
         if it % 4 == 0:
             r = int(label.max()) + 1
@@ -310,81 +332,28 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
             normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
             agree = np.abs(np.einsum("ij,ij->i", normals, normal[label])) >= max_cos
             share = np.bincount(label, weights=face_moments.area * agree, minlength=r) / np.maximum(mom.area, 1e-300)
-            planar = share >= config.planar_fraction
+            count = np.bincount(label, minlength=r)
+            planar = (share >= config.planar_fraction) & (count >= config.guard_min_faces)
             offset = np.einsum("ij,ij->i", normal, mu)
-            # the distance a face may lie from a plane: twice the guard's RMS limit
-            dist_limit = 2.0 * np.sqrt((config.guard_rms_factor * scale) ** 2 + (config.guard_rms_ratio * rms) ** 2)
-            if it == 0:
-                label = _dissolve_bands(label, centre, topo, lengths, planar, normal, offset, dist_limit, 4 * config.rectify_iterations)
+            noise = float(np.median(rms[planar])) if planar.any() else 0.0
+            sigma = np.sqrt((config.guard_rms_factor * scale) ** 2 + noise**2)
         nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
         border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
         if len(border) == 0:
             break
         cands = np.concatenate([label[border, None], nbl[border]], axis=1)  # (b, 4): own, then neighbours
         c = np.maximum(cands, 0)
-        dist = np.abs(np.einsum("bj,bcj->bc", centre[border], normal[c]) - offset[c])
+        dist = np.einsum("bj,bcj->bc", centre[border], normal[c]) - offset[c]
         facing = np.abs(np.einsum("bj,bcj->bc", normals[border], normal[c]))
-        fits = (cands >= 0) & planar[c] & (dist <= dist_limit[c]) & (facing >= max_cos)
-        cost = np.where(fits, dist / np.maximum(dist_limit[c], 1e-300) + (1.0 - facing) / (1.0 - max_cos), np.inf)
-        own = cost[:, 0]
-        best = np.argmin(cost[:, 1:], axis=1) + 1
-        best_cost = cost[np.arange(len(border)), best]
-        move = np.isfinite(best_cost) & (best_cost < 0.5 * own) & planar[label[border]]
+        data = (dist / sigma) ** 2 + (1.0 - facing) / (1.0 - max_cos)
+        data = np.where(planar[c], data, config.outlier_cost)
+        same = (nbl[border][:, None, :] == cands[:, :, None]).sum(axis=2)
+        cost = data + config.smoothness * (3 - same)
+        cost = np.where(cands >= 0, cost, np.inf)
+        best = np.argmin(cost, axis=1)
+        move = best > 0
+        move &= cost[np.arange(len(border)), best] < cost[:, 0]
         if not move.any():
             break
         label[border[move]] = cands[np.arange(len(border)), best][move]
     return label
-
-
-def _dissolve_bands(label, centre, topo, lengths, planar, normal, offset, dist_limit, passes):
-    """Faces of non-planar regions go to the nearest adjacent plane they lie on.
-
-    Each band face's target is the nearest plane among the planar regions
-    adjacent to its band; the planes then grow into the band front by front,
-    a face joining when its target region reaches it, so that no face jumps
-    to a distant part of an infinite plane.
-    """
-    dummy = np.zeros((int(topo.edges.max()) + 1, 1))
-    ri, rj, *_ = region_boundaries(label, topo, dummy, lengths)
-    a = np.concatenate([ri, rj])
-    b = np.concatenate([rj, ri])
-    pick = ~planar[a] & planar[b]
-    a, b = a[pick], b[pick]
-    if len(a) == 0:
-        return label
-    # every face of a band region x every planar neighbour of that region
-    order = np.argsort(a, kind="stable")
-    a, b = a[order], b[order]
-    band_faces = np.flatnonzero(~planar[label])
-    fl = label[band_faces]
-    starts = np.searchsorted(a, fl, side="left")
-    counts = np.searchsorted(a, fl, side="right") - starts
-    face = np.repeat(band_faces, counts)
-    cand = b[np.repeat(starts, counts) + _ranges(counts)]
-    dist = np.abs(np.einsum("ij,ij->i", centre[face], normal[cand]) - offset[cand])
-    ok = dist <= dist_limit[cand]
-    face, cand, dist = face[ok], cand[ok], dist[ok]
-    o = np.lexsort((dist, face))
-    first = np.ones(len(o), dtype=bool)
-    first[1:] = face[o][1:] != face[o][:-1]
-    target = np.full(len(label), -1, dtype=np.int64)
-    target[face[o][first]] = cand[o][first]
-    label = label.copy()
-    nb = topo.neighbour
-    pending = np.flatnonzero(target >= 0)
-    for _ in range(passes):
-        if len(pending) == 0:
-            break
-        nbl = np.where(nb[pending] >= 0, label[np.maximum(nb[pending], 0)], -1)
-        reached = (nbl == target[pending, None]).any(axis=1)
-        if not reached.any():
-            break
-        label[pending[reached]] = target[pending[reached]]
-        pending = pending[~reached]
-    return label
-
-
-def _ranges(counts):
-    """Concatenated aranges: [0..c0-1, 0..c1-1, ...]."""
-    counts = np.asarray(counts, dtype=np.int64)
-    return np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)

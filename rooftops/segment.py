@@ -104,7 +104,11 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     progress.done(f"({len(centres)} clusters)")
 
     progress.stage("region growing")
-    grown, values = grow_regions(enr.faces, topo, sharp.edge, cluster, normals, config.grow.leftover_max_iterations)
+    flatness = curv.features.sum(axis=1)[enr.faces].sum(axis=1)
+    grown, values = grow_regions(
+        enr.faces, topo, sharp.edge, cluster, normals,
+        config.grow.leftover_max_iterations, config.grow.max_normal_angle_deg, flatness,
+    )
     region_value = np.where(values[:, None] >= 0, centres[np.maximum(values, 0)], 0.0) if len(centres) else np.zeros((len(values), 2))
     if (values < 0).any():  # leftover components: their mean vertex feature
         feat = curv.features * unit

@@ -1,0 +1,61 @@
+# rooftops workflow configuration. Every key is checked by config/schema.yaml.
+
+# Demo / default dataset: synthetic building meshes with exact roof-plane labels.
+demo:
+  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer
+  faces: 50000   # approximate triangles per building
+  seed: 0
+  noise: 0.0     # Gaussian vertex noise, fraction of the building size
+
+# Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
+meshes: {}
+
+# Parameters of the segmentation (rooftops.config.SegmentConfig; lengths are
+# factors of the median edge length). `rooftops segment --config` reads this section.
+segment:
+  seed: 0
+  up: "z"
+  intake:
+    merge_tolerance: 1.0e-06  # vertices closer than this factor times the median edge length are merged
+    min_face_area: 1.0e-10  # faces whose area is below this factor times the median face area are dropped
+  denoise:
+    mode: "auto"  # "auto": filter only meshes whose median dihedral angle exceeds ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off" force it.
+    auto_threshold_deg: 6.0
+    normal_iterations: 20  # bilateral normal filtering iterations (Zheng et al. 2011)
+    sigma_spatial: 2.0  # spatial Gaussian width, as a factor of the median edge length
+    sigma_normal: 0.35  # range Gaussian width on normal differences (|n_i - n_j|, 0..2)
+    presmooth_iterations: 3  # the first ``presmooth_iterations`` normal iterations ignore normal differences (plain area-weighted averaging) to get past heavy noise
+  sharp:
+    angle_deg: 25.0  # an edge is sharp when the angle between its two face normals exceeds this
+    enrich: true  # subdivide triangles whose three vertices are all sharp (ALGORITHM.md §1)
+  curvature:
+    neighbourhood: "geodesic"  # "geodesic" (faces reached within ``radius``) or "ring" (n-ring)
+    radius_factor: 2.5  # geodesic radius as a factor of the median edge length
+    rings: 2  # n for the ring neighbourhood
+    include_sharp_edges: false  # include sharp edges in the tensor of the vertex classification.  Off by default: sharp edges bound regions by themselves, and leaving them out keeps planes next to a crease at curvature 0 instead of a band of "bent" vertices along every ridge.  The boundary curvature c_ij used in merging always includes them.
+  classify:
+    clusters: 5  # K of the K-means on (|K_min|, |K_max|)
+    merge_tolerance: 0.04  # cluster regularisation: centres closer than this (in curvature x radius, dimensionless) are merged
+    n_init: 3  # K-means restarts
+    max_iter: 100
+  grow:
+    leftover_max_iterations: 1000  # how unlabelled leftovers are assigned: to the neighbour region whose normal agrees best (they join across non-sharp edges first)
+  merge:
+    threshold: 0.25  # stop when the smallest D_ij exceeds this (dimensionless, see README)
+    target_regions: 0  # or when this many regions remain (0 = no target)
+    small_area_fraction: 0.01  # S_ij reference area, as a fraction of the total mesh area
+    guard: true  # planarity guard: refuse merges of two regions whose plane normals differ by more than ``guard_angle_deg``, or whose merged plane's RMS distance exceeds sqrt((guard_rms_factor x median edge)^2 + (guard_rms_ratio x the two regions' own area-weighted RMS)^2) — the second term lets noisy meshes merge pieces of one plane
+    guard_angle_deg: 12.0
+    guard_rms_factor: 0.35
+    guard_rms_ratio: 1.5
+    guard_min_faces: 30  # regions smaller than this many faces are exempt from the guard (too small for a trustworthy plane)
+    min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance
+    rectify_iterations: 24  # boundary rectification passes: boundary faces move to the adjacent planar region whose plane fits them better (0 disables)
+    planar_fraction: 0.8  # a region is planar for rectification when this share of its area has normals within ``guard_angle_deg`` of its plane
+    outlier_cost: 9.0  # rectification cost of keeping a face in a non-planar region
+    smoothness: 1.0  # rectification cost per neighbour with another label
+  roof:
+    max_tilt_deg: 70.0  # segments whose normal is within this of vertical are roof candidates
+    min_area_fraction: 0.005  # minimum roof-plane area as a fraction of the largest candidate's area
+    ground_height_fraction: 0.05  # ground: near-horizontal segments whose mean height is within this of the mesh's lowest point, as a fraction of the mesh height
+    ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal

@@ -1,0 +1,204 @@
+# JSON Schema of config/config.yaml. The 'segment' section mirrors rooftops.config.SegmentConfig
+# (tests/test_config.py checks that they agree).
+$schema: https://json-schema.org/draft/2020-12/schema
+description: rooftops workflow configuration
+type: object
+additionalProperties: false
+required:
+- demo
+- segment
+properties:
+  demo:
+    type: object
+    additionalProperties: false
+    required:
+    - archetypes
+    - faces
+    - seed
+    - noise
+    properties:
+      archetypes:
+        type: array
+        items:
+          enum:
+          - flat
+          - gable
+          - hip
+          - mansard
+          - cross_gable
+          - dormer
+      faces:
+        type: integer
+        minimum: 100
+      seed:
+        type: integer
+        minimum: 0
+      noise:
+        type: number
+        minimum: 0
+  meshes:
+    type:
+    - object
+    - 'null'
+    additionalProperties:
+      type: string
+  segment:
+    type: object
+    additionalProperties: false
+    properties:
+      seed:
+        type: integer
+        default: 0
+      up:
+        type: string
+        enum:
+        - z
+        - y
+        default: z
+      intake:
+        type: object
+        additionalProperties: false
+        properties:
+          merge_tolerance:
+            type: number
+            default: 1.0e-06
+          min_face_area:
+            type: number
+            default: 1.0e-10
+      denoise:
+        type: object
+        additionalProperties: false
+        properties:
+          mode:
+            type: string
+            enum:
+            - auto
+            - 'on'
+            - 'off'
+            default: auto
+          auto_threshold_deg:
+            type: number
+            default: 6.0
+          normal_iterations:
+            type: integer
+            default: 20
+          sigma_spatial:
+            type: number
+            default: 2.0
+          sigma_normal:
+            type: number
+            default: 0.35
+          presmooth_iterations:
+            type: integer
+            default: 3
+      sharp:
+        type: object
+        additionalProperties: false
+        properties:
+          angle_deg:
+            type: number
+            default: 25.0
+          enrich:
+            type: boolean
+            default: true
+      curvature:
+        type: object
+        additionalProperties: false
+        properties:
+          neighbourhood:
+            type: string
+            enum:
+            - geodesic
+            - ring
+            default: geodesic
+          radius_factor:
+            type: number
+            default: 2.5
+          rings:
+            type: integer
+            default: 2
+          include_sharp_edges:
+            type: boolean
+            default: false
+      classify:
+        type: object
+        additionalProperties: false
+        properties:
+          clusters:
+            type: integer
+            default: 5
+          merge_tolerance:
+            type: number
+            default: 0.04
+          n_init:
+            type: integer
+            default: 3
+          max_iter:
+            type: integer
+            default: 100
+      grow:
+        type: object
+        additionalProperties: false
+        properties:
+          leftover_max_iterations:
+            type: integer
+            default: 1000
+      merge:
+        type: object
+        additionalProperties: false
+        properties:
+          threshold:
+            type: number
+            default: 0.25
+          target_regions:
+            type: integer
+            default: 0
+          small_area_fraction:
+            type: number
+            default: 0.01
+          guard:
+            type: boolean
+            default: true
+          guard_angle_deg:
+            type: number
+            default: 12.0
+          guard_rms_factor:
+            type: number
+            default: 0.35
+          guard_rms_ratio:
+            type: number
+            default: 1.5
+          guard_min_faces:
+            type: integer
+            default: 30
+          min_region_faces:
+            type: integer
+            default: 30
+          rectify_iterations:
+            type: integer
+            default: 24
+          planar_fraction:
+            type: number
+            default: 0.8
+          outlier_cost:
+            type: number
+            default: 9.0
+          smoothness:
+            type: number
+            default: 1.0
+      roof:
+        type: object
+        additionalProperties: false
+        properties:
+          max_tilt_deg:
+            type: number
+            default: 70.0
+          min_area_fraction:
+            type: number
+            default: 0.005
+          ground_height_fraction:
+            type: number
+            default: 0.05
+          ground_max_tilt_deg:
+            type: number
+            default: 10.0

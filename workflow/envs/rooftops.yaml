@@ -1,0 +1,9 @@
+# Software environment of every rule (for --software-deployment-method conda).
+# Without conda the rules run in the active virtual environment (make setup).
+channels:
+  - conda-forge
+dependencies:
+  - python=3.11
+  - pip
+  - pip:
+      - -e ../..

@@ -1,0 +1,34 @@
+# Shared helpers: which datasets exist and where their meshes come from.
+import sys
+from pathlib import Path
+
+import yaml
+
+# the package's command, with the interpreter that runs this workflow
+ROOFTOPS = f"{sys.executable} -m rooftops"
+
+
+def synthetic_names():
+    demo = config.get("demo", {})
+    return [f"demo_{a}" for a in demo.get("archetypes", [])]
+
+
+def mesh_of(wildcards):
+    """Input mesh of a dataset: a given file, or a synthetic building."""
+    meshes = config.get("meshes", {}) or {}
+    if wildcards.dataset in meshes:
+        return meshes[wildcards.dataset]
+    return f"resources/synthetic/{wildcards.dataset}.ply"
+
+
+def all_outputs():
+    names = synthetic_names() + list((config.get("meshes") or {}).keys())
+    return expand("results/{dataset}/segments.json", dataset=names)
+
+
+def segment_config_file():
+    """The 'segment' section, written once per run for `rooftops segment --config`."""
+    path = Path(".snakemake/rooftops_segment_config.yaml")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({"segment": config.get("segment", {})}))
+    return str(path)
