@@ -116,6 +116,9 @@ class MergeConfig:
     #: regions with fewer faces than this are merged into their best
     #: neighbour after the main merging, whatever their distance
     min_region_faces: int = 30
+    #: regions whose mean width (2 x area / perimeter) is below this factor x
+    #: median edge length are slivers along creases and are merged the same way
+    min_width_factor: float = 2.0
     #: boundary rectification passes: boundary faces move to the adjacent
     #: planar region whose plane fits them better (0 disables)
     rectify_iterations: int = 24
@@ -126,6 +129,8 @@ class MergeConfig:
     outlier_cost: float = 9.0
     #: rectification cost per neighbour with another label
     smoothness: float = 1.0
+    #: floor of the rectification's distance unit, x median edge length
+    rectify_sigma_factor: float = 0.1
 
 
 @dataclass(frozen=True)

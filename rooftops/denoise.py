@@ -33,16 +33,19 @@ def median_dihedral_deg(vertices: np.ndarray, faces: np.ndarray) -> float:
     return _median_dihedral(face_normals(vertices, faces)[0], vertices, faces)
 
 
-def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float) -> np.ndarray:
-    """Robust face normals (m, 3) from the most planar nearby patch.
+def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
+    """Robust face normals (m, 3) from the most planar nearby patch, and
+    vertices (n, 3) projected onto their best patch's plane.
 
     Every vertex has a patch: the vertices reached within ``radius`` along the
     mesh (:func:`rooftops.curvature.neighbourhoods`), with its least-squares
-    plane and residual (smallest covariance eigenvalue).  Each vertex adopts
-    the best (lowest-residual) patch among its neighbours' and each face the
+    plane and residual (smallest covariance eigenvalue).  Each vertex adopts,
+    among its neighbours' patches, the one with the lowest residual plus
+    squared distance of the vertex to the patch plane, and each face the
     best of its three vertices' — near a crease that is a patch lying wholly
     on the face's own side, so the crease stays sharp while the noise is
-    averaged over the whole patch.
+    averaged over the whole patch.  Projecting every vertex onto the plane of
+    its best patch removes the noise across the surface the same way.
     """
     from .config import CurvatureConfig
     from .curvature import neighbourhoods
@@ -61,23 +64,29 @@ def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float) 
     geometric, areas = face_normals(vertices, faces)
     facing = w @ (vertex_face_matrix(faces, n) @ (geometric * areas[:, None]))
     normal *= np.where(np.einsum("ij,ij->i", normal, facing) < 0, -1.0, 1.0)[:, None]
-    # best patch among each vertex's neighbours (sparse row-wise argmin)
+    # best patch among each vertex's neighbours (sparse row-wise argmin): the
+    # patch residual plus the squared distance of the vertex to that plane, so
+    # that a vertex keeps to patches on its own side of a crease
     rows = np.repeat(np.arange(n), np.diff(w.indptr))
-    order = np.lexsort((residual[w.indices], rows))
+    off = np.einsum("ij,ij->i", x[rows] - mu[w.indices], normal[w.indices])
+    order = np.lexsort((residual[w.indices] + off * off, rows))
     first = np.ones(len(order), dtype=bool)
     first[1:] = rows[order][1:] != rows[order][:-1]
     best = np.empty(n, dtype=np.int64)
     best[rows[order][first]] = w.indices[order][first]
     cand = best[faces]
     pick = cand[np.arange(len(faces)), np.argmin(residual[cand], axis=1)]
-    return normal[pick]
+    offset = np.einsum("ij,ij->i", x - mu[best], normal[best])
+    projected = vertices - offset[:, None] * normal[best]
+    return normal[pick], projected
 
 
 def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float):
-    """Face normals for the analysis: (m, 3) unit normals and an info dict.
+    """Geometry for the analysis: vertices (n, 3), face normals (m, 3), info dict.
 
-    The geometric normals when the mesh is clean (or ``mode`` is off); on a
-    noisy mesh, :func:`patch_normals` refined by a few bilateral iterations.
+    The mesh as it is when it is clean (or ``mode`` is off); on a noisy mesh,
+    the vertices and normals of :func:`patch_normals`, the normals refined by
+    a few bilateral iterations.
     """
     normals, areas = face_normals(vertices, faces)
     topo = topology(faces)
@@ -86,8 +95,8 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
     apply = config.mode == "on" or (config.mode == "auto" and med > config.auto_threshold_deg)
     info = {"applied": bool(apply), "median_dihedral_deg": med}
     if not apply:
-        return normals, info
-    normals = patch_normals(vertices, faces, topo, config.patch_radius_factor * scale)
+        return vertices, normals, info
+    normals, vertices = patch_normals(vertices, faces, topo, config.patch_radius_factor * scale)
     n, m = len(vertices), len(faces)
     vf = vertex_face_matrix(faces, n)
     ff = (vf.T @ vf).tocoo()  # faces sharing at least one vertex (incl. itself)
@@ -101,4 +110,4 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
         normals = sp.csr_matrix((w, (i, j)), shape=(m, m)) @ normals
         normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
     info["filtered_median_dihedral_deg"] = _median_dihedral(normals, vertices, faces)
-    return normals, info
+    return vertices, normals, info

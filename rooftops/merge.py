@@ -282,13 +282,18 @@ def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, 
         push_all(i)
 
     # small regions join their cheapest neighbour, whatever the distance
-    small = [i for i in np.argsort(count, kind="stable") if alive[i] and count[i] < config.min_region_faces]
-    for i in small:
-        if not alive[i] or count[i] >= config.min_region_faces or not adj[i]:
+    # small regions, and slivers narrower than min_width (mean width 2 A / P),
+    # join their cheapest neighbour whatever the distance
+    min_width = config.min_width_factor * scale
+
+    def too_small(i):
+        return count[i] < config.min_region_faces or 2.0 * mom.area[i] < min_width * perimeter[i]
+
+    for i in np.argsort(count, kind="stable"):
+        if not alive[i] or not too_small(i) or not adj[i]:
             continue
         j = min(adj[i], key=lambda k: (weight(min(i, k), max(i, k), adj[i][k]), k))
-        big, little = (j, i)
-        absorb(big, little)
+        absorb(j, i)
         merges += 1
 
     # resolve the union-find and renumber by decreasing area
@@ -314,9 +319,9 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
         (d / sigma)^2 + (1 - |n_f . n_L|) / (1 - cos guard_angle)
             + smoothness * (number of its 3 neighbours with another label)
 
-    d is the distance of the face centroid to the plane, sigma the guard's
-    absolute RMS limit combined with the planes' median RMS (the noise
-    level).  A non-planar label costs ``outlier_cost`` instead of the data
+    d is the distance of the face centroid to the plane, sigma a small
+    scale-relative floor (``rectify_sigma_factor``) combined with the planes'
+    median RMS (the noise level).  A non-planar label costs ``outlier_cost`` instead of the data
     term, so the bent bands that noisy or rounded creases leave dissolve
     into the planes beside them, and borders settle where the planes meet.
     Plane fits are refreshed every few passes.
@@ -336,7 +341,7 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
             planar = (share >= config.planar_fraction) & (count >= config.guard_min_faces)
             offset = np.einsum("ij,ij->i", normal, mu)
             noise = float(np.median(rms[planar])) if planar.any() else 0.0
-            sigma = np.sqrt((config.guard_rms_factor * scale) ** 2 + noise**2)
+            sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
         nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
         border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
         if len(border) == 0:

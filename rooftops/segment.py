@@ -85,9 +85,8 @@ def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progr
 
 def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, scale: float) -> Segmentation:
     mesh = taken.mesh
-    verts = mesh.vertices
     progress.stage("normal filtering")
-    face_normal, denoise_info = filter_normals(verts, mesh.faces, config.denoise, scale)
+    verts, face_normal, denoise_info = filter_normals(mesh.vertices, mesh.faces, config.denoise, scale)
     progress.done(denoise_info["applied"] and "(applied)" or "(not needed)")
 
     progress.stage("sharp features")
