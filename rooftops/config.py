@@ -136,7 +136,7 @@ class MergeConfig:
 @dataclass(frozen=True)
 class RoofConfig:
     #: segments whose normal is within this of vertical are roof candidates
-    max_tilt_deg: float = 70.0
+    max_tilt_deg: float = 80.0
     #: minimum roof-plane area as a fraction of the largest candidate's area
     min_area_fraction: float = 0.005
     #: ground: near-horizontal segments whose mean height is within this of

@@ -51,23 +51,60 @@ class Curvature:
         return np.stack([np.abs(self.k_min), np.abs(self.k_max)], axis=1)
 
 
-def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig, radius: float) -> sp.csr_matrix:
-    """Boolean-valued (n, n) matrix: row v holds the vertices of B(v)."""
+def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig, radius: float, vnormal=None) -> sp.csr_matrix:
+    """Boolean-valued (n, n) matrix: row v holds the vertices of B(v).
+
+    Geodesic: the vertices reached from v along mesh edges without leaving
+    the ball of ``radius``.  That set is the Euclidean ball (found with a
+    KD-tree) except where the ball also catches another sheet of the surface
+    (a thin parapet, the far side of a steep ridge); rows whose ball holds
+    vertices with opposite normals (``vnormal``, (n, 3)) — or all rows when
+    ``vnormal`` is None — are recomputed by the mesh walk.
+    """
     n = len(vertices)
+    if config.neighbourhood == "ring":
+        return _walk(vertices, topo, np.arange(n), config.rings, None)
+    from scipy.spatial import cKDTree
+
+    if vnormal is None:
+        return _walk(vertices, topo, np.arange(n), 64, radius)
+    pairs = cKDTree(vertices).query_pairs(radius, output_type="ndarray")
+    i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
+    ball = sp.csr_matrix((np.ones(len(i), dtype=np.float32), (i, j)), shape=(n, n))
+    other_sheet = np.einsum("ij,ij->i", vnormal[pairs[:, 0]], vnormal[pairs[:, 1]]) < 0
+    suspect = np.unique(pairs[other_sheet].reshape(-1))
+    if len(suspect) == 0:
+        return ball
+    walked = _walk(vertices, topo, suspect, 64, radius).tocoo()
+    keep = np.ones(n, dtype=bool)
+    keep[suspect] = False
+    ball = ball.tocoo()
+    rows_ok = keep[ball.row]
+    rows = np.concatenate([ball.row[rows_ok], suspect[walked.row]])
+    cols = np.concatenate([ball.col[rows_ok], walked.col])
+    return sp.csr_matrix((np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(n, n))
+
+
+def _walk(vertices, topo, starts, steps, radius):
+    """Rows ``starts`` of the neighbourhood matrix by a breadth-first walk
+    along mesh edges, each step masked to the ball of ``radius`` (or
+    unmasked for n-rings, radius None).  Returns a (len(starts), n) matrix.
+    """
+    n = len(vertices)
+    k = len(starts)
     adj = vertex_adjacency(topo.edges, n).astype(np.float32)
-    reached = sp.identity(n, dtype=np.float32, format="csr")
+    reached = sp.csr_matrix((np.ones(k, dtype=np.float32), (np.arange(k), starts)), shape=(k, n))
     frontier = reached
-    steps = config.rings if config.neighbourhood == "ring" else 64
     for _ in range(steps):
         cand = (frontier @ adj).tocsr()
         cand.data[:] = 1.0
-        # drop what is reached already
         cand = (cand - cand.multiply(reached)).tocsr()
         cand.eliminate_zeros()
-        if config.neighbourhood == "geodesic" and cand.nnz:
-            rows = np.repeat(np.arange(n), np.diff(cand.indptr))
-            d2 = np.einsum("ij,ij->i", vertices[cand.indices] - vertices[rows], vertices[cand.indices] - vertices[rows])
-            cand.data[d2 > radius * radius] = 0.0
+        if radius is not None and cand.nnz:
+            rows = starts[np.repeat(np.arange(k), np.diff(cand.indptr))]
+            d = vertices[cand.indices] - vertices[rows]
+            cand.data[np.einsum("ij,ij->i", d, d) > radius * radius] = 0.0
             cand.eliminate_zeros()
         if cand.nnz == 0:
             break
@@ -105,7 +142,10 @@ def curvature_tensor(
     """
     n = len(vertices)
     radius = config.radius_factor * scale if config.neighbourhood == "geodesic" else np.inf
-    reached = neighbourhoods(vertices, topo, config, radius)
+    vf = vertex_face_matrix(faces, n)
+    vnormal = vf @ (normals * areas[:, None])
+    vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
+    reached = neighbourhoods(vertices, topo, config, radius, vnormal)
 
     beta = dihedral_angles(normals, vertices, faces, topo)
     vec = vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]]
@@ -119,18 +159,32 @@ def curvature_tensor(
     )
     summed = reached @ (half @ parts)  # (n, 12)
 
-    vf = vertex_face_matrix(faces, n)
     vertex_area = (vf @ areas) / 3.0
     area = np.maximum(reached @ vertex_area, 1e-300)
     t_smooth = summed[:, :6] / area[:, None]
     t_full = t_smooth + summed[:, 6:] / area[:, None]
 
-    vnormal = vf @ (normals * areas[:, None])
-    vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
     tensor = _full(t_full) if config.include_sharp_edges else _full(t_smooth)
     k_min, k_max, d_min, d_max, normal = principal(tensor, vnormal)
-    bmin, bmax, *_ = principal(_full(t_full), vnormal)
-    return Curvature(k_min, k_max, d_min, d_max, normal, np.stack([np.abs(bmin), np.abs(bmax)], axis=1), float(radius))
+    if config.include_sharp_edges:
+        boundary = np.stack([np.abs(k_min), np.abs(k_max)], axis=1)
+    else:
+        boundary = tangent_magnitudes(_full(t_full), normal)
+    return Curvature(k_min, k_max, d_min, d_max, normal, boundary, float(radius))
+
+
+def tangent_magnitudes(tensor: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(n, 2) sorted |eigenvalues| of the tensors (n, 3, 3) in the plane normal
+    to ``normal`` (n, 3), from the trace and Frobenius norm of the projected
+    tensor (no eigen-decomposition needed)."""
+    p = np.eye(3)[None] - normal[:, :, None] * normal[:, None, :]
+    t = p @ tensor @ p
+    s = np.trace(t, axis1=1, axis2=2)  # k1 + k2
+    q = np.einsum("nij,nij->n", t, t)  # k1^2 + k2^2
+    prod = 0.5 * (s * s - q)  # k1 k2
+    disc = np.sqrt(np.maximum(s * s - 4.0 * prod, 0.0))
+    k = np.abs(np.stack([0.5 * (s - disc), 0.5 * (s + disc)], axis=1))
+    return np.sort(k, axis=1)
 
 
 def principal(tensor: np.ndarray, vnormal: np.ndarray):

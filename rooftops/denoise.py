@@ -51,7 +51,9 @@ def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
     from .curvature import neighbourhoods
 
     n = len(vertices)
-    w = neighbourhoods(vertices, topo, CurvatureConfig(neighbourhood="geodesic"), radius)
+    geometric, areas = face_normals(vertices, faces)
+    vnormal = vertex_face_matrix(faces, n) @ (geometric * areas[:, None])
+    w = neighbourhoods(vertices, topo, CurvatureConfig(neighbourhood="geodesic"), radius, vnormal)
     count = np.asarray(w.sum(axis=1)).reshape(-1)
     x = vertices - vertices.mean(axis=0)
     mu = (w @ x) / count[:, None]
@@ -61,8 +63,7 @@ def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
     normal, residual = vectors[:, :, 0], values[:, 0]
     # orient each patch plane along the patch's summed face normals (single
     # noisy faces may be folded over; the patch sum is not)
-    geometric, areas = face_normals(vertices, faces)
-    facing = w @ (vertex_face_matrix(faces, n) @ (geometric * areas[:, None]))
+    facing = w @ vnormal
     normal *= np.where(np.einsum("ij,ij->i", normal, facing) < 0, -1.0, 1.0)[:, None]
     # best patch among each vertex's neighbours (sparse row-wise argmin): the
     # patch residual plus the squared distance of the vertex to that plane, so
@@ -81,7 +82,7 @@ def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
     return normal[pick], projected
 
 
-def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float):
+def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float, topo=None):
     """Geometry for the analysis: vertices (n, 3), face normals (m, 3), info dict.
 
     The mesh as it is when it is clean (or ``mode`` is off); on a noisy mesh,
@@ -89,10 +90,13 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
     a few bilateral iterations.
     """
     normals, areas = face_normals(vertices, faces)
-    topo = topology(faces)
-    beta = np.abs(dihedral_angles(normals, vertices, faces, topo))[topo.manifold]
-    med = float(np.degrees(np.median(beta))) if len(beta) else 0.0
-    apply = config.mode == "on" or (config.mode == "auto" and med > config.auto_threshold_deg)
+    topo = topology(faces) if topo is None else topo
+    ef = topo.edge_faces[topo.manifold]
+    cos = np.einsum("ij,ij->i", normals[ef[:, 0]], normals[ef[:, 1]])
+    # median angle > threshold  <=>  more than half the edges bend more than it
+    noisy = np.mean(cos < np.cos(np.radians(config.auto_threshold_deg))) > 0.5 if len(cos) else False
+    med = float(np.degrees(np.arccos(np.clip(np.median(cos[:: max(1, len(cos) // 100_000)]), -1, 1)))) if len(cos) else 0.0
+    apply = config.mode == "on" or (config.mode == "auto" and noisy)
     info = {"applied": bool(apply), "median_dihedral_deg": med}
     if not apply:
         return vertices, normals, info

@@ -63,9 +63,9 @@ class Moments:
         """Sum face moments per label (0..n-1)."""
         area = np.bincount(label, weights=self.area, minlength=n)
         first = np.stack([np.bincount(label, weights=self.first[:, d], minlength=n) for d in range(3)], axis=1)
-        second = np.stack(
-            [np.bincount(label, weights=self.second[:, i, j], minlength=n) for i in range(3) for j in range(3)], axis=1
-        ).reshape(n, 3, 3)
+        upper = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+        six = np.stack([np.bincount(label, weights=self.second[:, i, j], minlength=n) for i, j in upper], axis=1)
+        second = six[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(n, 3, 3)
         return Moments(area, first, second)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import IntakeConfig
+from .topology import cross3
 
 
 class MeshError(ValueError):
@@ -120,13 +121,15 @@ def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z"
         raise MeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates (first: #{int(np.argmax(bad))})")
 
     rotation = _UP_ROTATIONS[up]
-    used = np.unique(faces)
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.reshape(-1)] = True
     origin = vertices[used].min(axis=0)
-    local = (vertices - origin) @ rotation.T
+    local = vertices - origin
+    if up != "z":
+        local = local @ rotation.T
 
     # scale for tolerances: median edge length of the input
-    edges = local[faces[:, [1, 2, 0]]] - local[faces]
-    lengths = np.linalg.norm(edges, axis=2)
+    lengths = np.linalg.norm(local[faces[:, [1, 2, 0]]] - local[faces], axis=2)
     scale = float(np.median(lengths[lengths > 0])) if np.any(lengths > 0) else 0.0
     if scale == 0.0:
         raise MeshError(f"{name}: all faces are degenerate (zero size)")
@@ -134,18 +137,22 @@ def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z"
     # merge duplicate vertices on a quantised grid
     tol = config.merge_tolerance * scale
     keys = np.round(local / tol).astype(np.int64) if tol > 0 else local
-    _, first, vmap = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    vmap = vmap.reshape(-1)
+    first, vmap = unique_rows(keys)
     new_vertices = local[first]
     f = vmap[faces]
 
     # drop degenerate faces (repeated vertex or zero area) and duplicates
-    tri = new_vertices[f]
-    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    v0 = new_vertices[f[:, 0]]
+    area2 = np.linalg.norm(cross3(new_vertices[f[:, 1]] - v0, new_vertices[f[:, 2]] - v0), axis=1)
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
     degenerate = repeated | (area2 <= 2 * config.min_face_area * scale**2)
     sorted_f = np.sort(f, axis=1)
-    order = np.lexsort((np.arange(len(f)), degenerate, sorted_f[:, 2], sorted_f[:, 1], sorted_f[:, 0]))
+    nv = len(new_vertices)
+    if nv < 2_000_000:  # one int64 key per vertex triple
+        key = (sorted_f[:, 0] * nv + sorted_f[:, 1]) * nv + sorted_f[:, 2]
+        order = np.lexsort((np.arange(len(f)), degenerate, key))
+    else:
+        order = np.lexsort((np.arange(len(f)), degenerate, sorted_f[:, 2], sorted_f[:, 1], sorted_f[:, 0]))
     s = sorted_f[order]
     new_group = np.ones(len(f), dtype=bool)
     new_group[1:] = np.any(s[1:] != s[:-1], axis=1)
@@ -173,10 +180,12 @@ def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z"
 
     kept_faces = f[keep]
     # drop vertices no kept face uses
-    used_v, inv = np.unique(kept_faces, return_inverse=True)
+    used_v = np.zeros(len(new_vertices), dtype=bool)
+    used_v[kept_faces.reshape(-1)] = True
+    renumber = np.cumsum(used_v) - 1
     mesh = Mesh(
         vertices=new_vertices[used_v],
-        faces=inv.reshape(-1, 3).astype(np.int64),
+        faces=renumber[kept_faces],
         origin=origin,
         rotation=rotation,
     )
@@ -193,6 +202,18 @@ def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z"
         "median_edge_length": scale,
     }
     return Intake(mesh, np.flatnonzero(keep), input_to_kept, vertices, faces, stats)
+
+
+def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First index of each distinct row of (n, k) ``a`` (in sorted row order)
+    and the inverse map (n,) — ``np.unique(axis=0)`` by lexsort, much faster."""
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    new = np.ones(len(a), dtype=bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    inverse = np.empty(len(a), dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return order[new], inverse
 
 
 def load(path, config: IntakeConfig = IntakeConfig(), up: str = "z") -> Intake:

@@ -23,7 +23,7 @@ from .merge import merge_regions
 from .mesh import Intake, intake
 from .roofs import roof_plane_labels, segment_planes
 from .sharp import enriched_mesh, undo_enrichment
-from .topology import face_normals
+from .topology import face_normals, topology
 
 
 class Progress:
@@ -86,11 +86,12 @@ def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progr
 def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, scale: float) -> Segmentation:
     mesh = taken.mesh
     progress.stage("normal filtering")
-    verts, face_normal, denoise_info = filter_normals(mesh.vertices, mesh.faces, config.denoise, scale)
+    topo = topology(mesh.faces)
+    verts, face_normal, denoise_info = filter_normals(mesh.vertices, mesh.faces, config.denoise, scale, topo)
     progress.done(denoise_info["applied"] and "(applied)" or "(not needed)")
 
     progress.stage("sharp features")
-    enr, topo, normals, areas, sharp = enriched_mesh(verts, mesh.faces, config.sharp, face_normal)
+    enr, topo, normals, areas, sharp = enriched_mesh(verts, mesh.faces, config.sharp, face_normal, topo)
     progress.done(f"({int(sharp.edge.sum())} sharp edges, {enr.n_added} triangles enriched)")
 
     progress.stage("curvature")
@@ -124,8 +125,9 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
 
     progress.stage("roof planes")
+    kept_normals, kept_areas = face_normals(verts, mesh.faces)
     seg_area, seg_normal, seg_offset, seg_rms, seg_height = segment_planes(
-        kept_label, verts, mesh.faces, *face_normals(verts, mesh.faces)
+        kept_label, verts, mesh.faces, kept_normals, kept_areas
     )
     # renumber segments by decreasing area (stable), then the roof planes
     order = np.argsort(-seg_area, kind="stable")
@@ -140,7 +142,6 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     # per-segment curvature: area-weighted region values carried through merging
     merged_value = np.zeros((len(order), 2))
     w = np.zeros(len(order))
-    kept_areas = face_normals(verts, mesh.faces)[1]
     # value of the merged region each kept face came from (first sub-triangle)
     face_value = merged.value[merged.label[: len(mesh.faces)]]
     np.add.at(merged_value, kept_label, face_value * kept_areas[:, None])

@@ -67,10 +67,19 @@ def topology(faces: np.ndarray) -> Topology:
     return Topology(edges, face_edges, count, edge_faces, neighbour)
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (k, 3) arrays (several times faster than np.cross)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals (m, 3) and areas (m,) of the faces."""
-    tri = vertices[faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
+    cross = cross3(v1 - v0, v2 - v0)
     norm = np.linalg.norm(cross, axis=1)
     normals = cross / np.maximum(norm, 1e-300)[:, None]
     return normals, 0.5 * norm
@@ -109,6 +118,6 @@ def dihedral_angles(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     slot = np.argmax(topo.face_edges[f0] == man[:, None], axis=1)
     start = faces[f0, (slot + 1) % 3]
     end = faces[f0, (slot + 2) % 3]
-    d = np.einsum("ij,ij->i", np.cross(n0, n1), vertices[end] - vertices[start])
+    d = np.einsum("ij,ij->i", cross3(n0, n1), vertices[end] - vertices[start])
     beta[man] = np.where(d >= 0, angle, -angle)
     return beta

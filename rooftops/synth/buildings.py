@@ -220,8 +220,8 @@ def building_mesh(
     polys, n_planes, size = building_polygons(archetype, margin=margin, **params)
     area = sum(_polygon_area(p) for p in polys)
     # equilateral triangles of side h have area sqrt(3)/4 h^2; Triangle's quality
-    # meshes come out ~3x smaller than the bound, uneven sizing adds ~1.2x
-    edge = np.sqrt(area / target_faces / (np.sqrt(3) / 4) * 3.6)
+    # meshes come out ~4x smaller than the bound, uneven sizing adds ~1.2x
+    edge = np.sqrt(area / target_faces / (np.sqrt(3) / 4) * 4.7)
     vertices, faces, face_poly = mesh_polygons(polys, edge, seed=seed, uneven=uneven)
     if noise > 0:
         rng = np.random.default_rng(seed + 7919)
