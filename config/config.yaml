@@ -1,4 +1,5 @@
 # rooftops workflow configuration. Every key is checked by config/schema.yaml.
+# The 'segment' section is generated from rooftops/config.py: python -m rooftops.config
 
 # Demo / default dataset: synthetic building meshes with exact roof-plane labels.
 demo:
@@ -14,22 +15,22 @@ meshes: {}
 # factors of the median edge length). `rooftops segment --config` reads this section.
 segment:
   seed: 0
-  up: "z"
+  up: z
   intake:
     merge_tolerance: 1.0e-06  # vertices closer than this factor times the median edge length are merged
     min_face_area: 1.0e-10  # faces whose area is below this factor times the median face area are dropped
   denoise:
-    mode: "auto"  # "auto": filter only meshes whose median dihedral angle exceeds ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off" force it.
+    mode: auto  # "auto": filter only meshes whose median dihedral angle exceeds ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off" force it.
     auto_threshold_deg: 6.0
-    normal_iterations: 20  # bilateral normal filtering iterations (Zheng et al. 2011)
+    patch_radius_factor: 4.0  # radius of the plane patches of the robust normals, x median edge length
+    normal_iterations: 5  # bilateral normal filtering iterations after the patch normals
     sigma_spatial: 2.0  # spatial Gaussian width, as a factor of the median edge length
-    sigma_normal: 0.35  # range Gaussian width on normal differences (|n_i - n_j|, 0..2)
-    presmooth_iterations: 3  # the first ``presmooth_iterations`` normal iterations ignore normal differences (plain area-weighted averaging) to get past heavy noise
+    sigma_normal: 0.2  # range Gaussian width on normal differences (|n_i - n_j|, 0..2)
   sharp:
     angle_deg: 25.0  # an edge is sharp when the angle between its two face normals exceeds this
     enrich: true  # subdivide triangles whose three vertices are all sharp (ALGORITHM.md §1)
   curvature:
-    neighbourhood: "geodesic"  # "geodesic" (faces reached within ``radius``) or "ring" (n-ring)
+    neighbourhood: geodesic  # "geodesic" (faces reached within ``radius``) or "ring" (n-ring)
     radius_factor: 2.5  # geodesic radius as a factor of the median edge length
     rings: 2  # n for the ring neighbourhood
     include_sharp_edges: false  # include sharp edges in the tensor of the vertex classification.  Off by default: sharp edges bound regions by themselves, and leaving them out keeps planes next to a crease at curvature 0 instead of a band of "bent" vertices along every ridge.  The boundary curvature c_ij used in merging always includes them.
@@ -39,6 +40,7 @@ segment:
     n_init: 3  # K-means restarts
     max_iter: 100
   grow:
+    max_normal_angle_deg: 15.0  # a triangle joins a region only if its normal is within this angle of the seed triangle's normal (0 = the thesis's rule alone; see README)
     leftover_max_iterations: 1000  # how unlabelled leftovers are assigned: to the neighbour region whose normal agrees best (they join across non-sharp edges first)
   merge:
     threshold: 0.25  # stop when the smallest D_ij exceeds this (dimensionless, see README)
@@ -50,12 +52,14 @@ segment:
     guard_rms_ratio: 1.5
     guard_min_faces: 30  # regions smaller than this many faces are exempt from the guard (too small for a trustworthy plane)
     min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance
+    min_width_factor: 2.0  # regions whose mean width (2 x area / perimeter) is below this factor x median edge length are slivers along creases and are merged the same way
     rectify_iterations: 24  # boundary rectification passes: boundary faces move to the adjacent planar region whose plane fits them better (0 disables)
     planar_fraction: 0.8  # a region is planar for rectification when this share of its area has normals within ``guard_angle_deg`` of its plane
     outlier_cost: 9.0  # rectification cost of keeping a face in a non-planar region
     smoothness: 1.0  # rectification cost per neighbour with another label
+    rectify_sigma_factor: 0.1  # floor of the rectification's distance unit, x median edge length
   roof:
-    max_tilt_deg: 70.0  # segments whose normal is within this of vertical are roof candidates
+    max_tilt_deg: 80.0  # segments whose normal is within this of vertical are roof candidates
     min_area_fraction: 0.005  # minimum roof-plane area as a fraction of the largest candidate's area
     ground_height_fraction: 0.05  # ground: near-horizontal segments whose mean height is within this of the mesh's lowest point, as a fraction of the mesh height
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal

@@ -1,5 +1,4 @@
-# JSON Schema of config/config.yaml. The 'segment' section mirrors rooftops.config.SegmentConfig
-# (tests/test_config.py checks that they agree).
+# JSON Schema of config/config.yaml (generated: python -m rooftops.config).
 $schema: https://json-schema.org/draft/2020-12/schema
 description: rooftops workflow configuration
 type: object
@@ -79,18 +78,18 @@ properties:
           auto_threshold_deg:
             type: number
             default: 6.0
+          patch_radius_factor:
+            type: number
+            default: 4.0
           normal_iterations:
             type: integer
-            default: 20
+            default: 5
           sigma_spatial:
             type: number
             default: 2.0
           sigma_normal:
             type: number
-            default: 0.35
-          presmooth_iterations:
-            type: integer
-            default: 3
+            default: 0.2
       sharp:
         type: object
         additionalProperties: false
@@ -140,6 +139,9 @@ properties:
         type: object
         additionalProperties: false
         properties:
+          max_normal_angle_deg:
+            type: number
+            default: 15.0
           leftover_max_iterations:
             type: integer
             default: 1000
@@ -174,6 +176,9 @@ properties:
           min_region_faces:
             type: integer
             default: 30
+          min_width_factor:
+            type: number
+            default: 2.0
           rectify_iterations:
             type: integer
             default: 24
@@ -186,13 +191,16 @@ properties:
           smoothness:
             type: number
             default: 1.0
+          rectify_sigma_factor:
+            type: number
+            default: 0.1
       roof:
         type: object
         additionalProperties: false
         properties:
           max_tilt_deg:
             type: number
-            default: 70.0
+            default: 80.0
           min_area_fraction:
             type: number
             default: 0.005

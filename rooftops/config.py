@@ -291,3 +291,104 @@ def json_schema(cls=SegmentConfig) -> dict:
         entry["default"] = f.default
         props[f.name] = entry
     return {"type": "object", "additionalProperties": False, "properties": props}
+
+
+# --- the workflow's config files, generated from the classes above --------------------
+
+_WORKFLOW_HEAD = """\
+# rooftops workflow configuration. Every key is checked by config/schema.yaml.
+# The 'segment' section is generated from rooftops/config.py: python -m rooftops.config
+
+# Demo / default dataset: synthetic building meshes with exact roof-plane labels.
+demo:
+  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer
+  faces: 50000   # approximate triangles per building
+  seed: 0
+  noise: 0.0     # Gaussian vertex noise, fraction of the building size
+
+# Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
+meshes: {}
+
+# Parameters of the segmentation (rooftops.config.SegmentConfig; lengths are
+# factors of the median edge length). `rooftops segment --config` reads this section.
+segment:
+"""
+
+
+def _field_comments() -> dict:
+    """The ``#:`` comments above each field in this file, by (class, field)."""
+    import re
+
+    comments, cls, buf = {}, None, []
+    for line in Path(__file__).read_text().splitlines():
+        m = re.match(r"class (\w+)", line)
+        if m:
+            cls, buf = m.group(1), []
+            continue
+        m = re.match(r"\s+#: ?(.*)", line)
+        if m:
+            buf.append(m.group(1))
+            continue
+        m = re.match(r"\s+(\w+): [\w\[\]| ]+ = ", line)
+        if m and cls:
+            comments[(cls, m.group(1))] = " ".join(buf)
+        buf = []
+    return comments
+
+
+def workflow_config_yaml() -> str:
+    """``config/config.yaml``: the workflow's keys and every segmentation default, commented."""
+    comments = _field_comments()
+    out = [_WORKFLOW_HEAD.rstrip("\n")]
+
+    def emit(obj, indent):
+        for f in fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                out.append(" " * indent + f"{f.name}:")
+                emit(value, indent + 2)
+                continue
+            text = yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+            if isinstance(value, float) and "e" in text and "." not in text:
+                text = text.replace("e", ".0e")  # YAML 1.1 needs the dot
+            note = comments.get((type(obj).__name__, f.name))
+            out.append(" " * indent + f"{f.name}: {text}" + (f"  # {note}" if note else ""))
+
+    emit(SegmentConfig(), 2)
+    return "\n".join(out) + "\n"
+
+
+def workflow_schema() -> dict:
+    """JSON Schema of ``config/config.yaml``."""
+    from .synth.buildings import ARCHETYPES
+
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "description": "rooftops workflow configuration",
+        "type": "object",
+        "additionalProperties": False,
+        "required": ["demo", "segment"],
+        "properties": {
+            "demo": {
+                "type": "object",
+                "additionalProperties": False,
+                "required": ["archetypes", "faces", "seed", "noise"],
+                "properties": {
+                    "archetypes": {"type": "array", "items": {"enum": list(ARCHETYPES)}},
+                    "faces": {"type": "integer", "minimum": 100},
+                    "seed": {"type": "integer", "minimum": 0},
+                    "noise": {"type": "number", "minimum": 0},
+                },
+            },
+            "meshes": {"type": ["object", "null"], "additionalProperties": {"type": "string"}},
+            "segment": json_schema(),
+        },
+    }
+
+
+if __name__ == "__main__":  # regenerate the workflow's config files
+    root = Path(__file__).resolve().parents[1] / "config"
+    (root / "config.yaml").write_text(workflow_config_yaml())
+    header = "# JSON Schema of config/config.yaml (generated: python -m rooftops.config).\n"
+    (root / "schema.yaml").write_text(header + yaml.safe_dump(workflow_schema(), sort_keys=False))
+    print(f"wrote {root / 'config.yaml'} and {root / 'schema.yaml'}")

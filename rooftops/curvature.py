@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .config import CurvatureConfig
-from .topology import Topology, dihedral_angles, vertex_adjacency, vertex_face_matrix
+from .topology import Topology, cross3, dihedral_angles, vertex_adjacency, vertex_face_matrix
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class Curvature:
     k_min, k_max : (n,) principal curvatures, |k_min| <= |k_max| (signed:
         positive on convex parts for outward-facing normals)
     d_min, d_max : (n, 3) unit principal directions of k_min and k_max
-    normal       : (n, 3) the tensor's normal direction
+    normal       : (n, 3) the vertex normal whose tangent plane holds the directions
     boundary     : (n, 2) (|k_min|, |k_max|) of the tensor *with* sharp edges,
         the curvature used for region boundaries in merging
     radius       : the neighbourhood radius used (inf for ring neighbourhoods)
@@ -165,45 +165,50 @@ def curvature_tensor(
     t_full = t_smooth + summed[:, 6:] / area[:, None]
 
     tensor = _full(t_full) if config.include_sharp_edges else _full(t_smooth)
-    k_min, k_max, d_min, d_max, normal = principal(tensor, vnormal)
+    k_min, k_max, d_min, d_max = principal(tensor, vnormal)
     if config.include_sharp_edges:
         boundary = np.stack([np.abs(k_min), np.abs(k_max)], axis=1)
     else:
-        boundary = tangent_magnitudes(_full(t_full), normal)
-    return Curvature(k_min, k_max, d_min, d_max, normal, boundary, float(radius))
+        bmin, bmax, _, _ = principal(_full(t_full), vnormal)
+        boundary = np.stack([np.abs(bmin), np.abs(bmax)], axis=1)
+    return Curvature(k_min, k_max, d_min, d_max, vnormal, boundary, float(radius))
 
 
-def tangent_magnitudes(tensor: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """(n, 2) sorted |eigenvalues| of the tensors (n, 3, 3) in the plane normal
-    to ``normal`` (n, 3), from the trace and Frobenius norm of the projected
-    tensor (no eigen-decomposition needed)."""
-    p = np.eye(3)[None] - normal[:, :, None] * normal[:, None, :]
-    t = p @ tensor @ p
-    s = np.trace(t, axis1=1, axis2=2)  # k1 + k2
-    q = np.einsum("nij,nij->n", t, t)  # k1^2 + k2^2
-    prod = 0.5 * (s * s - q)  # k1 k2
-    disc = np.sqrt(np.maximum(s * s - 4.0 * prod, 0.0))
-    k = np.abs(np.stack([0.5 * (s - disc), 0.5 * (s + disc)], axis=1))
-    return np.sort(k, axis=1)
+def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (n, 3) spanning the plane normal to each ``normal``."""
+    helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = cross3(normal, helper)
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    return e1, cross3(normal, e1)
 
 
 def principal(tensor: np.ndarray, vnormal: np.ndarray):
-    """Principal curvatures from (n, 3, 3) tensors, given vertex normals (n, 3).
+    """Principal curvatures and directions from (n, 3, 3) tensors.
 
-    The eigenvector most aligned with the vertex normal is the normal; of the
-    two others, the eigenvector of the eigenvalue of larger magnitude is the
+    The tensor is restricted to the tangent plane of the vertex normal and
+    the 2 x 2 problem solved in closed form.  (Picking "the eigenvector most
+    aligned with the normal" from the 3 x 3 problem, as ALGORITHM.md puts
+    it, is ill-posed where a principal curvature is 0 — a cylinder or a
+    plane — because the normal's eigenvalue is 0 too; this gives the same
+    answer where that choice is well-posed.)  Of the two tangent
+    eigenvectors, the one of the eigenvalue of larger magnitude is the
     direction of *minimal* curvature and vice versa (directions swap).
+
+    Returns k_min, k_max (n,) with |k_min| <= |k_max|, d_min, d_max (n, 3).
     """
-    values, vectors = np.linalg.eigh(tensor)  # vectors[:, :, k] is eigenvector k
-    align = np.abs(np.einsum("nik,ni->nk", vectors, vnormal))
-    inormal = np.argmax(align, axis=1)
-    rows = np.arange(len(tensor))
-    others = np.array([[1, 2], [0, 2], [0, 1]])[inormal]
-    la, lb = values[rows, others[:, 0]], values[rows, others[:, 1]]
-    va, vb = vectors[rows, :, others[:, 0]], vectors[rows, :, others[:, 1]]
-    a_big = np.abs(la) >= np.abs(lb)
-    k_max = np.where(a_big, la, lb)
-    k_min = np.where(a_big, lb, la)
-    d_min = np.where(a_big[:, None], va, vb)  # eigenvector of the larger |eigenvalue|
-    d_max = np.where(a_big[:, None], vb, va)
-    return k_min, k_max, d_min, d_max, vectors[rows, :, inormal]
+    e1, e2 = tangent_basis(vnormal)
+    a = np.einsum("ni,nij,nj->n", e1, tensor, e1)
+    b = np.einsum("ni,nij,nj->n", e1, tensor, e2)
+    c = np.einsum("ni,nij,nj->n", e2, tensor, e2)
+    mean, half = 0.5 * (a + c), np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    l1, l2 = mean + half, mean - half
+    # eigenvector of l1 at angle phi in the (e1, e2) basis
+    phi = 0.5 * np.arctan2(2.0 * b, a - c)
+    v1 = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+    v2 = cross3(vnormal, v1)
+    big1 = np.abs(l1) >= np.abs(l2)
+    k_max = np.where(big1, l1, l2)
+    k_min = np.where(big1, l2, l1)
+    d_min = np.where(big1[:, None], v1, v2)  # eigenvector of the larger |eigenvalue|
+    d_max = np.where(big1[:, None], v2, v1)
+    return k_min, k_max, d_min, d_max

@@ -130,7 +130,11 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
         kept_label, verts, mesh.faces, kept_normals, kept_areas
     )
     # renumber segments by decreasing area (stable), then the roof planes
-    order = np.argsort(-seg_area, kind="stable")
+    # (areas rounded to 1e-9 of the total, so that equal planes keep a stable
+    # order under float noise, e.g. after a shift of the origin; ties by first face)
+    first_face = np.full(len(seg_area), len(kept_label))
+    np.minimum.at(first_face, kept_label, np.arange(len(kept_label)))
+    order = np.lexsort((first_face, -np.round(seg_area / (seg_area.sum() * 1e-9))))
     rank = np.empty(len(order), dtype=np.int64)
     rank[order] = np.arange(len(order))
     kept_label = rank[kept_label]

@@ -1,0 +1,78 @@
+import numpy as np
+
+from rooftops.config import MergeConfig
+from rooftops.merge import Moments, merge_regions, plane_fit, region_boundaries
+from rooftops.topology import face_normals, topology
+
+from .test_grow import grid
+
+
+def strips(n=30, bend_deg=0.0):
+    """A grid folded along x = n/2 by ``bend_deg``, cut into vertical strips of regions."""
+    v, f, _ = grid(n)
+    x = v[:, 0] - n / 2
+    t = np.radians(bend_deg)
+    v[:, 0] = np.where(x > 0, n / 2 + x * np.cos(t), v[:, 0])
+    v[:, 2] = np.where(x > 0, x * np.sin(t), 0.0)
+    centre_x = v[f].mean(axis=1)[:, 0]
+    label = np.minimum((centre_x // 5).astype(int), n // 5 - 1)
+    return v, f, label
+
+
+def run(v, f, label, value=None, **cfg):
+    topo = topology(f)
+    normals, areas = face_normals(v, f)
+    r = label.max() + 1
+    value = np.zeros((r, 2)) if value is None else value
+    boundary = np.zeros((len(v), 2))
+    return merge_regions(label, value, v, f, topo, normals, areas, boundary, 1.0, MergeConfig(**cfg))
+
+
+def test_equal_curvature_regions_merge_into_one():
+    v, f, label = strips()
+    out = run(v, f, label, rectify_iterations=0)
+    assert out.label.max() == 0
+
+
+def test_target_region_count_stops_merging():
+    v, f, label = strips()
+    value = np.arange(6, dtype=float)[:, None].repeat(2, axis=1)  # every pair has a cost
+    out = run(v, f, label, value, threshold=1e9, target_regions=3, rectify_iterations=0, min_region_faces=0, min_width_factor=0)
+    assert out.label.max() + 1 == 3
+
+
+def test_threshold_stops_merging():
+    v, f, label = strips()
+    value = np.arange(6, dtype=float)[:, None].repeat(2, axis=1) * 10
+    out = run(v, f, label, value, threshold=0.01, rectify_iterations=0, min_region_faces=0, min_width_factor=0)
+    assert out.label.max() + 1 == 6
+
+
+def test_planarity_guard_keeps_two_planes_apart():
+    v, f, label = strips(bend_deg=30)
+    guarded = run(v, f, label, guard=True)
+    free = run(v, f, label, guard=False)
+    assert guarded.label.max() + 1 == 2 and free.label.max() == 0
+    centre_x = v[f].mean(axis=1)[:, 0]
+    left = centre_x < 14.5
+    assert len(np.unique(guarded.label[left])) == 1 and len(np.unique(guarded.label[~left & (centre_x > 15.5)])) == 1
+
+
+def test_boundaries_and_perimeters():
+    v, f, label = strips()
+    topo = topology(f)
+    lengths = np.linalg.norm(v[topo.edges[:, 1]] - v[topo.edges[:, 0]], axis=1)
+    i, j, length, vsum, vcount, perimeter = region_boundaries(label, topo, np.ones((len(v), 1)), lengths)
+    assert list(zip(i.tolist(), j.tolist())) == [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5)]
+    assert np.allclose(length, 29.0)  # a straight cut across the 29-unit grid
+    assert np.allclose(vsum[:, 0] / vcount, 1.0)
+    assert np.isclose(perimeter[0], 2 * 5 + 2 * 29)
+
+
+def test_plane_fit_from_moments_is_exact():
+    v, f, label = strips(bend_deg=30)
+    normals, areas = face_normals(v, f)
+    m = Moments.of_faces(v[f], areas).reduce(label, label.max() + 1)
+    n, mu, rms = plane_fit(m.area, m.first, m.second)
+    assert np.allclose(rms[:2], 0, atol=1e-7)
+    assert np.allclose(np.abs(n[-1]), np.abs(normals[label == 5][0]), atol=1e-9)

@@ -1,0 +1,51 @@
+import numpy as np
+
+from rooftops.topology import cross3, dihedral_angles, face_normals, topology
+
+
+def roof():
+    """A ridge along x: two faces per slope, convex at the ridge."""
+    v = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 1], [0, 1, 1], [0, 2, 0], [2, 2, 0]], float)
+    f = np.array([[0, 1, 2], [0, 2, 3], [3, 2, 5], [3, 5, 4]])
+    return v, f
+
+
+def test_edges_neighbours_and_boundary():
+    v, f = roof()
+    t = topology(f)
+    assert len(t.edges) == 9
+    assert (t.edge_count == 2).sum() == 3 and (t.edge_count == 1).sum() == 6
+    # every manifold edge is seen from both faces
+    for face in range(4):
+        for k in range(3):
+            g = t.neighbour[face, k]
+            if g >= 0:
+                assert face in t.neighbour[g]
+
+
+def test_non_manifold_edge_is_not_a_neighbour():
+    f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    t = topology(f)
+    assert (t.edge_count == 3).sum() == 1
+    assert (t.neighbour == -1).sum() == 9
+
+
+def test_dihedral_sign_convex_ridge_and_concave_valley():
+    v, f = roof()
+    n, _ = face_normals(v, f)
+    t = topology(f)
+    beta = dihedral_angles(n, v, f, t)
+    ridge = np.flatnonzero((t.edges == [2, 3]).all(axis=1) | (t.edges == [3, 2]).all(axis=1))
+    assert np.isclose(beta[ridge], np.pi / 2)
+    v2 = v.copy()
+    v2[[2, 3], 2] = -1  # now a valley
+    n2, _ = face_normals(v2, f)
+    assert np.isclose(dihedral_angles(n2, v2, f, t)[ridge], -np.pi / 2)
+    # coplanar edges bend by 0
+    assert np.allclose(beta[t.manifold & (np.abs(beta) < 1)], 0, atol=1e-6)
+
+
+def test_cross3_matches_numpy():
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    assert np.allclose(cross3(a, b), np.cross(a, b))
