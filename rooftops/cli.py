@@ -20,8 +20,12 @@ def _segment(args) -> int:
     config = load_config(args.config, args.set, up=args.up, seed=args.seed)
     vertices, faces = read_mesh(args.mesh)
     progress = Progress(quiet=args.quiet)
-    seg = segment_mesh(vertices, faces, config, progress, name=str(args.mesh))
-    paths = write_segmentation(args.output, seg, args.mesh)
+    try:
+        seg = segment_mesh(vertices, faces, config, progress, name=str(args.mesh))
+        paths = write_segmentation(args.output, seg, args.mesh)
+    except BaseException:
+        progress.fail()
+        raise
     if not args.quiet:
         roofs = int(seg.roof_plane.max()) + 1
         print(f"[rooftops] {len(seg.segments)} segments, {roofs} roof planes -> {', '.join(map(str, paths))}", file=sys.stderr)

@@ -42,6 +42,12 @@ class Progress:
         if not self.quiet:
             print(f"[rooftops] {name} ...", end="", file=self.stream, flush=True)
 
+    def fail(self):
+        """End an open stage line (before an error message)."""
+        if self._name is not None and not self.quiet:
+            print(" failed", file=self.stream, flush=True)
+        self._name = None
+
     def done(self, note: str = ""):
         if self._name is None:
             return
