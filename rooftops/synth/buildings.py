@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polymesh import Polygon, mesh_polygons, newell_normal
+from .polymesh import Polygon, mesh_polygons, newell_normal, plane_axes
 
 KINDS = ("ground", "wall", "roof", "object")
 ARCHETYPES = ("flat", "gable", "hip", "mansard", "cross_gable", "dormer")
@@ -218,11 +218,7 @@ def building_mesh(
         longest horizontal dimension), e.g. 0.005 for 0.5 %.
     """
     polys, n_planes, size = building_polygons(archetype, margin=margin, **params)
-    area = sum(_polygon_area(p) for p in polys)
-    # equilateral triangles of side h have area sqrt(3)/4 h^2; Triangle's quality
-    # meshes come out ~4x smaller than the bound, uneven sizing adds ~1.2x
-    edge = np.sqrt(area / target_faces / (np.sqrt(3) / 4) * 4.7)
-    vertices, faces, face_poly = mesh_polygons(polys, edge, seed=seed, uneven=uneven)
+    vertices, faces, face_poly = mesh_polygons(polys, edge_length_for(polys, target_faces), seed=seed, uneven=uneven)
     if noise > 0:
         rng = np.random.default_rng(seed + 7919)
         vertices = vertices + rng.normal(scale=noise * size, size=vertices.shape)
@@ -231,12 +227,18 @@ def building_mesh(
     return BuildingMesh(archetype, vertices, faces, plane, kind, n_planes, size)
 
 
+def edge_length_for(polys: list[Polygon], target_faces: int) -> float:
+    """Boundary spacing that gives about ``target_faces`` faces over the polygons."""
+    area = sum(_polygon_area(p) for p in polys)
+    # equilateral triangles of side h have area sqrt(3)/4 h^2; Triangle's quality
+    # meshes come out ~4x smaller than the bound, uneven sizing adds more
+    return float(np.sqrt(area / target_faces / (np.sqrt(3) / 4) * 4.7))
+
+
 def _polygon_area(p: Polygon) -> float:
     import shapely
 
-    n = p.outer - p.outer[0]
-    u = n[1] / np.linalg.norm(n[1])
-    v = np.cross(newell_normal(p.outer), u)
+    u, v = plane_axes(p.outer, newell_normal(p.outer))
     to2 = lambda r: np.c_[(r - p.outer[0]) @ u, (r - p.outer[0]) @ v]  # noqa: E731
     return shapely.Polygon(to2(p.outer), [to2(h) for h in p.holes]).area
 

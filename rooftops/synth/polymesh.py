@@ -46,7 +46,23 @@ def newell_normal(ring: np.ndarray) -> np.ndarray:
     return n / np.linalg.norm(n)
 
 
-def _split_ring(ring: np.ndarray, anchors: np.ndarray, spacing: float) -> np.ndarray:
+def plane_axes(ring: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal in-plane axes (u along the ring's longest edge, v = n x u)."""
+    edges = np.roll(ring, -1, axis=0) - ring
+    u = edges[np.argmax(np.linalg.norm(edges, axis=1))]
+    u = u - (u @ normal) * normal
+    u /= np.linalg.norm(u)
+    return u, np.cross(normal, u)
+
+
+def clean_ring(ring: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    """Drop repeated consecutive vertices (and a repeated closing vertex)."""
+    ring = np.asarray(ring, float)
+    keep = np.linalg.norm(ring - np.roll(ring, 1, axis=0), axis=1) > tolerance
+    return ring[keep] if keep.any() else ring[:1]
+
+
+def _split_ring(ring: np.ndarray, anchors: np.ndarray, spacing: float, tolerance: float) -> np.ndarray:
     """Points along a closed ring: its vertices, anchors on its edges, and even splits."""
     out = []
     for i in range(len(ring)):
@@ -55,11 +71,13 @@ def _split_ring(ring: np.ndarray, anchors: np.ndarray, spacing: float) -> np.nda
         length = np.linalg.norm(d)
         t = (anchors - p) @ d / length**2
         foot = p + np.clip(t, 0, 1)[:, None] * d
-        on = (np.linalg.norm(anchors - foot, axis=1) < 1e-7) & (t > 1e-9) & (t < 1 - 1e-9)
-        breaks = np.concatenate([[0.0], np.sort(t[on]), [1.0]])
-        pts = [p]
-        for a, b in zip(breaks[:-1], breaks[1:]):
-            pa, pb = p + a * d, p + b * d
+        eps = tolerance / length
+        on = (np.linalg.norm(anchors - foot, axis=1) < tolerance) & (t > eps) & (t < 1 - eps)
+        o = np.argsort(t[on], kind="stable")
+        breaks = [p] + list(anchors[on][o]) + [q]
+        breaks = [b for k, b in enumerate(breaks) if k == 0 or np.linalg.norm(b - breaks[k - 1]) > tolerance]
+        pts = []
+        for pa, pb in zip(breaks[:-1], breaks[1:]):
             # canonical direction so both polygons sharing the piece split it identically
             flip = tuple(pb) < tuple(pa)
             s, e = (pb, pa) if flip else (pa, pb)
@@ -67,20 +85,23 @@ def _split_ring(ring: np.ndarray, anchors: np.ndarray, spacing: float) -> np.nda
             inner = s + np.outer(np.arange(1, n) / n, e - s)
             if flip:
                 inner = inner[::-1]
+            pts.append(pa)
             pts.extend(inner)
-            if b < 1.0:
-                pts.append(pb)
         out.extend(pts)
     return np.array(out)
 
 
-def mesh_polygons(polygons: list[Polygon], edge_length: float, seed: int = 0, uneven: bool = True):
+def mesh_polygons(
+    polygons: list[Polygon], edge_length: float, seed: int = 0, uneven: bool = True, anchor_tolerance: float = 1e-7
+):
     """Triangulate planar polygons into one welded mesh.
 
     Returns vertices (n, 3), faces (m, 3) and face_polygon (m,) — the index of
     the polygon each face lies in.  ``uneven`` varies the triangle size from
     polygon to polygon (x0.4 to x2.5 in area) and adds a denser cluster of
     points in each large polygon, as real meshes are unevenly tessellated.
+    ``anchor_tolerance`` is how close a polygon vertex must lie to another
+    polygon's edge to split it there (real data needs millimetres).
     """
     import shapely
     import triangle
@@ -94,12 +115,10 @@ def mesh_polygons(polygons: list[Polygon], edge_length: float, seed: int = 0, un
         normal = newell_normal(outer)
         if normal @ np.asarray(poly.outward, float) < 0:
             outer, normal = outer[::-1], -normal
-        u = outer[1] - outer[0]
-        u /= np.linalg.norm(u)
-        v = np.cross(normal, u)
+        u, v = plane_axes(outer, normal)
         origin = outer[0]
-        rings3 = [_split_ring(outer, anchors, edge_length)]
-        rings3 += [_split_ring(np.asarray(h, float), anchors, edge_length) for h in poly.holes]
+        rings3 = [_split_ring(outer, anchors, edge_length, anchor_tolerance)]
+        rings3 += [_split_ring(np.asarray(h, float), anchors, edge_length, anchor_tolerance) for h in poly.holes]
         pts3 = np.concatenate(rings3)
         pts2 = np.stack([(pts3 - origin) @ u, (pts3 - origin) @ v], axis=1)
         segments, start = [], 0
@@ -137,9 +156,10 @@ def mesh_polygons(polygons: list[Polygon], edge_length: float, seed: int = 0, un
         offset += len(v3)
     vertices = np.concatenate(all_v)
     faces = np.concatenate(all_f)
-    keys = np.round(vertices / 1e-7).astype(np.int64)
-    _, first, inv = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    return vertices[first], inv.reshape(-1)[faces], np.concatenate(all_p)
+    from ..mesh import unique_rows
+
+    first, inv = unique_rows(np.round(vertices / max(anchor_tolerance, 1e-7)).astype(np.int64))
+    return vertices[first], inv[faces], np.concatenate(all_p)
 
 
 def _unit_circle(angles: np.ndarray) -> np.ndarray:
