@@ -58,6 +58,7 @@ segment:
     outlier_cost: 9.0  # rectification cost of keeping a face in a non-planar region
     smoothness: 1.0  # rectification cost per neighbour with another label
     rectify_sigma_factor: 0.1  # floor of the rectification's distance unit, x median edge length
+    rectify_normal_weight: 0.02  # weight of normal disagreement against distance in rectification
   roof:
     max_tilt_deg: 80.0  # segments whose normal is within this of vertical are roof candidates
     min_area_fraction: 0.005  # minimum roof-plane area as a fraction of the largest candidate's area

@@ -194,6 +194,9 @@ properties:
           rectify_sigma_factor:
             type: number
             default: 0.1
+          rectify_normal_weight:
+            type: number
+            default: 0.02
       roof:
         type: object
         additionalProperties: false

@@ -131,6 +131,8 @@ class MergeConfig:
     smoothness: float = 1.0
     #: floor of the rectification's distance unit, x median edge length
     rectify_sigma_factor: float = 0.1
+    #: weight of normal disagreement against distance in rectification
+    rectify_normal_weight: float = 0.02
 
 
 @dataclass(frozen=True)

@@ -126,6 +126,7 @@ def merge_regions(
     boundary_value: np.ndarray,
     scale: float,
     config: MergeConfig = MergeConfig(),
+    measured: np.ndarray | None = None,
 ) -> MergeResult:
     """Greedy RAG merging, small-region clean-up and boundary rectification.
 
@@ -134,6 +135,8 @@ def merge_regions(
     vertices (n, 3), faces (m, 3), normals (m, 3) (filtered on noisy meshes), areas (m,)
     boundary_value : (n, 2) per-vertex boundary curvature (dimensionless)
     scale    : median edge length (unit of the guard's RMS limit)
+    measured : (n, 3) the measured vertex positions when ``vertices`` are
+        denoised ones; rectification judges faces by them (unbiased at creases)
 
     With rectification on, the merging runs twice: rectification dissolves
     the bands of bent faces that dense or noisy meshes leave along creases
@@ -145,10 +148,10 @@ def merge_regions(
     args = (vertices, topo, areas, boundary_value, scale, config, face_moments)
     label, value, merges, refused = _greedy(label, np.asarray(value, float), *args)
     if config.rectify_iterations:
-        label = rectify(label, vertices, faces, topo, normals, face_moments, scale, config)
+        label = rectify(label, vertices if measured is None else measured, faces, topo, normals, face_moments, scale, config)
         label, value, m2, r2 = _greedy(*_compact(label, value), *args)
         merges, refused = merges + m2, refused + r2
-        label = rectify(label, vertices, faces, topo, normals, face_moments, scale, config)
+        label = rectify(label, vertices if measured is None else measured, faces, topo, normals, face_moments, scale, config)
         label, value = _compact(label, value)
     label, value = _compact(label, value)
     area = np.bincount(label, weights=areas)
@@ -316,7 +319,7 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     a region border takes, among its own and its neighbours' labels, the one
     with the lowest cost::
 
-        (d / sigma)^2 + (1 - |n_f . n_L|) / (1 - cos guard_angle)
+        (d / sigma)^2 + w_n (1 - |n_f . n_L|) / (1 - cos guard_angle)
             + smoothness * (number of its 3 neighbours with another label)
 
     d is the distance of the face centroid to the plane, sigma a small
@@ -350,7 +353,7 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
         c = np.maximum(cands, 0)
         dist = np.einsum("bj,bcj->bc", centre[border], normal[c]) - offset[c]
         facing = np.abs(np.einsum("bj,bcj->bc", normals[border], normal[c]))
-        data = (dist / sigma) ** 2 + (1.0 - facing) / (1.0 - max_cos)
+        data = (dist / sigma) ** 2 + config.rectify_normal_weight * (1.0 - facing) / (1.0 - max_cos)
         data = np.where(planar[c], data, config.outlier_cost)
         same = (nbl[border][:, None, :] == cands[:, :, None]).sum(axis=2)
         cost = data + config.smoothness * (3 - same)

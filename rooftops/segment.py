@@ -123,8 +123,13 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     progress.done(f"({len(values)} regions)")
 
     progress.stage("region merging")
+    measured = None
+    if denoise_info["applied"]:  # the enriched mesh's vertices at their measured positions
+        added = mesh.vertices[mesh.faces[enr.parent[len(mesh.faces) : len(mesh.faces) + enr.n_added]]].mean(axis=1)
+        measured = np.concatenate([mesh.vertices, added])
     merged = merge_regions(
-        grown, region_value, enr.vertices, enr.faces, topo, normals, areas, curv.boundary * unit, scale, config.merge
+        grown, region_value, enr.vertices, enr.faces, topo, normals, areas, curv.boundary * unit, scale, config.merge,
+        measured,
     )
     kept_label = undo_enrichment(merged.label, areas, enr.parent, len(mesh.faces))
     _, kept_label = np.unique(kept_label, return_inverse=True)

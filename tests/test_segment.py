@@ -26,7 +26,8 @@ def test_clean_buildings(archetype):
 
 
 # Where the noisy case does not reach the issue's bar yet (see README, "Known limits"):
-# mansard over-segments (11 segments on 8 planes) and the dormers' small planes are lost.
+# the noisy mansard over-segments (10 segments on 8 planes) and one of the dormers'
+# small planes (6-8 m², 3 triangles wide at this noise) is lost.
 NOISY_SHORT = {"mansard", "dormer"}
 
 
@@ -39,7 +40,7 @@ def test_noisy_buildings(archetype):
     seg = segmented(archetype, NOISE)
     on_roof, cover = plane_scores(b, seg.segment, building(archetype).vertices)
     assert on_roof == b.n_planes
-    assert cover.min() >= 0.90  # the issue asks 0.95: measured 0.91-1.00, see README
+    assert cover.min() >= 0.95
 
 
 def test_deterministic():
