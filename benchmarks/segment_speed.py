@@ -42,7 +42,8 @@ def one(size: int, archetype: str, noise: float) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--sizes", type=int, nargs="+", default=[50_000, 200_000, 700_000, 1_400_000])
+    # requested sizes; the mansard mesher delivers ~1.17x, i.e. ~50k, 200k, 700k and 1.4M faces
+    parser.add_argument("--sizes", type=int, nargs="+", default=[43_000, 171_000, 595_000, 1_195_000])
     parser.add_argument("--archetype", default="mansard")
     parser.add_argument("--noise", type=float, default=0.0)
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)

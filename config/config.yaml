@@ -37,7 +37,7 @@ segment:
   classify:
     clusters: 5  # K of the K-means on (|K_min|, |K_max|)
     merge_tolerance: 0.04  # cluster regularisation: centres closer than this (in curvature x radius, dimensionless) are merged
-    n_init: 3  # K-means restarts
+    n_init: 1  # K-means restarts (k-means++ seeding makes one enough on 2-D features)
     max_iter: 100
   grow:
     max_normal_angle_deg: 15.0  # a triangle joins a region only if its normal is within this angle of the seed triangle's normal (0 = the thesis's rule alone; see README)

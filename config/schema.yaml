@@ -131,7 +131,7 @@ properties:
             default: 0.04
           n_init:
             type: integer
-            default: 3
+            default: 1
           max_iter:
             type: integer
             default: 100

@@ -11,7 +11,7 @@ import numpy as np
 from .config import ClassifyConfig
 
 #: K-means is fitted on at most this many vertices (then applied to all)
-FIT_SAMPLE = 50_000
+FIT_SAMPLE = 20_000
 
 
 def classify_vertices(

@@ -78,8 +78,8 @@ class ClassifyConfig:
     #: cluster regularisation: centres closer than this (in curvature x radius,
     #: dimensionless) are merged
     merge_tolerance: float = 0.04
-    #: K-means restarts
-    n_init: int = 3
+    #: K-means restarts (k-means++ seeding makes one enough on 2-D features)
+    n_init: int = 1
     max_iter: int = 100
 
 

@@ -51,6 +51,20 @@ class Curvature:
         return np.stack([np.abs(self.k_min), np.abs(self.k_max)], axis=1)
 
 
+def _ball(vertices, topo, radius, vnormal):
+    """Pairs (k, 2) of vertices closer than ``radius`` (KD-tree), the rows
+    whose ball also catches another sheet of the surface (vertices with
+    opposite normals), and those rows recomputed by the mesh walk (COO)."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(vertices).query_pairs(radius, output_type="ndarray")
+    vn = vnormal.astype(np.float32)
+    other_sheet = np.einsum("ij,ij->i", vn[pairs[:, 0]], vn[pairs[:, 1]]) < 0
+    suspect = np.unique(pairs[other_sheet].reshape(-1))
+    walked = _walk(vertices, topo, suspect, 64, radius).tocoo() if len(suspect) else None
+    return pairs, suspect, walked
+
+
 def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig, radius: float, vnormal=None) -> sp.csr_matrix:
     """Boolean-valued (n, n) matrix: row v holds the vertices of B(v).
 
@@ -64,26 +78,36 @@ def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig
     n = len(vertices)
     if config.neighbourhood == "ring":
         return _walk(vertices, topo, np.arange(n), config.rings, None)
-    from scipy.spatial import cKDTree
-
     if vnormal is None:
         return _walk(vertices, topo, np.arange(n), 64, radius)
-    pairs = cKDTree(vertices).query_pairs(radius, output_type="ndarray")
-    i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
-    j = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
-    ball = sp.csr_matrix((np.ones(len(i), dtype=np.float32), (i, j)), shape=(n, n))
-    other_sheet = np.einsum("ij,ij->i", vnormal[pairs[:, 0]], vnormal[pairs[:, 1]]) < 0
-    suspect = np.unique(pairs[other_sheet].reshape(-1))
-    if len(suspect) == 0:
-        return ball
-    walked = _walk(vertices, topo, suspect, 64, radius).tocoo()
+    pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
     keep = np.ones(n, dtype=bool)
     keep[suspect] = False
-    ball = ball.tocoo()
-    rows_ok = keep[ball.row]
-    rows = np.concatenate([ball.row[rows_ok], suspect[walked.row]])
-    cols = np.concatenate([ball.col[rows_ok], walked.col])
+    i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
+    ok = keep[i]
+    rows = [i[ok]] + ([suspect[walked.row]] if walked is not None else [])
+    cols = [j[ok]] + ([walked.col] if walked is not None else [])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
     return sp.csr_matrix((np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(n, n))
+
+
+def neighbourhood_sums(vertices, topo, config: CurvatureConfig, radius: float, vnormal, values: np.ndarray) -> np.ndarray:
+    """Σ over u in B(v) of values[u], (n, k), for every vertex v.
+
+    The same neighbourhoods as :func:`neighbourhoods`, summed straight from
+    the KD-tree pairs (no n x n matrix is built on the fast path).
+    """
+    n = len(vertices)
+    if config.neighbourhood == "ring":
+        return neighbourhoods(vertices, topo, config, radius) @ values
+    pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
+    # R = I + U + U^T with U the upper-triangle pairs: half the matrix to build
+    upper = sp.csr_matrix((np.ones(len(pairs), dtype=np.float32), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    out = values + upper @ values + upper.T @ values
+    if walked is not None:
+        out[suspect] = sp.csr_matrix((walked.data, (walked.row, walked.col)), shape=(len(suspect), n)) @ values
+    return out
 
 
 def _walk(vertices, topo, starts, steps, radius):
@@ -145,7 +169,6 @@ def curvature_tensor(
     vf = vertex_face_matrix(faces, n)
     vnormal = vf @ (normals * areas[:, None])
     vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
-    reached = neighbourhoods(vertices, topo, config, radius, vnormal)
 
     beta = dihedral_angles(normals, vertices, faces, topo)
     vec = vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]]
@@ -157,12 +180,12 @@ def curvature_tensor(
     half = sp.csr_matrix(
         (np.full(2 * e, 0.5), (topo.edges.reshape(-1), np.repeat(np.arange(e), 2))), shape=(n, e)
     )
-    summed = reached @ (half @ parts)  # (n, 12)
-
     vertex_area = (vf @ areas) / 3.0
-    area = np.maximum(reached @ vertex_area, 1e-300)
+    # one pass over the neighbourhoods: the 12 tensor sums and area(B)
+    summed = neighbourhood_sums(vertices, topo, config, radius, vnormal, np.c_[half @ parts, vertex_area])
+    area = np.maximum(summed[:, 12], 1e-300)
     t_smooth = summed[:, :6] / area[:, None]
-    t_full = t_smooth + summed[:, 6:] / area[:, None]
+    t_full = t_smooth + summed[:, 6:12] / area[:, None]
 
     tensor = _full(t_full) if config.include_sharp_edges else _full(t_smooth)
     k_min, k_max, d_min, d_max = principal(tensor, vnormal)
