@@ -20,7 +20,14 @@ def one(size: int, archetype: str, noise: float) -> dict:
     from rooftops.segment import Progress, segment_mesh
     from rooftops.synth.buildings import building_mesh
 
-    b = building_mesh(archetype, target_faces=size, seed=0, noise=noise)
+    target, b = size, None
+    for _ in range(6):  # the mesher's face count varies: keep the closest try
+        trial = building_mesh(archetype, target_faces=target, seed=0, noise=noise)
+        if b is None or abs(len(trial.faces) - size) < abs(len(b.faces) - size):
+            b = trial
+        if abs(len(b.faces) - size) <= 0.05 * size:
+            break
+        target = int(target * (size / len(trial.faces)) ** 0.8)
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     progress = Progress(quiet=True)
     t = time.perf_counter()
@@ -42,8 +49,7 @@ def one(size: int, archetype: str, noise: float) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    # requested sizes; the mansard mesher delivers ~1.17x, i.e. ~50k, 200k, 700k and 1.4M faces
-    parser.add_argument("--sizes", type=int, nargs="+", default=[43_000, 171_000, 595_000, 1_195_000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[50_000, 200_000, 700_000, 1_400_000])
     parser.add_argument("--archetype", default="mansard")
     parser.add_argument("--noise", type=float, default=0.0)
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
