@@ -28,7 +28,7 @@ $(STAMP): pyproject.toml
 
 demo: setup
 	$(BIN)/snakemake --cores 2 --printshellcmds
-	@echo "results: results/demo/ (segments.ply, segments.json)"
+	@echo "results: results/demo_<archetype>/segments.ply and segments.json, logs in logs/"
 
 test: setup
 	$(BIN)/python -m pytest -q
