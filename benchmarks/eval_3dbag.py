@@ -52,7 +52,7 @@ def main() -> None:
 
     config = load_config(overrides=args.set)
     files = sorted(DATA.glob("*.city.json*"))
-    exact, n, good_area, roof_area, rows = 0, 0, 0.0, 0.0, []
+    exact, n, good_area, roof_area = 0, 0, 0.0, 0.0
     rng = np.random.default_rng(0)
     for path in files:
         for b in cityjson_building_meshes(path, target_faces=args.faces):

@@ -105,7 +105,6 @@ def grow_regions(
             cand = np.unique(cand)
             label[cand] = r
             frontier = cand
-    values = list(values)
     label, values = _assign_leftovers(label, values, nb, passable, normals, max_leftover_iterations)
     return label, np.asarray(values, dtype=np.int64)
 

@@ -148,11 +148,11 @@ def merge_regions(
     args = (vertices, topo, areas, boundary_value, scale, config, face_moments)
     label, value, merges, refused = _greedy(label, np.asarray(value, float), *args)
     if config.rectify_iterations:
-        label = rectify(label, vertices if measured is None else measured, faces, topo, normals, face_moments, scale, config)
+        judged = vertices if measured is None else measured
+        label = rectify(label, judged, faces, topo, normals, face_moments, scale, config)
         label, value, m2, r2 = _greedy(*_compact(label, value), *args)
         merges, refused = merges + m2, refused + r2
-        label = rectify(label, vertices if measured is None else measured, faces, topo, normals, face_moments, scale, config)
-        label, value = _compact(label, value)
+        label = rectify(label, judged, faces, topo, normals, face_moments, scale, config)
     label, value = _compact(label, value)
     area = np.bincount(label, weights=areas)
     order = np.argsort(-area, kind="stable")
@@ -284,7 +284,6 @@ def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, 
         merges += 1
         push_all(i)
 
-    # small regions join their cheapest neighbour, whatever the distance
     # small regions, and slivers narrower than min_width (mean width 2 A / P),
     # join their cheapest neighbour whatever the distance
     min_width = config.min_width_factor * scale
