@@ -219,7 +219,8 @@ def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, 
             return True
         if count[small] < config.guard_min_faces:
             return False
-        if abs(float(normal[i] @ normal[j])) < max_cos or off_plane(big, small) > tol(small):
+        # (not the reverse: a smaller plane's extrapolation over the big one is unreliable)
+        if abs(float(normal[i] @ normal[j])) < max_cos:
             return True
         a_i, a_j = mom.area[i], mom.area[j]
         _, _, merged_rms = plane_fit(a_i + a_j, mom.first[i] + mom.first[j], mom.second[i] + mom.second[j])

@@ -26,14 +26,13 @@ def test_clean_buildings(archetype):
 
 
 # Where the noisy case does not reach the issue's bar yet (see README, "Known limits"):
-# the noisy mansard over-segments (10 segments on 8 planes) and one of the dormers'
-# small planes (6-8 m², 3 triangles wide at this noise) is lost.
-NOISY_SHORT = {"mansard", "dormer"}
+# one of the dormers' small planes (2.8 m², a few triangles wide at this noise) is lost.
+NOISY_SHORT = {"dormer"}
 
 
 @pytest.mark.parametrize(
     "archetype",
-    [pytest.param(a, marks=pytest.mark.xfail(reason="noisy mansard/dormer below the bar", strict=True)) if a in NOISY_SHORT else a for a in ARCHETYPES],
+    [pytest.param(a, marks=pytest.mark.xfail(reason="noisy dormer below the bar", strict=True)) if a in NOISY_SHORT else a for a in ARCHETYPES],
 )
 def test_noisy_buildings(archetype):
     b = building(archetype, NOISE)
