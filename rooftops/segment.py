@@ -115,11 +115,14 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
         enr.faces, topo, sharp.edge, cluster, normals,
         config.grow.leftover_max_iterations, config.grow.max_normal_angle_deg, flatness,
     )
-    region_value = np.where(values[:, None] >= 0, centres[np.maximum(values, 0)], 0.0) if len(centres) else np.zeros((len(values), 2))
-    if (values < 0).any():  # leftover components: their mean vertex feature
-        feat = curv.features * unit
-        for r in np.flatnonzero(values < 0):
-            region_value[r] = feat[np.unique(enr.faces[grown == r])].mean(axis=0)
+    # region values: the seed's cluster centre; leftover components (value -1)
+    # take the mean feature of their faces' vertices
+    face_feature = (curv.features * unit)[enr.faces].mean(axis=1)
+    n_faces = np.maximum(np.bincount(grown, minlength=len(values)), 1)
+    mean_feature = np.stack([np.bincount(grown, weights=face_feature[:, d], minlength=len(values)) for d in range(2)], axis=1)
+    mean_feature /= n_faces[:, None]
+    region_value = centres[np.maximum(values, 0)] if len(centres) else np.zeros((len(values), 2))
+    region_value = np.where(values[:, None] >= 0, region_value, mean_feature)
     progress.done(f"({len(values)} regions)")
 
     progress.stage("region merging")
