@@ -22,15 +22,10 @@ from .config import DenoiseConfig
 from .topology import dihedral_angles, face_normals, topology, vertex_face_matrix
 
 
-def _median_dihedral(normals, vertices, faces) -> float:
-    topo = topology(faces)
+def _median_dihedral(normals, vertices, faces, topo) -> float:
+    """Median unsigned dihedral angle over manifold edges, in degrees."""
     beta = np.abs(dihedral_angles(normals, vertices, faces, topo))[topo.manifold]
     return float(np.degrees(np.median(beta))) if len(beta) else 0.0
-
-
-def median_dihedral_deg(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Median unsigned dihedral angle over manifold edges, in degrees."""
-    return _median_dihedral(face_normals(vertices, faces)[0], vertices, faces)
 
 
 def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
@@ -113,5 +108,5 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
         w = ws * np.exp(-dn2 / (2.0 * config.sigma_normal**2))
         normals = sp.csr_matrix((w, (i, j)), shape=(m, m)) @ normals
         normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
-    info["filtered_median_dihedral_deg"] = _median_dihedral(normals, vertices, faces)
+    info["filtered_median_dihedral_deg"] = _median_dihedral(normals, vertices, faces, topo)
     return vertices, normals, info
