@@ -50,7 +50,7 @@ segment:
     guard_angle_deg: 12.0
     guard_rms_factor: 0.35
     guard_rms_ratio: 1.5
-    guard_min_faces: 30  # regions smaller than this many faces are exempt from the guard (too small for a trustworthy plane)
+    guard_min_faces: 30  # regions smaller than this many faces skip the guard's angle and RMS tests (too small for a trustworthy plane) but must lie on the plane of the region they join
     min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance
     min_width_factor: 2.0  # regions whose mean width (2 x area / perimeter) is below this factor x median edge length are slivers along creases and are merged the same way
     rectify_iterations: 24  # boundary rectification passes: boundary faces move to the adjacent planar region whose plane fits them better (0 disables)

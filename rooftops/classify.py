@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import ClassifyConfig
+from .mesh import unique_rows
 
 #: K-means is fitted on at most this many vertices (then applied to all)
 FIT_SAMPLE = 20_000
@@ -32,12 +33,12 @@ def classify_vertices(
     if len(idx) == 0:
         return cluster, np.zeros((0, 2))
     x = features[idx]
-    k = int(min(config.clusters, len(np.unique(np.round(x, 12), axis=0))))
+    rng = np.random.default_rng(seed)
+    fit = x if len(x) <= FIT_SAMPLE else x[rng.choice(len(x), FIT_SAMPLE, replace=False)]
+    k = int(min(config.clusters, len(unique_rows(np.round(fit, 12))[0])))
     if k <= 1:
         cluster[idx] = 0
         return cluster, x.mean(axis=0, keepdims=True)
-    rng = np.random.default_rng(seed)
-    fit = x if len(x) <= FIT_SAMPLE else x[rng.choice(len(x), FIT_SAMPLE, replace=False)]
     km = KMeans(n_clusters=k, random_state=seed, n_init=config.n_init, max_iter=config.max_iter).fit(fit)
     raw = km.predict(x)
     counts = np.bincount(raw, minlength=k).astype(float)

@@ -110,8 +110,9 @@ class MergeConfig:
     guard_angle_deg: float = 12.0
     guard_rms_factor: float = 0.35
     guard_rms_ratio: float = 1.5
-    #: regions smaller than this many faces are exempt from the guard
-    #: (too small for a trustworthy plane)
+    #: regions smaller than this many faces skip the guard's angle and RMS
+    #: tests (too small for a trustworthy plane) but must lie on the plane
+    #: of the region they join
     guard_min_faces: int = 30
     #: regions with fewer faces than this are merged into their best
     #: neighbour after the main merging, whatever their distance

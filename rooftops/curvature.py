@@ -65,21 +65,19 @@ def _ball(vertices, topo, radius, vnormal):
     return pairs, suspect, walked
 
 
-def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig, radius: float, vnormal=None) -> sp.csr_matrix:
+def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig, radius: float, vnormal: np.ndarray) -> sp.csr_matrix:
     """Boolean-valued (n, n) matrix: row v holds the vertices of B(v).
 
     Geodesic: the vertices reached from v along mesh edges without leaving
     the ball of ``radius``.  That set is the Euclidean ball (found with a
     KD-tree) except where the ball also catches another sheet of the surface
     (a thin parapet, the far side of a steep ridge); rows whose ball holds
-    vertices with opposite normals (``vnormal``, (n, 3)) — or all rows when
-    ``vnormal`` is None — are recomputed by the mesh walk.
+    vertices with opposite normals (``vnormal``, (n, 3)) are recomputed by
+    the mesh walk.
     """
     n = len(vertices)
     if config.neighbourhood == "ring":
         return _walk(vertices, topo, np.arange(n), config.rings, None)
-    if vnormal is None:
-        return _walk(vertices, topo, np.arange(n), 64, radius)
     pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
     keep = np.ones(n, dtype=bool)
     keep[suspect] = False
@@ -100,7 +98,7 @@ def neighbourhood_sums(vertices, topo, config: CurvatureConfig, radius: float, v
     """
     n = len(vertices)
     if config.neighbourhood == "ring":
-        return neighbourhoods(vertices, topo, config, radius) @ values
+        return neighbourhoods(vertices, topo, config, radius, vnormal) @ values
     pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
     # R = I + U + U^T with U the upper-triangle pairs: half the matrix to build
     upper = sp.csr_matrix((np.ones(len(pairs), dtype=np.float32), (pairs[:, 0], pairs[:, 1])), shape=(n, n))

@@ -77,14 +77,16 @@ def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
     return normal[pick], projected
 
 
-def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float, topo=None):
+def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float, topo=None, normals=None):
     """Geometry for the analysis: vertices (n, 3), face normals (m, 3), info dict.
 
     The mesh as it is when it is clean (or ``mode`` is off); on a noisy mesh,
     the vertices and normals of :func:`patch_normals`, the normals refined by
-    a few bilateral iterations.
+    a few bilateral iterations.  ``topo`` and the geometric face ``normals``
+    may be passed in when the caller has them.
     """
-    normals, areas = face_normals(vertices, faces)
+    if normals is None:
+        normals = face_normals(vertices, faces)[0]
     topo = topology(faces) if topo is None else topo
     ef = topo.edge_faces[topo.manifold]
     cos = np.einsum("ij,ij->i", normals[ef[:, 0]], normals[ef[:, 1]])
@@ -95,6 +97,7 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
     info = {"applied": bool(apply), "median_dihedral_deg": med}
     if not apply:
         return vertices, normals, info
+    areas = face_normals(vertices, faces)[1]  # of the measured faces
     normals, vertices = patch_normals(vertices, faces, topo, config.patch_radius_factor * scale)
     n, m = len(vertices), len(faces)
     vf = vertex_face_matrix(faces, n)

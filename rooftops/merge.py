@@ -145,7 +145,8 @@ def merge_regions(
     """
     label = np.asarray(label, dtype=np.int64)
     face_moments = Moments.of_faces(vertices[faces], areas)
-    args = (vertices, topo, areas, boundary_value, scale, config, face_moments)
+    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
+    args = (lengths, topo, areas, boundary_value, scale, config, face_moments)
     label, value, merges, refused = _greedy(label, np.asarray(value, float), *args)
     if config.rectify_iterations:
         judged = vertices if measured is None else measured
@@ -167,7 +168,7 @@ def _compact(label, value):
     return label.reshape(-1), value[uniq]
 
 
-def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, face_moments):
+def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, face_moments):
     """One pass of greedy merging plus the small-region clean-up.
 
     Returns face labels (indices into the returned values), region values,
@@ -175,7 +176,6 @@ def _greedy(label, value, vertices, topo, areas, boundary_value, scale, config, 
     """
     r = int(label.max()) + 1
     value = np.asarray(value, float).copy()
-    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
     mom = face_moments.reduce(label, r)
     count = np.bincount(label, minlength=r)
     ri, rj, length, vsum, vcount, perimeter = region_boundaries(label, topo, boundary_value, lengths)

@@ -36,11 +36,6 @@ class Mesh:
     origin: np.ndarray
     rotation: np.ndarray
 
-    @property
-    def triangles(self) -> np.ndarray:
-        """(m, 3, 3) corner coordinates."""
-        return self.vertices[self.faces]
-
 
 @dataclass(frozen=True)
 class Intake:
@@ -214,9 +209,3 @@ def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     inverse = np.empty(len(a), dtype=np.int64)
     inverse[order] = np.cumsum(new) - 1
     return order[new], inverse
-
-
-def load(path, config: IntakeConfig = IntakeConfig(), up: str = "z") -> Intake:
-    """:func:`read_mesh` then :func:`intake`."""
-    vertices, faces = read_mesh(path)
-    return intake(vertices, faces, config, up=up, name=str(path))

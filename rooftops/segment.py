@@ -93,11 +93,14 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     mesh = taken.mesh
     progress.stage("normal filtering")
     topo = topology(mesh.faces)
-    verts, face_normal, denoise_info = filter_normals(mesh.vertices, mesh.faces, config.denoise, scale, topo)
+    kept_normals, kept_areas = face_normals(mesh.vertices, mesh.faces)
+    verts, face_normal, denoise_info = filter_normals(mesh.vertices, mesh.faces, config.denoise, scale, topo, kept_normals)
+    if denoise_info["applied"]:  # plane fits use the filtered geometry
+        kept_normals, kept_areas = face_normals(verts, mesh.faces)
     progress.done(denoise_info["applied"] and "(applied)" or "(not needed)")
 
     progress.stage("sharp features")
-    enr, topo, normals, areas, sharp = enriched_mesh(verts, mesh.faces, config.sharp, face_normal, topo)
+    enr, topo, normals, areas, sharp = enriched_mesh(verts, mesh.faces, config.sharp, face_normal, topo, kept_areas)
     progress.done(f"({int(sharp.edge.sum())} sharp edges, {enr.n_added} triangles enriched)")
 
     progress.stage("curvature")
@@ -139,7 +142,6 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
 
     progress.stage("roof planes")
-    kept_normals, kept_areas = face_normals(verts, mesh.faces)
     seg_area, seg_normal, seg_offset, seg_rms, seg_height = segment_planes(
         kept_label, verts, mesh.faces, kept_normals, kept_areas
     )

@@ -88,16 +88,17 @@ def undo_enrichment(labels: np.ndarray, areas: np.ndarray, parent: np.ndarray, n
     return out
 
 
-def enriched_mesh(vertices, faces, config: SharpConfig = SharpConfig(), normals=None, topo=None):
+def enriched_mesh(vertices, faces, config: SharpConfig = SharpConfig(), normals=None, topo=None, areas=None):
     """Detect sharp features, enrich, and recompute them on the enriched mesh.
 
     normals : (m, 3) face normals to use (e.g. filtered ones); geometric if None.
-    topo    : the faces' topology, if already computed.
+    topo, areas : the faces' topology and areas, if already computed.
     Returns (Enrichment, Topology, normals, areas, Sharp) of the enriched mesh.
     The centroid vertices lie on no sharp edge, so the sharp edges stay the same.
     """
-    geometric, areas = face_normals(vertices, faces)
-    normals = geometric if normals is None else normals
+    if normals is None or areas is None:
+        geometric, areas = face_normals(vertices, faces)
+        normals = geometric if normals is None else normals
     topo = topology(faces) if topo is None else topo
     sharp = sharp_features(normals, topo, len(vertices), config)
     if not config.enrich:

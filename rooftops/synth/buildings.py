@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polymesh import Polygon, mesh_polygons, newell_normal, plane_axes
+from .polymesh import Polygon, mesh_polygons, polygon_area
 
 KINDS = ("ground", "wall", "roof", "object")
 ARCHETYPES = ("flat", "gable", "hip", "mansard", "cross_gable", "dormer")
@@ -229,16 +229,7 @@ def building_mesh(
 
 def edge_length_for(polys: list[Polygon], target_faces: int) -> float:
     """Boundary spacing that gives about ``target_faces`` faces over the polygons."""
-    area = sum(_polygon_area(p) for p in polys)
+    area = sum(polygon_area(p) for p in polys)
     # equilateral triangles of side h have area sqrt(3)/4 h^2; Triangle's quality
     # meshes come out ~4x smaller than the bound, uneven sizing adds more
     return float(np.sqrt(area / target_faces / (np.sqrt(3) / 4) * 4.7))
-
-
-def _polygon_area(p: Polygon) -> float:
-    import shapely
-
-    u, v = plane_axes(p.outer, newell_normal(p.outer))
-    to2 = lambda r: np.c_[(r - p.outer[0]) @ u, (r - p.outer[0]) @ v]  # noqa: E731
-    return shapely.Polygon(to2(p.outer), [to2(h) for h in p.holes]).area
-

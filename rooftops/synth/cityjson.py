@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .buildings import KINDS, BuildingMesh, _polygon_area
-from .polymesh import Polygon, clean_ring, mesh_polygons, newell_normal
+from .buildings import KINDS, BuildingMesh
+from .polymesh import Polygon, clean_ring, mesh_polygons, newell_normal, polygon_area
 
 #: polygons smaller than this (m²) are dropped: reconstruction slivers
 MIN_POLYGON_AREA = 1e-3
@@ -81,7 +81,7 @@ def building_polygons(objects: dict, vertices: np.ndarray, lod: str = "2.2"):
         if not np.isfinite(normal).all():
             continue  # degenerate (zero-area) polygon
         poly = Polygon(outer, kind, normal, -1, holes)
-        if _polygon_area(poly) < MIN_POLYGON_AREA:
+        if polygon_area(poly) < MIN_POLYGON_AREA:
             continue  # slivers of the reconstruction, narrower than any mesh
         out.append(poly)
     n_planes = _roof_planes(out)

@@ -55,6 +55,18 @@ def plane_axes(ring: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, np.nda
     return u, np.cross(normal, u)
 
 
+def polygon_area(p: Polygon) -> float:
+    """Area of a planar polygon with holes (m²)."""
+    import shapely
+
+    u, v = plane_axes(p.outer, newell_normal(p.outer))
+
+    def to2(ring):
+        return np.c_[(ring - p.outer[0]) @ u, (ring - p.outer[0]) @ v]
+
+    return shapely.Polygon(to2(p.outer), [to2(h) for h in p.holes]).area
+
+
 def clean_ring(ring: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
     """Drop repeated consecutive vertices (and a repeated closing vertex)."""
     ring = np.asarray(ring, float)
