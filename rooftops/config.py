@@ -138,15 +138,66 @@ class MergeConfig:
 
 @dataclass(frozen=True)
 class RoofConfig:
-    #: segments whose normal is within this of vertical are roof candidates
+    #: segments whose normal is within this of vertical (and that face up) are roof candidates
     max_tilt_deg: float = 80.0
     #: minimum roof-plane area as a fraction of the largest candidate's area
     min_area_fraction: float = 0.005
+    #: and at least this factor times the squared median edge length (about
+    #: 2.3 triangles of median size per unit)
+    min_area_edge_factor: float = 50.0
     #: ground: near-horizontal segments whose mean height is within this of
     #: the mesh's lowest point, as a fraction of the mesh height
     ground_height_fraction: float = 0.05
     #: ground segments are at most this far from horizontal
     ground_max_tilt_deg: float = 10.0
+    #: adjacent roof segments are one plane when their normals differ by at most this
+    join_angle_deg: float = 4.0
+    #: ... and the joined plane's RMS distance is at most this factor x median edge length
+    join_rms_factor: float = 0.5
+    #: roof objects (chimneys, tanks, antennas): raised parts bounded only by roof
+    #: planes whose total area is at most this fraction of the roof area
+    object_max_area_fraction: float = 0.1
+    #: roof-plane outlines are simplified (Douglas-Peucker) with this factor x median edge length
+    outline_tolerance_factor: float = 1.5
+    #: planes within this of horizontal count as flat (slope 0) for the roof type
+    flat_slope_deg: float = 5.0
+    #: aspects / slopes within this count as the same direction / pitch for the roof type
+    type_angle_tolerance_deg: float = 15.0
+    #: clockwise angle from the +y axis of the input to north (0: +y is north)
+    north_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    #: write segments.png and roofs.png
+    enabled: bool = True
+    width: int = 1200
+    height: int = 900
+    #: viewing direction: azimuth clockwise from north, elevation above the horizon
+    azimuth_deg: float = 210.0
+    elevation_deg: float = 35.0
+    #: vertical field of view of the pinhole camera
+    fov_deg: float = 30.0
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    #: a true and a predicted plane match when their overlap is at least this
+    #: share of the area of each (ISPRS benchmark: 0.5)
+    overlap: float = 0.5
+    #: overlaps of at least this share of either plane's area relate two planes
+    #: (for the 1:M, N:1, N:M counts)
+    relation: float = 0.1
+    #: planes above this area (m^2) are also scored separately
+    large_plane_area: float = 10.0
+    #: labels of a different mesh transfer to faces at most this far (mesh
+    #: units) from it; farther faces count as not roof
+    transfer_max_distance: float = 0.5
+    #: name of the integer face property of a labelled PLY
+    label_property: str = "gt_plane"
+
+    def __post_init__(self):
+        _check(self)
 
 
 @dataclass(frozen=True)
@@ -161,6 +212,7 @@ class SegmentConfig:
     grow: GrowConfig = field(default_factory=GrowConfig)
     merge: MergeConfig = field(default_factory=MergeConfig)
     roof: RoofConfig = field(default_factory=RoofConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
 
     def __post_init__(self):
         _check(self)
@@ -171,7 +223,7 @@ _CHOICES = {
     ("DenoiseConfig", "mode"): ("auto", "on", "off"),
     ("CurvatureConfig", "neighbourhood"): ("geodesic", "ring"),
 }
-_POSITIVE = {"radius_factor", "rings", "clusters", "n_init", "max_iter", "sigma_spatial", "sigma_normal"}
+_POSITIVE = {"radius_factor", "rings", "clusters", "n_init", "max_iter", "sigma_spatial", "sigma_normal", "width", "height", "fov_deg", "overlap"}
 
 
 def _check(cfg) -> None:
