@@ -150,6 +150,9 @@ class RoofConfig:
     ground_height_fraction: float = 0.05
     #: ground segments are at most this far from horizontal
     ground_max_tilt_deg: float = 10.0
+    #: roof planes are at least this wide on average (2 x area / perimeter, in
+    #: mesh units: metres), which keeps parapet caps and wall tops out
+    min_width: float = 0.5
     #: adjacent roof segments are one plane when their normals differ by at most this
     join_angle_deg: float = 4.0
     #: ... and the joined plane's RMS distance is at most this factor x median edge length

@@ -21,7 +21,7 @@ from .denoise import filter_normals
 from .grow import grow_regions
 from .merge import merge_regions
 from .mesh import Intake, intake
-from .roofs import roof_plane_labels, segment_planes
+from .roofs import CLASSES, RoofPlanes, find_roof_planes, segment_planes
 from .sharp import enriched_mesh, undo_enrichment
 from .topology import face_normals, topology
 
@@ -64,7 +64,8 @@ class Segmentation:
 
     segment    : (m_in,) segment id per input face, 0..k-1 by decreasing area
     roof_plane : (m_in,) roof-plane id per input face, -1 off roof planes
-    segments   : per-segment records (id, faces, area, curvature, plane)
+    segments   : per-segment records (id, faces, area, curvature, plane, class)
+    roofs      : the roof planes, roof objects and building attributes
     params     : the configuration used, with scale-relative values resolved
     timings    : seconds per stage
     """
@@ -76,6 +77,7 @@ class Segmentation:
     timings: dict
     stats: dict = field(default_factory=dict)
     intake: Intake | None = None
+    roofs: RoofPlanes | None = None
 
 
 def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progress: Progress | None = None, name="mesh"):
@@ -92,7 +94,7 @@ def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progr
 def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, scale: float) -> Segmentation:
     mesh = taken.mesh
     progress.stage("normal filtering")
-    topo = topology(mesh.faces)
+    topo = kept_topo = topology(mesh.faces)
     kept_normals, kept_areas = face_normals(mesh.vertices, mesh.faces)
     verts, face_normal, denoise_info = filter_normals(mesh.vertices, mesh.faces, config.denoise, scale, topo, kept_normals)
     if denoise_info["applied"]:  # plane fits use the filtered geometry
@@ -142,21 +144,21 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
 
     progress.stage("roof planes")
-    seg_area, seg_normal, seg_offset, seg_rms, seg_height = segment_planes(
-        kept_label, verts, mesh.faces, kept_normals, kept_areas
-    )
+    planes = segment_planes(kept_label, verts, mesh.faces, kept_normals, kept_areas)
     # renumber segments by decreasing area (stable), then the roof planes
     # (areas rounded to 1e-9 of the total, so that equal planes keep a stable
     # order under float noise, e.g. after a shift of the origin; ties by first face)
-    first_face = np.full(len(seg_area), len(kept_label))
+    first_face = np.full(len(planes.area), len(kept_label))
     np.minimum.at(first_face, kept_label, np.arange(len(kept_label)))
-    order = np.lexsort((first_face, -np.round(seg_area / (seg_area.sum() * 1e-9))))
+    order = np.lexsort((first_face, -np.round(planes.area / (planes.area.sum() * 1e-9))))
     rank = np.empty(len(order), dtype=np.int64)
     rank[order] = np.arange(len(order))
     kept_label = rank[kept_label]
-    seg_area, seg_normal, seg_offset, seg_rms, seg_height = (x[order] for x in (seg_area, seg_normal, seg_offset, seg_rms, seg_height))
-    z = verts[:, 2]
-    roof_of_segment = roof_plane_labels(seg_area, seg_normal, seg_height, (z.min(), z.max()), config.roof)
+    roofs = find_roof_planes(
+        kept_label, verts, mesh.faces, kept_normals, kept_areas, kept_topo, scale, config.roof, mesh.rotation @ mesh.origin
+    )
+    roof_of_segment = roofs.segment_plane
+    seg_area, seg_normal, seg_offset, seg_rms = (x[order] for x in (planes.area, planes.normal, planes.offset, planes.rms))
     segment = kept_label[taken.input_to_kept]
     roof_plane = roof_of_segment[segment]
     # per-segment curvature: area-weighted region values carried through merging
@@ -168,7 +170,7 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     np.add.at(w, kept_label, kept_areas)
     merged_value /= np.maximum(w, 1e-300)[:, None]
     counts = np.bincount(segment, minlength=len(order))
-    progress.done(f"({int((roof_of_segment >= 0).sum())} roof planes)")
+    progress.done(f"({len(roofs.planes)} roof planes, {roofs.building['roof_type']}, {len(roofs.objects)} roof objects)")
 
     # planes back to world coordinates: n_w = R^T n, d_w = d + n_w . origin
     world_n = seg_normal @ mesh.rotation
@@ -180,7 +182,9 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
             "area": float(seg_area[i]),
             "curvature": [float(merged_value[i, 0]), float(merged_value[i, 1])],
             "plane": {"normal": [float(x) for x in world_n[i]], "offset": float(world_d[i]), "rms": float(seg_rms[i])},
+            "class": CLASSES[roofs.segment_class[i]],
             "roof_plane": int(roof_of_segment[i]),
+            "roof_object": int(roofs.segment_object[i]),
         }
         for i in range(len(order))
     ]
@@ -203,7 +207,7 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
         merges=int(merged.merges),
         guard_refusals=int(merged.refused_by_guard),
         segments=int(len(order)),
-        roof_planes=int((roof_of_segment >= 0).sum()),
+        roof_planes=len(roofs.planes),
     )
     progress.done()
-    return Segmentation(segment, roof_plane, segments, params, dict(progress.timings), stats, taken)
+    return Segmentation(segment, roof_plane, segments, params, dict(progress.timings), stats, taken, roofs)
