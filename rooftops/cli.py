@@ -1,4 +1,4 @@
-"""Command-line interface: ``rooftops segment | synth-building``."""
+"""Command-line interface: ``rooftops segment | evaluate | synth-building``."""
 
 from __future__ import annotations
 
@@ -29,6 +29,31 @@ def _segment(args) -> int:
     if not args.quiet:
         roofs = int(seg.roof_plane.max()) + 1
         print(f"[rooftops] {len(seg.segments)} segments, {roofs} roof planes -> {', '.join(map(str, paths))}", file=sys.stderr)
+    return 0
+
+
+def _evaluate(args) -> int:
+    from .config import EvaluateConfig, RenderConfig, SegmentConfig, load_config
+    from .evaluate import EvaluationError, evaluate_counts, evaluate_labels, write_report
+
+    if (args.labels is None) == (args.counts is None):
+        raise EvaluationError("give exactly one of --labels GT.ply|GT.npy and --counts manual_counts.csv")
+    overrides = list(args.set) + ([f"label_property={args.label_property}"] if args.label_property else [])
+    config = load_config(args.config, overrides, cls=EvaluateConfig, section="evaluate")
+    render = load_config(args.config, cls=SegmentConfig).render if args.config else RenderConfig()
+    if args.labels is not None:
+        ev = evaluate_labels(args.path, args.labels, config)
+    else:
+        ev = evaluate_counts(args.path, args.counts, config)
+    paths = write_report(ev, args.output or args.path, render)
+    if not args.quiet:
+        s = ev["scores"]
+        if ev["kind"] == "labels":
+            summary = (f"completeness {s['completeness']:.1%}, correctness {s['correctness']:.1%}, quality {s['quality']:.1%} "
+                       f"({s['n_pred']} planes found, {s['n_truth']} true)")
+        else:
+            summary = f"{s['detected']}/{s['manual']} = {s['ratio']:.2%}, mean min/max {s['mean_min_max']:.3f}"
+        print(f"[rooftops] {summary} -> {', '.join(map(str, paths))}", file=sys.stderr)
     return 0
 
 
@@ -64,6 +89,17 @@ def build_parser() -> argparse.ArgumentParser:
     seg.add_argument("--quiet", action="store_true", help="no progress output")
     seg.set_defaults(func=_segment)
 
+    ev = sub.add_parser("evaluate", help="score roof planes against ground-truth labels or manual counts")
+    ev.add_argument("path", type=Path, help="OUTDIR of 'rooftops segment' (--labels), or a folder of them (--counts)")
+    ev.add_argument("--labels", type=Path, help="ground truth: per-face roof-plane ids (.npy), or a PLY with a face property")
+    ev.add_argument("--label-property", help="face property of a labelled PLY (default gt_plane)")
+    ev.add_argument("--counts", type=Path, help="CSV with columns model, manual_planes[, triangles]")
+    ev.add_argument("-o", "--output", type=Path, help="where evaluation.json/.md go (default: PATH)")
+    ev.add_argument("--config", type=Path, help="YAML file; its 'evaluate' section sets the thresholds")
+    ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a threshold, e.g. overlap=0.6")
+    ev.add_argument("--quiet", action="store_true")
+    ev.set_defaults(func=_evaluate)
+
     syn = sub.add_parser("synth-building", help="write a synthetic building mesh with ground-truth plane labels (PLY)")
     syn.add_argument("archetype", choices=ARCHETYPES)
     syn.add_argument("-o", "--output", type=Path, required=True, help="output PLY")
@@ -77,13 +113,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from .config import ConfigError
+    from .evaluate import EvaluationError
     from .mesh import MeshError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (MeshError, ConfigError) as exc:
+    except (MeshError, ConfigError, EvaluationError) as exc:
         print(f"rooftops: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

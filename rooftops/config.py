@@ -308,8 +308,13 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | None = None, **top) -> SegmentConfig:
-    """Read a YAML file (optional), apply ``--set`` overrides and top-level values."""
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None, *, cls=None, section: str = "segment", **top):
+    """Read a YAML file (optional), apply ``--set`` overrides and top-level values.
+
+    Returns a ``cls`` (default :class:`SegmentConfig`); a workflow
+    ``config.yaml`` keeps each class under its ``section`` key.
+    """
+    cls = cls or SegmentConfig
     data: dict = {}
     if path is not None:
         path = Path(path)
@@ -321,14 +326,15 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
             raise ConfigError(f"{path}: not valid YAML ({exc})") from None
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: expected a mapping at the top level")
-        # a workflow config.yaml keeps the segmentation under "segment"
-        if "segment" in data and isinstance(data["segment"], dict):
-            data = data["segment"]
+        if section in data and isinstance(data[section], dict):
+            data = data[section]
+        elif any(k in data for k in ("demo", "segment", "evaluate")):
+            data = {}  # a workflow config without this section
     data = apply_overrides(data, overrides or [])
     for key, value in top.items():
         if value is not None:
             data[key] = value
-    return from_dict(SegmentConfig, data)
+    return from_dict(cls, data)
 
 
 def json_schema(cls=SegmentConfig) -> dict:
