@@ -85,12 +85,13 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(normal, e1)
 
 
-def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: float) -> MultiPolygon:
+def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: float, min_hole_area: float) -> MultiPolygon:
     """Polygons with holes from closed 2D loops (L, 2), by even-odd nesting.
 
     Self-touching or self-intersecting loops are repaired (``make_valid``);
     the result is simplified with ``tolerance`` (topology preserved), parts
-    smaller than ``min_area`` are dropped, and rings are oriented outer
+    smaller than ``min_area`` and holes smaller than ``min_hole_area`` are
+    dropped, and rings are oriented outer
     counter-clockwise, holes clockwise.
     """
     region = None
@@ -104,7 +105,7 @@ def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: flo
     parts = []
     for g in getattr(region, "geoms", [region]):
         if isinstance(g, Polygon) and g.area >= min_area:
-            holes = [h for h in g.interiors if Polygon(h).area >= min_area]
+            holes = [h for h in g.interiors if Polygon(h).area >= min_hole_area]
             parts.append(shapely.geometry.polygon.orient(Polygon(g.exterior, holes), sign=1.0))
         elif isinstance(g, MultiPolygon):
             parts += [shapely.geometry.polygon.orient(p, 1.0) for p in g.geoms if p.area >= min_area]
@@ -122,7 +123,7 @@ def plane_outline(loops_xyz: list[np.ndarray], normal: np.ndarray, point: np.nda
     """
     e1, e2 = plane_basis(normal)
     loops_xy = [np.stack([(xyz - point) @ e1, (xyz - point) @ e2], axis=1) for xyz in loops_xyz]
-    shape = loops_to_polygon(loops_xy, tolerance, min_area)
+    shape = loops_to_polygon(loops_xy, tolerance, min_area, tolerance**2)
 
     def lift(ring) -> np.ndarray:
         xy = np.asarray(ring.coords)[:-1]

@@ -18,7 +18,7 @@ import numpy as np
 from .polymesh import Polygon, mesh_polygons, polygon_area
 
 KINDS = ("ground", "wall", "roof", "object")
-ARCHETYPES = ("flat", "gable", "hip", "mansard", "cross_gable", "dormer")
+ARCHETYPES = ("flat", "gable", "hip", "mansard", "cross_gable", "dormer", "chimney")
 
 
 @dataclass(frozen=True)
@@ -190,7 +190,34 @@ def dormer(L=18.0, W=11.0, H=6.0, pitch=40.0, dormers=((3.5, 6.5), (11.0, 14.0))
     return fp, [south, north] + polys, plane
 
 
-_BUILDERS = {"flat": flat, "gable": gable, "hip": hip, "mansard": mansard, "cross_gable": cross_gable, "dormer": dormer}
+def chimney(L=16.0, W=10.0, H=6.0, pitch=35.0, centre=(11.0, 2.8), size=(0.9, 0.9), top=10.2):
+    """A gable roof with a chimney through its south slope: 2 roof planes, 1 roof object.
+
+    ``centre`` (x, y) and ``size`` (along x, along y) of the chimney in plan,
+    ``top`` the height of its cap.
+    """
+    tp = np.tan(np.radians(pitch))
+    hr = H + W / 2 * tp
+    fp, (south, north), n = gable(L, W, H, pitch)
+    zr = lambda y: H + y * tp  # noqa: E731  south plane
+    (cx, cy), (a, b) = centre, size
+    x0, x1, y0, y1 = cx - a / 2, cx + a / 2, cy - b / 2, cy + b / 2
+    if not (0 < x0 and x1 < L and 0 < y0 and y1 < W / 2 and top > zr(y1)):
+        raise ValueError("chimney does not fit on the south slope")
+    base = np.array([[x0, y0, zr(y0)], [x1, y0, zr(y0)], [x1, y1, zr(y1)], [x0, y1, zr(y1)]])
+    south = Polygon(south.outer, "roof", south.outward, 0, [base])
+    cap = base.copy()
+    cap[:, 2] = top
+    polys = [south, north, Polygon(cap, "object", _v(0, 0, 1))]
+    for i, out in enumerate((_v(0, -1, 0), _v(1, 0, 0), _v(0, 1, 0), _v(-1, 0, 0))):
+        j = (i + 1) % 4
+        polys.append(Polygon(np.array([base[i], base[j], cap[j], cap[i]]), "object", out))
+    return fp, polys, n
+
+
+_BUILDERS = {
+    "flat": flat, "gable": gable, "hip": hip, "mansard": mansard, "cross_gable": cross_gable, "dormer": dormer, "chimney": chimney,
+}
 
 
 def building_polygons(archetype: str, margin: float = 3.0, **params):

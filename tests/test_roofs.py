@@ -1,0 +1,243 @@
+"""Roof planes: classification, joins, attributes, outlines, roof types, and their files."""
+
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+
+from rooftops.config import RoofConfig
+from rooftops.metrics import plane_scores
+from rooftops.roofs import CLASSES, find_roof_planes, roof_type
+from rooftops.synth.buildings import ARCHETYPES
+from rooftops.topology import face_normals, topology
+
+from .cityjson_check import check as check_cityjson
+from .conftest import NOISE, building, segmented
+
+ROOF_TYPES = {
+    "flat": "flat", "gable": "gable", "hip": "hip", "mansard": "mansard",
+    "cross_gable": "complex", "dormer": "complex", "chimney": "gable",
+}
+#: (archetype, noise) pairs below the bar (see README, known limits)
+SHORT = {("dormer", NOISE)}
+
+
+def _scores(archetype, noise):
+    b = building(archetype, noise)
+    seg = segmented(archetype, noise)
+    _, area = face_normals(building(archetype).vertices, b.faces)  # clean areas
+    cfg = dict(overlap=0.5, relation=0.1, large_plane_area=10.0)
+    return b, seg, plane_scores(b.plane, seg.roof_plane, area, **cfg)
+
+
+@pytest.mark.parametrize(
+    "archetype,noise",
+    [
+        pytest.param(a, n, marks=pytest.mark.xfail(reason="noisy dormer: one dormer plane merges with its front wall", strict=True))
+        if (a, n) in SHORT else (a, n)
+        for a in ARCHETYPES for n in (0.0, NOISE)
+    ],
+)
+def test_roof_planes_of_test_buildings(archetype, noise):
+    b, seg, s = _scores(archetype, noise)
+    assert s["n_pred"] == s["n_truth"] == b.n_planes
+    assert s["completeness"] == 1.0 and s["correctness"] == 1.0
+    assert s["relations"]["1:1"] == b.n_planes
+    assert seg.roofs.building["roof_type"] == ROOF_TYPES[archetype]
+
+
+def test_gable_attributes():
+    seg = segmented("gable")
+    planes = seg.roofs.planes
+    L, W, H, pitch = 16.0, 10.0, 6.0, 35.0
+    ridge = H + W / 2 * np.tan(np.radians(pitch))
+    true_area = L * (W / 2) / np.cos(np.radians(pitch))
+    assert sorted(round(p["aspect_deg"]) for p in planes) == [0, 180]
+    for p in planes:
+        assert p["slope_deg"] == pytest.approx(pitch, abs=0.05)
+        assert p["area"] == pytest.approx(true_area, rel=1e-3)
+        assert p["mesh_area"] == pytest.approx(true_area, rel=1e-3)
+        assert p["footprint_area"] == pytest.approx(L * W / 2, rel=1e-3)
+        assert p["min_height"] == pytest.approx(H, abs=1e-6) and p["max_height"] == pytest.approx(ridge, abs=1e-6)
+        assert p["rms"] < 1e-6
+        (poly,) = p["outline"]
+        outer = np.array(poly["outer"])
+        assert len(outer) == 4 and poly["holes"] == []
+        n = np.array(p["normal"])
+        assert np.abs(outer @ n - p["offset"]).max() < 1e-9  # exactly on the plane
+        # counter-clockwise seen from above the plane
+        e = np.roll(outer, -1, axis=0) - outer
+        assert np.cross(outer - outer.mean(axis=0), e).sum(axis=0) @ n > 0
+        assert p["adjacent"] == [1 - p["id"]]
+    b = seg.roofs.building
+    assert b["roof_plane_count"] == 2 and b["roof_area"] == pytest.approx(2 * true_area, rel=1e-3)
+    assert b["roof_type_code"] == "1030"
+    assert b["eave_height"] == pytest.approx(H) and b["ridge_height"] == pytest.approx(ridge)
+    assert b["ground_height"] == pytest.approx(0.0, abs=1e-9)
+    assert b["segment_classes"]["ground"] == 1 and b["segment_classes"]["wall"] == 4
+
+
+def test_noisy_areas_are_not_inflated():
+    """The outline area stays near the true one where the noisy faces' area does not."""
+    seg = segmented("gable", NOISE)
+    true_area = 16.0 * 5.0 / np.cos(np.radians(35.0))
+    for p in seg.roofs.planes:
+        assert p["area"] == pytest.approx(true_area, rel=0.04)
+        assert p["mesh_area"] > 1.08 * true_area
+
+
+@pytest.mark.parametrize("noise", [0.0, NOISE])
+def test_chimney_is_a_roof_object_and_a_hole(noise):
+    seg = segmented("chimney", noise)
+    r = seg.roofs
+    assert len(r.planes) == 2 and len(r.objects) == 1
+    (obj,) = r.objects
+    assert obj["max_height"] == pytest.approx(10.2, abs=0.3)
+    assert 3.0 < obj["area"] < 15.0  # 4 sides of ~0.9 x 2.3 m and a 0.81 m2 cap
+    south = next(p for p in r.planes if round(p["aspect_deg"]) % 360 == 180)
+    assert sum(len(o["holes"]) for o in south["outline"]) == 1
+    assert all(CLASSES[r.segment_class[s]] == "object" for s in obj["segments"])
+
+
+def test_parapet_cap_is_not_a_plane():
+    seg = segmented("flat")
+    assert len(seg.roofs.planes) == 1
+    assert seg.roofs.planes[0]["area"] == pytest.approx((18 - 0.7) * (12 - 0.7), rel=1e-3)
+
+
+def _roofs_for(label, b):
+    topo = topology(b.faces)
+    normals, areas = face_normals(b.vertices, b.faces)
+    return find_roof_planes(label, b.vertices, b.faces, normals, areas, topo, 0.15, RoofConfig())
+
+
+def test_coplanar_segments_join_and_a_spanning_segment_stays():
+    b = building("gable")
+    seg = segmented("gable")
+    label = seg.segment.copy()
+    roof0 = seg.roofs.segment_plane == 0
+    (s0,) = np.flatnonzero(roof0)
+    centre_x = b.vertices[b.faces].mean(axis=1)[:, 0]
+    split = (label == s0) & (centre_x < 8.0)
+    label[split] = label.max() + 1
+    r = _roofs_for(label, b)
+    assert len(r.planes) == 2  # the two halves are one plane again
+    assert sorted(len(p["segments"]) for p in r.planes) == [1, 2]
+    # one segment over both roof planes: a defect that must stay visible
+    label = seg.segment.copy()
+    label[np.isin(label, np.flatnonzero(seg.roofs.segment_plane >= 0))] = label.max() + 1
+    _, label = np.unique(label, return_inverse=True)
+    r = _roofs_for(label, b)
+    face_plane = r.segment_plane[label]
+    _, area = face_normals(b.vertices, b.faces)
+    s = plane_scores(b.plane, face_plane, area, overlap=0.5, relation=0.1, large_plane_area=10.0)
+    assert s["relations"]["N:1"] == 1 and s["tp"] <= 1
+
+
+@pytest.mark.parametrize(
+    "slope,aspect,adjacent,expected",
+    [
+        ([], [], [], "none"),
+        ([0.5], [0], [[0]], "flat"),
+        ([1.0, 2.0], [0, 90], [[0, 0], [0, 0]], "flat"),
+        ([20.0], [135], [[0]], "shed"),
+        ([35, 35], [10, 190], [[0, 1], [1, 0]], "gable"),
+        ([35, 35], [10, 190], [[0, 0], [0, 0]], "complex"),  # not adjacent
+        ([35, 60], [10, 190], [[0, 1], [1, 0]], "complex"),  # different pitch
+        ([30] * 4, [0, 90, 180, 270], [[0, 1, 0, 1], [1, 0, 1, 0], [0, 1, 0, 1], [1, 0, 1, 0]], "hip"),
+        ([20, 20, 70, 70], [0, 180, 0, 180], [[0, 1, 1, 0], [1, 0, 0, 1], [1, 0, 0, 0], [0, 1, 0, 0]], "mansard"),
+        ([20] * 4 + [70] * 4, [0, 90, 180, 270] * 2, np.ones((8, 8)) - np.eye(8), "mansard"),
+        ([30, 30, 30], [0, 90, 180], np.ones((3, 3)) - np.eye(3), "complex"),
+        ([30, 0.0], [0, 0], [[0, 1], [1, 0]], "complex"),
+        ([30] * 4, [0, 45, 180, 270], np.ones((4, 4)) - np.eye(4), "complex"),
+    ],
+)
+def test_roof_type_rules(slope, aspect, adjacent, expected):
+    adj = np.asarray(adjacent, dtype=bool).reshape(len(slope), len(slope))
+    assert roof_type(np.asarray(slope, float), np.asarray(aspect, float), adj, RoofConfig()) == expected
+
+
+# --- the files ------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def chimney_outdir(tmp_path_factory):
+    from rooftops.cli import main
+    from rooftops.export import write_labelled_ply
+    from rooftops.synth.buildings import building_mesh
+
+    d = tmp_path_factory.mktemp("chimney")
+    b = building_mesh("chimney", target_faces=30_000, seed=3)
+    write_labelled_ply(d / "chimney.ply", b.vertices, b.faces, {"gt_plane": b.plane})
+    assert main(["segment", str(d / "chimney.ply"), "-o", str(d / "out"), "--quiet"]) == 0
+    return d / "out"
+
+
+def test_roofs_json_matches_its_schema(chimney_outdir):
+    from rooftops.export import roofs_schema
+
+    doc = json.loads((chimney_outdir / "roofs.json").read_text())
+    jsonschema.validate(doc, roofs_schema())
+    assert doc["building"]["roof_plane_count"] == 2 and len(doc["objects"]) == 1
+    bad = dict(doc, planes=[dict(doc["planes"][0], slope_deg=120.0)])
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, roofs_schema())
+
+
+def test_cityjson_is_valid(chimney_outdir):
+    from cityjson_lib import CityModel
+
+    path = chimney_outdir / "roofs.city.json"
+    errors, warnings = check_cityjson(path)
+    assert errors == [] and warnings == []
+    summary = CityModel.parse_document_bytes(path.read_bytes()).summary()
+    assert summary.cityobject_count == 2  # the building and its chimney
+    doc = json.loads(path.read_text())
+    assert doc["version"] == "2.0"
+    building = doc["CityObjects"]["chimney"]
+    (geom,) = building["geometry"]
+    types = [geom["semantics"]["surfaces"][v]["type"] for v in geom["semantics"]["values"]]
+    assert types.count("RoofSurface") == 2
+    assert types.count("GroundSurface") == 1 and types.count("WallSurface") >= 4
+    assert building["attributes"]["roofType"] == "1030"
+    (child,) = building["children"]
+    assert doc["CityObjects"][child]["type"] == "BuildingInstallation"
+    # vertices back in metres: the ground surface lies at z = 0
+    t = doc["transform"]
+    v = np.asarray(doc["vertices"]) * t["scale"] + t["translate"]
+    ground = geom["boundaries"][types.index("GroundSurface")][0]
+    assert np.abs(v[ground, 2]).max() < 1e-3
+
+
+def test_cityjson_checker_catches_errors(chimney_outdir, tmp_path):
+    doc = json.loads((chimney_outdir / "roofs.city.json").read_text())
+    doc["CityObjects"]["chimney"]["geometry"][0]["semantics"]["values"][0] = 99
+    bad = tmp_path / "bad.city.json"
+    bad.write_text(json.dumps(doc))
+    errors, _ = check_cityjson(bad)
+    assert any("out of range" in e for e in errors)
+
+
+def test_geojson(chimney_outdir):
+    doc = json.loads((chimney_outdir / "roofs.geojson").read_text())
+    assert doc["type"] == "FeatureCollection" and len(doc["features"]) == 2
+    for f in doc["features"]:
+        assert f["geometry"]["type"] == "Polygon"
+        ring = np.asarray(f["geometry"]["coordinates"][0])
+        assert (ring[0] == ring[-1]).all() and ring.shape[1] == 2
+        x, y = ring[:, 0], ring[:, 1]
+        assert 0.5 * np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) > 0  # right-hand rule (RFC 7946)
+        assert {"slope_deg", "aspect_deg", "area", "footprint_area"} <= set(f["properties"])
+    south = [f for f in doc["features"] if round(f["properties"]["aspect_deg"]) == 180]
+    assert len(south[0]["geometry"]["coordinates"]) == 2  # the chimney's hole
+
+
+def test_renders(chimney_outdir):
+    import cv2
+
+    for name in ("segments.png", "roofs.png"):
+        img = cv2.imread(str(chimney_outdir / name))
+        assert img is not None and img.shape == (900, 1200, 3)
+        assert len(np.unique(img.reshape(-1, 3), axis=0)) >= 5  # segments in several colours and shades
+        assert (img != 255).any(axis=2).mean() > 0.1  # the building fills a good part of the view
