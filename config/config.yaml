@@ -60,7 +60,32 @@ segment:
     rectify_sigma_factor: 0.1  # floor of the rectification's distance unit, x median edge length
     rectify_normal_weight: 0.02  # weight of normal disagreement against distance in rectification
   roof:
-    max_tilt_deg: 80.0  # segments whose normal is within this of vertical are roof candidates
+    max_tilt_deg: 80.0  # segments whose normal is within this of vertical (and that face up) are roof candidates
     min_area_fraction: 0.005  # minimum roof-plane area as a fraction of the largest candidate's area
+    min_area_edge_factor: 50.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit)
     ground_height_fraction: 0.05  # ground: near-horizontal segments whose mean height is within this of the mesh's lowest point, as a fraction of the mesh height
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal
+    min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
+    max_normal_spread_deg: 30.0  # and their (filtered) face normals agree: the arccos of the length of the area-weighted mean normal is at most this (0 on a plane, 45 for two perpendicular walls; noisy synthetic roofs reach about 20)
+    join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this
+    join_rms_factor: 0.5  # ... and the joined plane's RMS distance is at most this factor x median edge length
+    object_max_area_fraction: 0.1  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes whose total area is at most this fraction of the roof area
+    outline_tolerance_factor: 1.5  # roof-plane outlines are simplified (Douglas-Peucker) with this factor x median edge length
+    flat_slope_deg: 5.0  # planes within this of horizontal count as flat (slope 0) for the roof type
+    type_angle_tolerance_deg: 15.0  # aspects / slopes within this count as the same direction / pitch for the roof type
+    north_deg: 0.0  # clockwise angle from the +y axis of the input to north (0: +y is north)
+  render:
+    enabled: true  # write segments.png and roofs.png
+    width: 1200
+    height: 900
+    azimuth_deg: 210.0  # viewing direction: azimuth clockwise from north, elevation above the horizon
+    elevation_deg: 35.0
+    fov_deg: 30.0  # vertical field of view of the pinhole camera
+
+# Thresholds of `rooftops evaluate` (rooftops.config.EvaluateConfig).
+evaluate:
+  overlap: 0.5  # a true and a predicted plane match when their overlap is at least this share of the area of each (ISPRS benchmark: 0.5)
+  relation: 0.1  # overlaps of at least this share of either plane's area relate two planes (for the 1:M, N:1, N:M counts)
+  large_plane_area: 10.0  # planes above this area (m^2) are also scored separately
+  transfer_max_distance: 0.5  # labels of a different mesh transfer to faces at most this far (mesh units) from it; farther faces count as not roof
+  label_property: gt_plane  # name of the integer face property of a labelled PLY

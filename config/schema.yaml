@@ -26,6 +26,7 @@ properties:
           - mansard
           - cross_gable
           - dormer
+          - chimney
       faces:
         type: integer
         minimum: 100
@@ -207,9 +208,80 @@ properties:
           min_area_fraction:
             type: number
             default: 0.005
+          min_area_edge_factor:
+            type: number
+            default: 50.0
           ground_height_fraction:
             type: number
             default: 0.05
           ground_max_tilt_deg:
             type: number
             default: 10.0
+          min_width:
+            type: number
+            default: 0.5
+          max_normal_spread_deg:
+            type: number
+            default: 30.0
+          join_angle_deg:
+            type: number
+            default: 4.0
+          join_rms_factor:
+            type: number
+            default: 0.5
+          object_max_area_fraction:
+            type: number
+            default: 0.1
+          outline_tolerance_factor:
+            type: number
+            default: 1.5
+          flat_slope_deg:
+            type: number
+            default: 5.0
+          type_angle_tolerance_deg:
+            type: number
+            default: 15.0
+          north_deg:
+            type: number
+            default: 0.0
+      render:
+        type: object
+        additionalProperties: false
+        properties:
+          enabled:
+            type: boolean
+            default: true
+          width:
+            type: integer
+            default: 1200
+          height:
+            type: integer
+            default: 900
+          azimuth_deg:
+            type: number
+            default: 210.0
+          elevation_deg:
+            type: number
+            default: 35.0
+          fov_deg:
+            type: number
+            default: 30.0
+  evaluate:
+    type: object
+    additionalProperties: false
+    properties:
+      overlap:
+        type: number
+        default: 0.5
+      relation:
+        type: number
+        default: 0.1
+      large_plane_area:
+        type: number
+        default: 10.0
+      transfer_max_distance:
+        type: number
+        default: 0.5
+      label_property:
+        type: string
+        default: gt_plane

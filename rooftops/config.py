@@ -153,6 +153,10 @@ class RoofConfig:
     #: roof planes are at least this wide on average (2 x area / perimeter, in
     #: mesh units: metres), which keeps parapet caps and wall tops out
     min_width: float = 0.5
+    #: and their (filtered) face normals agree: the arccos of the length of the
+    #: area-weighted mean normal is at most this (0 on a plane, 45 for two
+    #: perpendicular walls; noisy synthetic roofs reach about 20)
+    max_normal_spread_deg: float = 30.0
     #: adjacent roof segments are one plane when their normals differ by at most this
     join_angle_deg: float = 4.0
     #: ... and the joined plane's RMS distance is at most this factor x median edge length
@@ -419,6 +423,8 @@ def workflow_config_yaml() -> str:
             out.append(" " * indent + f"{f.name}: {text}" + (f"  # {note}" if note else ""))
 
     emit(SegmentConfig(), 2)
+    out += ["", "# Thresholds of `rooftops evaluate` (rooftops.config.EvaluateConfig).", "evaluate:"]
+    emit(EvaluateConfig(), 2)
     return "\n".join(out) + "\n"
 
 
@@ -446,6 +452,7 @@ def workflow_schema() -> dict:
             },
             "meshes": {"type": ["object", "null"], "additionalProperties": {"type": "string"}},
             "segment": json_schema(),
+            "evaluate": json_schema(EvaluateConfig),
         },
     }
 

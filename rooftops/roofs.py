@@ -12,7 +12,9 @@ Every final segment gets a plane fit and one class of :data:`CLASSES`:
   when it touches nothing but the group (a chimney's cap, a tank's lid);
 - ``roof``: faces up, tilted at most ``max_tilt_deg``, at least the minimum
   plane area — ``max(min_area_fraction x largest candidate,
-  min_area_edge_factor x median edge²)``;
+  min_area_edge_factor x median edge²)`` — and ``min_width`` wide on
+  average, with face normals that agree (spread at most
+  ``max_normal_spread_deg``: two walls merged into one segment are no roof);
 - ``wall``: within ``90 - max_tilt_deg`` of vertical;
 - ``other``: the rest (small fragments, downward-facing overhangs).
 
@@ -51,7 +53,9 @@ class SegmentPlanes:
     """Area-weighted plane fit of every segment (local frame).
 
     area (k,) 3D area, normal (k, 3) unit, facing the faces, centre (k, 3),
-    offset (k,) with normal . x = offset, rms (k,) RMS distance of the faces
+    offset (k,) with normal . x = offset, rms (k,) RMS distance of the faces,
+    spread (k,) degrees: arccos of the length of the area-weighted mean face
+    normal (0 for a plane; two perpendicular walls in one segment give 45)
     """
 
     area: np.ndarray
@@ -59,6 +63,7 @@ class SegmentPlanes:
     centre: np.ndarray
     offset: np.ndarray
     rms: np.ndarray
+    spread: np.ndarray
     moments: Moments
 
 
@@ -69,7 +74,9 @@ def segment_planes(label: np.ndarray, vertices: np.ndarray, faces: np.ndarray, n
     normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
     facing = np.stack([np.bincount(label, weights=normals[:, d] * areas, minlength=k) for d in range(3)], axis=1)
     normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
-    return SegmentPlanes(mom.area, normal, centre, np.einsum("ij,ij->i", normal, centre), rms, mom)
+    coherence = np.linalg.norm(facing, axis=1) / np.maximum(mom.area, 1e-300)
+    spread = np.degrees(np.arccos(np.clip(coherence, 0.0, 1.0)))
+    return SegmentPlanes(mom.area, normal, centre, np.einsum("ij,ij->i", normal, centre), rms, spread, mom)
 
 
 @dataclass
@@ -119,7 +126,8 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     ground = level & low & big & (adj.border | (nz < 0))
     cls[ground] = GROUND
     wide = 2.0 * planes.area >= config.min_width * adj.perimeter
-    roof = up & big & wide & ~ground
+    planar = planes.spread <= config.max_normal_spread_deg
+    roof = up & big & wide & planar & ~ground
     cls[roof] = ROOF
     objects = _roof_objects(cls, planes, adj, config)
     cls[objects] = OBJECT

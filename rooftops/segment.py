@@ -155,7 +155,7 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress, sc
     rank[order] = np.arange(len(order))
     kept_label = rank[kept_label]
     roofs = find_roof_planes(
-        kept_label, verts, mesh.faces, kept_normals, kept_areas, kept_topo, scale, config.roof, mesh.rotation @ mesh.origin
+        kept_label, verts, mesh.faces, face_normal, kept_areas, kept_topo, scale, config.roof, mesh.rotation @ mesh.origin
     )
     roof_of_segment = roofs.segment_plane
     seg_area, seg_normal, seg_offset, seg_rms = (x[order] for x in (planes.area, planes.normal, planes.offset, planes.rms))

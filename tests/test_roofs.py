@@ -106,10 +106,10 @@ def test_parapet_cap_is_not_a_plane():
     assert seg.roofs.planes[0]["area"] == pytest.approx((18 - 0.7) * (12 - 0.7), rel=1e-3)
 
 
-def _roofs_for(label, b):
+def _roofs_for(label, b, config=RoofConfig()):
     topo = topology(b.faces)
     normals, areas = face_normals(b.vertices, b.faces)
-    return find_roof_planes(label, b.vertices, b.faces, normals, areas, topo, 0.15, RoofConfig())
+    return find_roof_planes(label, b.vertices, b.faces, normals, areas, topo, 0.15, config)
 
 
 def test_coplanar_segments_join_and_a_spanning_segment_stays():
@@ -128,11 +128,15 @@ def test_coplanar_segments_join_and_a_spanning_segment_stays():
     label = seg.segment.copy()
     label[np.isin(label, np.flatnonzero(seg.roofs.segment_plane >= 0))] = label.max() + 1
     _, label = np.unique(label, return_inverse=True)
-    r = _roofs_for(label, b)
-    face_plane = r.segment_plane[label]
     _, area = face_normals(b.vertices, b.faces)
-    s = plane_scores(b.plane, face_plane, area, overlap=0.5, relation=0.1, large_plane_area=10.0)
-    assert s["relations"]["N:1"] == 1 and s["tp"] <= 1
+    # its normals disagree (spread 35 degrees): no roof plane, both true planes missed
+    r = _roofs_for(label, b)
+    s = plane_scores(b.plane, r.segment_plane[label], area, overlap=0.5, relation=0.1, large_plane_area=10.0)
+    assert s["tp"] == 0 and s["fn"] == 2 and s["relations"]["1:0"] == 2
+    # taken as a plane nevertheless, it is an under-segmentation
+    r = _roofs_for(label, b, RoofConfig(max_normal_spread_deg=90.0))
+    s = plane_scores(b.plane, r.segment_plane[label], area, overlap=0.5, relation=0.1, large_plane_area=10.0)
+    assert s["relations"]["N:1"] == 1 and s["tp"] <= 1 and s["fn"] >= 1
 
 
 @pytest.mark.parametrize(

@@ -20,9 +20,8 @@ def test_clean_buildings(archetype):
     on_roof, cover = plane_scores(b, seg.segment)
     assert on_roof == b.n_planes
     assert cover.min() >= 0.95
-    # the simple roof rule (ALGORITHM.md §6) finds the true planes on clean meshes,
-    # except that it also takes the flat roof's parapet top for a roof plane
-    assert int(seg.roof_plane.max()) + 1 == b.n_planes + (archetype == "flat")
+    # the roof rules (ALGORITHM.md §6, rooftops.roofs) find exactly the true planes
+    assert int(seg.roof_plane.max()) + 1 == b.n_planes
 
 
 # Where the noisy case does not reach the bar yet (see README, "Known limits"):

@@ -26,6 +26,10 @@ def test_tiny_workflow_runs_and_reruns_nothing(tmp_path):
         record = json.loads((tmp_path / "results" / name / "segments.json").read_text())
         assert record["roof_plane_count"] == planes
         assert (tmp_path / "results" / name / "segments.ply").exists()
+        roofs = json.loads((tmp_path / "results" / name / "roofs.json").read_text())
+        assert roofs["building"]["roof_type"] == name.removeprefix("demo_")
+        ev = json.loads((tmp_path / "results" / name / "evaluation.json").read_text())
+        assert ev["scores"]["completeness"] == ev["scores"]["correctness"] == 1.0
         assert (tmp_path / "logs" / "segment" / f"{name}.log").exists()
         assert (tmp_path / "results" / "benchmarks" / "segment" / f"{name}.tsv").exists()
     again = run(["--cores", "2", "--directory", str(tmp_path), "--configfile", str(tmp_path / "config" / "config.yaml"), "--dry-run"], REPO)

@@ -22,13 +22,16 @@ def mesh_of(wildcards):
 
 
 def all_outputs():
+    """Roof planes of every dataset; evaluations where ground truth exists (synthetic ones)."""
     names = synthetic_names() + list((config.get("meshes") or {}).keys())
-    return expand("results/{dataset}/segments.json", dataset=names)
+    return expand("results/{dataset}/roofs.json", dataset=names) + expand(
+        "results/{dataset}/evaluation.json", dataset=synthetic_names()
+    )
 
 
-def segment_config_file():
-    """The 'segment' section, written once per run for `rooftops segment --config`."""
-    path = Path(".snakemake/rooftops_segment_config.yaml")
+def section_config_file(section):
+    """One section of the configuration, written once per run for `rooftops ... --config`."""
+    path = Path(f".snakemake/rooftops_{section}_config.yaml")
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump({"segment": config.get("segment", {})}))
+    path.write_text(yaml.safe_dump({section: config.get(section, {})}))
     return str(path)

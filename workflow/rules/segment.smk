@@ -1,4 +1,5 @@
-# Segmentation of one building mesh (`rooftops segment`).
+# Segmentation of one building mesh into roof planes (`rooftops segment`),
+# and its scores against ground truth where the dataset has labels (`rooftops evaluate`).
 
 
 rule segment:
@@ -7,9 +8,13 @@ rule segment:
     output:
         ply="results/{dataset}/segments.ply",
         json="results/{dataset}/segments.json",
+        roofs="results/{dataset}/roofs.json",
+        cityjson="results/{dataset}/roofs.city.json",
+        geojson="results/{dataset}/roofs.geojson",
+        pictures=multiext("results/{dataset}/", "segments.png", "roofs.png"),
     params:
         rooftops=ROOFTOPS,
-        config_file=segment_config_file(),
+        config_file=section_config_file("segment"),
     log:
         "logs/segment/{dataset}.log",
     benchmark:
@@ -21,4 +26,26 @@ rule segment:
         mem_mb=4000,
     shell:
         "{params.rooftops} segment {input.mesh} -o results/{wildcards.dataset}"
+        " --config {params.config_file} > {log} 2>&1"
+
+
+rule evaluate_labels:
+    input:
+        roofs="results/{dataset}/roofs.json",
+        labels="resources/synthetic/{dataset}.ply",
+    output:
+        json="results/{dataset}/evaluation.json",
+        md="results/{dataset}/evaluation.md",
+        picture="results/{dataset}/evaluation.png",
+    params:
+        rooftops=ROOFTOPS,
+        config_file=section_config_file("evaluate"),
+    log:
+        "logs/evaluate/{dataset}.log",
+    conda:
+        "../envs/rooftops.yaml"
+    resources:
+        mem_mb=2000,
+    shell:
+        "{params.rooftops} evaluate results/{wildcards.dataset} --labels {input.labels}"
         " --config {params.config_file} > {log} 2>&1"
