@@ -28,7 +28,7 @@ $(STAMP): pyproject.toml
 
 demo: setup
 	$(BIN)/snakemake --cores 2 --printshellcmds
-	@echo "results: results/demo_<archetype>/segments.ply and segments.json, logs in logs/"
+	@echo "results: results/demo_<archetype>/ (segments.ply, roofs.json, roofs.city.json, roofs.geojson, *.png, evaluation.md), results/counts/evaluation.md; logs in logs/"
 
 test: setup
 	$(BIN)/python -m pytest -q

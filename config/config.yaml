@@ -11,6 +11,11 @@ demo:
 # Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
 meshes: {}
 
+# Manually counted roof planes of your meshes: a CSV with columns model (the
+# name under 'meshes'), manual_planes[, triangles]; results/counts/evaluation.md
+# compares them with the detected counts. The demo datasets use their exact counts.
+manual_counts: null
+
 # Parameters of the segmentation (rooftops.config.SegmentConfig; lengths are
 # factors of the median edge length). `rooftops segment --config` reads this section.
 segment:
@@ -62,7 +67,7 @@ segment:
   roof:
     max_tilt_deg: 80.0  # segments whose normal is within this of vertical (and that face up) are roof candidates
     min_area_fraction: 0.005  # minimum roof-plane area as a fraction of the largest candidate's area
-    min_area_edge_factor: 50.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit)
+    min_area_edge_factor: 20.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit: 20 is about 46 triangles)
     ground_height_fraction: 0.05  # ground: near-horizontal segments whose mean height is within this of the mesh's lowest point, as a fraction of the mesh height
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out

@@ -42,6 +42,10 @@ properties:
     - 'null'
     additionalProperties:
       type: string
+  manual_counts:
+    type:
+    - string
+    - 'null'
   segment:
     type: object
     additionalProperties: false
@@ -210,7 +214,7 @@ properties:
             default: 0.005
           min_area_edge_factor:
             type: number
-            default: 50.0
+            default: 20.0
           ground_height_fraction:
             type: number
             default: 0.05

@@ -143,8 +143,8 @@ class RoofConfig:
     #: minimum roof-plane area as a fraction of the largest candidate's area
     min_area_fraction: float = 0.005
     #: and at least this factor times the squared median edge length (about
-    #: 2.3 triangles of median size per unit)
-    min_area_edge_factor: float = 50.0
+    #: 2.3 triangles of median size per unit: 20 is about 46 triangles)
+    min_area_edge_factor: float = 20.0
     #: ground: near-horizontal segments whose mean height is within this of
     #: the mesh's lowest point, as a fraction of the mesh height
     ground_height_fraction: float = 0.05
@@ -377,6 +377,11 @@ demo:
 # Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
 meshes: {}
 
+# Manually counted roof planes of your meshes: a CSV with columns model (the
+# name under 'meshes'), manual_planes[, triangles]; results/counts/evaluation.md
+# compares them with the detected counts. The demo datasets use their exact counts.
+manual_counts: null
+
 # Parameters of the segmentation (rooftops.config.SegmentConfig; lengths are
 # factors of the median edge length). `rooftops segment --config` reads this section.
 segment:
@@ -451,6 +456,7 @@ def workflow_schema() -> dict:
                 },
             },
             "meshes": {"type": ["object", "null"], "additionalProperties": {"type": "string"}},
+            "manual_counts": {"type": ["string", "null"]},
             "segment": json_schema(),
             "evaluate": json_schema(EvaluateConfig),
         },

@@ -22,11 +22,26 @@ def mesh_of(wildcards):
 
 
 def all_outputs():
-    """Roof planes of every dataset; evaluations where ground truth exists (synthetic ones)."""
+    """Roof planes of every dataset; evaluations where ground truth exists (synthetic
+    ones); the count comparison where counts exist."""
     names = synthetic_names() + list((config.get("meshes") or {}).keys())
-    return expand("results/{dataset}/roofs.json", dataset=names) + expand(
-        "results/{dataset}/evaluation.json", dataset=synthetic_names()
-    )
+    out = expand("results/{dataset}/roofs.json", dataset=names)
+    out += expand("results/{dataset}/evaluation.json", dataset=synthetic_names())
+    if counted_names():
+        out.append("results/counts/evaluation.md")
+    return out
+
+
+def counts_csv():
+    """The manual counts: the configured CSV, or the demo datasets' exact counts."""
+    return config.get("manual_counts") or "resources/synthetic/counts.csv"
+
+
+def counted_names():
+    """Datasets the count comparison covers."""
+    if config.get("manual_counts"):
+        return list((config.get("meshes") or {}).keys())
+    return synthetic_names()
 
 
 def section_config_file(section):

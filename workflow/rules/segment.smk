@@ -49,3 +49,20 @@ rule evaluate_labels:
     shell:
         "{params.rooftops} evaluate results/{wildcards.dataset} --labels {input.labels}"
         " --config {params.config_file} > {log} 2>&1"
+
+
+rule evaluate_counts:
+    input:
+        roofs=expand("results/{dataset}/roofs.json", dataset=counted_names()),
+        counts=counts_csv(),
+    output:
+        json="results/counts/evaluation.json",
+        md="results/counts/evaluation.md",
+    params:
+        rooftops=ROOFTOPS,
+    log:
+        "logs/evaluate/counts.log",
+    conda:
+        "../envs/rooftops.yaml"
+    shell:
+        "{params.rooftops} evaluate results --counts {input.counts} -o results/counts > {log} 2>&1"

@@ -20,3 +20,16 @@ rule synth_building:
     shell:
         "{params.rooftops} synth-building {wildcards.archetype} -o {output} --faces {params.faces}"
         " --seed {params.seed} --noise {params.noise} > {log} 2>&1"
+
+
+rule synth_counts:
+    input:
+        expand("resources/synthetic/{dataset}.ply", dataset=synthetic_names()),
+    output:
+        "resources/synthetic/counts.csv",
+    log:
+        "logs/synth_building/counts.log",
+    conda:
+        "../envs/rooftops.yaml"
+    script:
+        "../scripts/truth_counts.py"
