@@ -3,7 +3,7 @@
 
 # Demo / default dataset: synthetic building meshes with exact roof-plane labels.
 demo:
-  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer
+  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer chimney complex
   faces: 50000   # approximate triangles per building
   seed: 0
   noise: 0.0     # Gaussian vertex noise, fraction of the building size

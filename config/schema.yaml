@@ -27,6 +27,7 @@ properties:
           - cross_gable
           - dormer
           - chimney
+          - complex
       faces:
         type: integer
         minimum: 100

@@ -225,12 +225,101 @@ class SegmentConfig:
         _check(self)
 
 
+# --- synthetic datasets (rooftops synth) ------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    #: image size of every camera (px)
+    width: int = 1600
+    height: int = 1200
+    #: sensor width (mm) of every camera; the focal lengths follow from it
+    sensor_width_mm: float = 13.2
+    #: focal length of the nadir camera (mm)
+    nadir_focal_mm: float = 8.8
+    #: focal length of the four oblique cameras (mm)
+    oblique_focal_mm: float = 10.5
+    #: tilt of the oblique cameras from the nadir (forward, back, left, right)
+    oblique_tilt_deg: float = 45.0
+    #: OpenCV radial distortion of every camera (0: none)
+    k1: float = 0.0
+    k2: float = 0.0
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    #: ground sample distance of the nadir camera on the ground (m/px); sets the altitude
+    gsd: float = 0.03
+    #: overlap of consecutive nadir images along a line, and of neighbouring lines
+    front_overlap: float = 0.8
+    side_overlap: float = 0.6
+    #: the flight lines cover the buildings' extent plus this margin (m)
+    margin: float = 8.0
+    #: direction of the flight lines, degrees clockwise from north
+    heading_deg: float = 0.0
+    #: Gaussian noise of the exposure positions (m) and attitudes (degrees)
+    position_noise_m: float = 0.0
+    attitude_noise_deg: float = 0.0
+    #: images wanted (0: as the overlaps give); the spacings scale to come closest
+    images: int = 0
+
+
+@dataclass(frozen=True)
+class ImagingConfig:
+    #: anti-aliasing: samples x samples rays per pixel
+    samples: int = 2
+    #: sun direction: azimuth clockwise from north, elevation above the horizon
+    sun_azimuth_deg: float = 150.0
+    sun_elevation_deg: float = 50.0
+    shadows: bool = True
+    jpeg_quality: int = 92
+    #: depth maps are written for this many views (spread over the flight)
+    depth_views: int = 3
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    #: trees and cars around the buildings
+    trees: int = 4
+    cars: int = 2
+    #: chimneys, tanks and antennas on some roofs
+    clutter: bool = True
+    #: largest eave / verge overhang drawn (m)
+    max_overhang: float = 0.6
+    #: gap between neighbouring buildings of a street (m)
+    spacing: float = 8.0
+    #: edge length of the scene's triangles (m)
+    edge_length: float = 1.0
+    #: geographic origin of the local frame: latitude, longitude (degrees), ellipsoidal height (m)
+    latitude: float = 52.0116
+    longitude: float = 4.3571
+    altitude: float = 0.0
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    seed: int = 0
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    rig: RigConfig = field(default_factory=RigConfig)
+    flight: FlightConfig = field(default_factory=FlightConfig)
+    imaging: ImagingConfig = field(default_factory=ImagingConfig)
+
+    def __post_init__(self):
+        _check(self)
+
+
 _CHOICES = {
     ("SegmentConfig", "up"): ("z", "y"),
     ("DenoiseConfig", "mode"): ("auto", "on", "off"),
     ("CurvatureConfig", "neighbourhood"): ("geodesic", "ring"),
 }
-_POSITIVE = {"radius_factor", "rings", "clusters", "n_init", "max_iter", "sigma_spatial", "sigma_normal", "width", "height", "fov_deg", "overlap"}
+#: numbers that may be negative (all others must be >= 0)
+_SIGNED = {"latitude", "longitude", "altitude", "k1", "k2", "heading_deg", "north_deg", "azimuth_deg", "elevation_deg"}
+_POSITIVE = {
+    "radius_factor", "rings", "clusters", "n_init", "max_iter", "sigma_spatial", "sigma_normal", "width", "height",
+    "fov_deg", "overlap", "sensor_width_mm", "nadir_focal_mm", "oblique_focal_mm", "gsd", "samples", "edge_length",
+    "jpeg_quality",
+}
 
 
 def _check(cfg) -> None:
@@ -243,7 +332,7 @@ def _check(cfg) -> None:
         if choices and value not in choices:
             raise ConfigError(f"{type(cfg).__name__}.{f.name}: {value!r} is not one of {choices}")
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if value < 0 or (f.name in _POSITIVE and value <= 0):
+            if (value < 0 and f.name not in _SIGNED) or (f.name in _POSITIVE and value <= 0):
                 raise ConfigError(f"{type(cfg).__name__}.{f.name}: {value!r} must be positive")
 
 
@@ -369,7 +458,7 @@ _WORKFLOW_HEAD = """\
 
 # Demo / default dataset: synthetic building meshes with exact roof-plane labels.
 demo:
-  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer
+  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer chimney complex
   faces: 50000   # approximate triangles per building
   seed: 0
   noise: 0.0     # Gaussian vertex noise, fraction of the building size

@@ -17,7 +17,7 @@ from .conftest import NOISE, building, segmented
 
 ROOF_TYPES = {
     "flat": "flat", "gable": "gable", "hip": "hip", "mansard": "mansard",
-    "cross_gable": "complex", "dormer": "complex", "chimney": "gable",
+    "cross_gable": "complex", "dormer": "complex", "chimney": "gable", "complex": "complex",
 }
 #: (archetype, noise) pairs below the bar (see README, known limits)
 SHORT = {("dormer", NOISE)}

@@ -18,7 +18,7 @@ import numpy as np
 from .polymesh import Polygon, mesh_polygons, polygon_area
 
 KINDS = ("ground", "wall", "roof", "object")
-ARCHETYPES = ("flat", "gable", "hip", "mansard", "cross_gable", "dormer", "chimney")
+ARCHETYPES = ("flat", "gable", "hip", "mansard", "cross_gable", "dormer", "chimney", "complex")
 
 
 @dataclass(frozen=True)
@@ -215,8 +215,34 @@ def chimney(L=16.0, W=10.0, H=6.0, pitch=35.0, centre=(11.0, 2.8), size=(0.9, 0.
     return fp, polys, n
 
 
+def complex_roof(L=22.0, W=10.0, H=6.0, pitch=35.0, wing_width=7.0, wing_length=7.0):
+    """An L-shaped house: a main roof hipped at its west end and gabled at the
+    east, and a narrower (so lower-ridged) gable wing flush with the east end
+    reaching south, with a valley: 5 roof planes.
+    """
+    tp = np.tan(np.radians(pitch))
+    hr = H + W / 2 * tp
+    x0 = L - wing_width
+    if not (wing_width < W and x0 > W / 2):
+        raise ValueError("the wing must be narrower than the main roof and clear of the hip")
+    xc = (x0 + L) / 2
+    hw = H + wing_width / 2 * tp
+    yv = L - xc  # the valley's upper end, from the south eave
+    ys = -wing_length
+    fp = np.array([[0, 0], [x0, 0], [x0, ys], [L, ys], [L, W], [0, W]], float)
+    polys = [
+        _roof([[0, 0, H], [x0, 0, H], [xc, yv, hw], [L, 0, H], [L, W / 2, hr], [W / 2, W / 2, hr]], 0),
+        _roof([[L, W, H], [0, W, H], [W / 2, W / 2, hr], [L, W / 2, hr]], 1),
+        _roof([[0, W, H], [0, 0, H], [W / 2, W / 2, hr]], 2),
+        _roof([[x0, ys, H], [x0, 0, H], [xc, yv, hw], [xc, ys, hw]], 3),
+        _roof([[L, 0, H], [L, ys, H], [xc, ys, hw], [xc, yv, hw]], 4),
+    ]
+    return fp, polys, 5
+
+
 _BUILDERS = {
-    "flat": flat, "gable": gable, "hip": hip, "mansard": mansard, "cross_gable": cross_gable, "dormer": dormer, "chimney": chimney,
+    "flat": flat, "gable": gable, "hip": hip, "mansard": mansard, "cross_gable": cross_gable, "dormer": dormer,
+    "chimney": chimney, "complex": complex_roof,
 }
 
 
