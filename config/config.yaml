@@ -8,6 +8,10 @@ demo:
   seed: 0
   noise: 0.0     # Gaussian vertex noise, fraction of the building size
 
+# Rendered oblique UAV datasets to (re)generate into resources/datasets/<name>:
+# presets of synthetic/presets (tiny, street, gable, ...), archetypes or scene files.
+datasets: [tiny]
+
 # Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
 meshes: {}
 

@@ -47,6 +47,12 @@ properties:
     type:
     - string
     - 'null'
+  datasets:
+    type:
+    - array
+    - 'null'
+    items:
+      type: string
   segment:
     type: object
     additionalProperties: false

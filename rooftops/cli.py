@@ -1,4 +1,4 @@
-"""Command-line interface: ``rooftops segment | evaluate | synth-building``."""
+"""Command-line interface: ``rooftops segment | evaluate | synth | synth-building``."""
 
 from __future__ import annotations
 
@@ -57,6 +57,15 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _synth(args) -> int:
+    from .synth.dataset import generate
+    from .synth.presets import resolve
+
+    name, scene, config = resolve(args.scene, seed=args.seed, images=args.images, size=args.size, gsd=args.gsd, overrides=args.set)
+    generate(args.output, scene, config, name=args.name or name, progress=not args.quiet)
+    return 0
+
+
 def _synth_building(args) -> int:
     from .export import segment_colours, write_labelled_ply
     from .synth.buildings import KINDS, building_mesh
@@ -99,6 +108,18 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a threshold, e.g. overlap=0.6")
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_evaluate)
+
+    sy = sub.add_parser("synth", help="render a synthetic oblique UAV dataset with exact ground truth")
+    sy.add_argument("scene", help="an archetype, a preset of synthetic/presets (e.g. tiny, street), or a scene YAML file")
+    sy.add_argument("-o", "--output", type=Path, required=True, help="dataset folder")
+    sy.add_argument("--seed", type=int, help="random seed (building parameters, clutter, textures)")
+    sy.add_argument("--images", type=int, help="number of images wanted (the flight's spacings scale to it)")
+    sy.add_argument("--size", help="image size WxH, e.g. 1600x1200")
+    sy.add_argument("--gsd", type=float, help="ground sample distance of the nadir camera (m/px)")
+    sy.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. rig.oblique_tilt_deg=40")
+    sy.add_argument("--name", help="dataset name (default: the scene's)")
+    sy.add_argument("--quiet", action="store_true")
+    sy.set_defaults(func=_synth)
 
     syn = sub.add_parser("synth-building", help="write a synthetic building mesh with ground-truth plane labels (PLY)")
     syn.add_argument("archetype", choices=ARCHETYPES)

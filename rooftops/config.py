@@ -253,8 +253,9 @@ class FlightConfig:
     #: overlap of consecutive nadir images along a line, and of neighbouring lines
     front_overlap: float = 0.8
     side_overlap: float = 0.6
-    #: the flight lines cover the buildings' extent plus this margin (m)
-    margin: float = 8.0
+    #: the flight lines cover the buildings' extent plus this margin (m), so
+    #: that the obliques of the outer exposures see the facades
+    margin: float = 12.0
     #: direction of the flight lines, degrees clockwise from north
     heading_deg: float = 0.0
     #: Gaussian noise of the exposure positions (m) and attitudes (degrees)
@@ -463,6 +464,10 @@ demo:
   seed: 0
   noise: 0.0     # Gaussian vertex noise, fraction of the building size
 
+# Rendered oblique UAV datasets to (re)generate into resources/datasets/<name>:
+# presets of synthetic/presets (tiny, street, gable, ...), archetypes or scene files.
+datasets: [tiny]
+
 # Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
 meshes: {}
 
@@ -546,6 +551,7 @@ def workflow_schema() -> dict:
             },
             "meshes": {"type": ["object", "null"], "additionalProperties": {"type": "string"}},
             "manual_counts": {"type": ["string", "null"]},
+            "datasets": {"type": ["array", "null"], "items": {"type": "string"}},
             "segment": json_schema(),
             "evaluate": json_schema(EvaluateConfig),
         },

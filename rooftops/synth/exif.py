@@ -63,15 +63,17 @@ DEFAULT_MAKE = "rooftops"
 DEFAULT_MODEL_PREFIX = "synthetic-rig-"
 #: EXIF date-time layout
 DATETIME_PATTERN = re.compile(r"^\d{4}:\d{2}:\d{2} \d{2}:\d{2}:\d{2}$")
-#: tags below this id (and Copyright) belong to IFD0; the others of ``extra`` to the Exif IFD
+#: tags below this id (TIFF tags, Copyright included) belong to IFD0; the others of ``extra`` to the Exif IFD
 EXIF_IFD_FIRST_TAG = 0x829A
+#: permissions of the written files (mkstemp makes them 0600)
+FILE_MODE = 0o644
 #: JPEG chroma subsampling (Pillow: 0 = 4:4:4, 2 = 4:2:0 as in camera JPEGs)
 JPEG_SUBSAMPLING = 2
 
 
 def _rational(value: float, denominator: int, name: str) -> IFDRational:
     """Non-negative ``value`` as an exact EXIF RATIONAL round(value * denominator) / denominator."""
-    numerator = int(round(float(value) * denominator))
+    numerator = round(float(value) * denominator)
     if numerator < 0 or numerator > RATIONAL_MAX:
         raise ValueError(f"{name}={value} does not fit an EXIF RATIONAL with denominator {denominator}")
     f = Fraction(numerator, denominator)
@@ -82,7 +84,7 @@ def dms(degrees: float) -> tuple[IFDRational, IFDRational, IFDRational]:
     """|degrees| as EXIF (degrees, minutes, seconds) RATIONALs, seconds to
     1 / :data:`GPS_SECONDS_DENOMINATOR` (the rounding carries into minutes and
     degrees, so the seconds never reach 60)."""
-    units = int(round(abs(float(degrees)) * 3600 * GPS_SECONDS_DENOMINATOR))
+    units = round(abs(float(degrees)) * 3600 * GPS_SECONDS_DENOMINATOR)
     d, rest = divmod(units, 3600 * GPS_SECONDS_DENOMINATOR)
     m, s = divmod(rest, 60 * GPS_SECONDS_DENOMINATOR)
     f = Fraction(s, GPS_SECONDS_DENOMINATOR)
@@ -154,7 +156,7 @@ def exif_bytes(
         sub[B.DateTimeOriginal] = datetime
     sub[B.FocalLength] = _rational(focal_mm, FOCAL_DENOMINATOR, "focal_mm")
     if focal_35mm is not None:
-        f35 = int(round(float(focal_35mm)))
+        f35 = round(float(focal_35mm))
         if not 0 < f35 < 2**16:
             raise ValueError(f"focal_35mm must round to a SHORT in [1, 65535], got {focal_35mm!r}")
         sub[B.FocalLengthIn35mmFilm] = f35
@@ -167,7 +169,7 @@ def exif_bytes(
         tag = _tag_id(key)
         if isinstance(key, str) and key in ExifTags.GPS.__members__:
             exif.get_ifd(ExifTags.IFD.GPSInfo)[tag] = _tag_value(value)
-        elif tag < EXIF_IFD_FIRST_TAG or tag == B.Copyright:
+        elif tag < EXIF_IFD_FIRST_TAG:
             exif[tag] = _tag_value(value)
         else:
             sub[tag] = _tag_value(value)
@@ -182,7 +184,7 @@ def write_jpeg(
     focal_35mm: float | None,
     gps=None,
     make: str = DEFAULT_MAKE,
-    model: str | None = None,
+    model: str = DEFAULT_MODEL_PREFIX + "camera",
     datetime: str | None = None,
     quality: int = 92,
     extra: dict | None = None,
@@ -203,16 +205,16 @@ def write_jpeg(
     gps
         (lat_deg, lon_deg, alt_m) (WGS84, ellipsoidal altitude) or None.
     make, model
-        ``Make`` and ``Model``; ``model`` defaults to
-        ``"synthetic-rig-" + <file stem>``; give one model per rig camera.
+        ``Make`` and ``Model``; pass ``model="synthetic-rig-<cam>"`` with one
+        name per rig camera so that COLMAP gives each its own camera.
     datetime
         ``DateTimeOriginal`` as ``"YYYY:MM:DD HH:MM:SS"``, or None (no tag).
     quality
-        JPEG quality (1..95).
+        JPEG quality (1..100).
     extra
         More tags, {tag id or ``ExifTags.Base`` / ``ExifTags.GPS`` name:
         value}: GPS names go to the GPS IFD, TIFF tags (id < 0x829A) to IFD0,
-        the others to the Exif IFD; floats are written as RATIONALs
+        the others to the Exif IFD (give GPS tags by name); floats are written as RATIONALs
         (denominator <= 1e6).  They override the tags above.
 
     Returns
@@ -223,8 +225,8 @@ def write_jpeg(
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
         raise ValueError(f"image must be (h, w, 3) uint8 RGB, got {img.shape} {img.dtype}")
-    if not 1 <= int(quality) <= 95:
-        raise ValueError(f"quality must lie in [1, 95], got {quality!r}")
+    if not 1 <= int(quality) <= 100:
+        raise ValueError(f"quality must lie in [1, 100], got {quality!r}")
     h, w = img.shape[:2]
     exif = exif_bytes(
         w,
@@ -233,15 +235,16 @@ def write_jpeg(
         focal_35mm=focal_35mm,
         gps=gps,
         make=make,
-        model=DEFAULT_MODEL_PREFIX + path.stem if model is None else model,
+        model=model,
         datetime=datetime,
         extra=extra,
     )
-    pil = Image.fromarray(np.ascontiguousarray(img), mode="RGB") if False else Image.fromarray(np.ascontiguousarray(img))
+    pil = Image.fromarray(np.ascontiguousarray(img))
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             pil.save(f, format="JPEG", quality=int(quality), subsampling=JPEG_SUBSAMPLING, exif=exif, optimize=False)
+        os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

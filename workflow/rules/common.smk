@@ -29,6 +29,7 @@ def all_outputs():
     out += expand("results/{dataset}/evaluation.json", dataset=synthetic_names())
     if counted_names():
         out.append("results/counts/evaluation.md")
+    out += expand("resources/datasets/{name}", name=config.get("datasets") or [])
     return out
 
 

@@ -33,3 +33,24 @@ rule synth_counts:
         "../envs/rooftops.yaml"
     script:
         "../scripts/truth_counts.py"
+
+
+rule synth_dataset:
+    """A rendered oblique UAV dataset (images, EXIF GPS, ground truth) of a preset,
+    an archetype or a scene file of synthetic/presets (`rooftops synth`)."""
+    output:
+        directory("resources/datasets/{name}"),
+    params:
+        rooftops=ROOFTOPS,
+        seed=config["demo"]["seed"],
+    log:
+        "logs/synth_dataset/{name}.log",
+    benchmark:
+        "results/benchmarks/synth_dataset/{name}.tsv"
+    threads: 1
+    conda:
+        "../envs/rooftops.yaml"
+    resources:
+        mem_mb=4000,
+    shell:
+        "{params.rooftops} synth {wildcards.name} -o {output} --seed {params.seed} > {log} 2>&1"

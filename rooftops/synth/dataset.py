@@ -1,0 +1,213 @@
+"""A synthetic oblique UAV dataset with exact ground truth: ``rooftops synth``.
+
+Layout of DIR::
+
+    images/<camera>/<exposure>.jpg   5-camera rig images, EXIF focal length + GPS
+    gt/scene.ply                     scene mesh, int face properties building, kind,
+                                     gt_plane (roof-plane id, -1 elsewhere), material
+    gt/sparse/                       the true cameras in COLMAP's text model (cameras,
+                                     images, rigs, frames; same local frame)
+    gt/depth/<camera>_<exposure>.npy depth maps (float32, along the optical axis, 0 = sky)
+    manual_counts.csv                roof planes per building, for `rooftops evaluate --counts`
+    contact.jpg                      contact sheet: each camera's view nearest the buildings
+    dataset.json                     everything above: generator version, seed, configuration,
+                                     scene, geographic origin, flight, images with their GPS
+
+The local frame is metric ENU (x east, y north, z up) about the geographic
+origin of ``dataset.json``.  Generation is deterministic: the same
+configuration and seed give byte-identical files.
+"""
+
+from __future__ import annotations
+
+# cv2 before anything that may import pycolmap (project rule)
+import cv2  # isort: skip
+
+import csv
+import json
+import shutil
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..config import SynthConfig, to_dict
+from ..export import atomic_outdir, segment_colours, write_labelled_ply
+from .flight import CAMERAS, FlightPlan, flight_plan, rig_cameras, sensor_from_rig
+from .scene import SCENE_KINDS, Scene, SceneSpec, build_scene, random_scene
+
+#: the fixed capture time written to EXIF (deterministic output)
+CAPTURE_DATETIME = "2026:06:21 12:00:00"
+#: contact-sheet thumbnails are this wide (px)
+THUMB_WIDTH = 480
+#: EXIF FocalPlaneResolutionUnit for millimetres
+EXIF_UNIT_MM = 4
+
+
+def focal_plane_tags(cam) -> dict:
+    """EXIF focal-plane resolution (px per mm), from which COLMAP's focal-length prior
+    is exact (FocalLengthIn35mmFilm holds whole millimetres only: ~2 % off)."""
+    px_per_mm = cam.width / cam.sensor_width_mm
+    return {"FocalPlaneXResolution": px_per_mm, "FocalPlaneYResolution": px_per_mm, "FocalPlaneResolutionUnit": EXIF_UNIT_MM}
+
+
+def image_name(camera: str, exposure: int) -> str:
+    return f"{camera}/{exposure:04d}.jpg"
+
+
+def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), name: str = "dataset", progress=True) -> dict:
+    """Render the dataset into ``out`` (atomically: a failed run leaves nothing); returns dataset.json's content."""
+    from .colmap_model import RigModel, write_model
+    from .exif import write_jpeg
+    from .geo import enu_to_wgs84
+    from .imaging import SceneRenderer
+
+    log = (lambda msg: print(f"[rooftops synth] {msg}", file=sys.stderr, flush=True)) if progress else (lambda msg: None)
+    t0 = time.perf_counter()
+    scene = build_scene(scene_spec, config.scene.edge_length)
+    fp = np.concatenate(scene.footprints)
+    plan = flight_plan(fp.min(axis=0), fp.max(axis=0), config.rig, config.flight, config.seed)
+    cams = rig_cameras(config.rig)
+    origin = (config.scene.latitude, config.scene.longitude, config.scene.altitude)
+    log(f"{name}: {len(scene.faces)} faces, {len(scene_spec.buildings)} building(s), {plan.n_images} images "
+        f"({len(plan.exposures)} exposures x {len(CAMERAS)} cameras) at {plan.altitude:.1f} m")
+    im = config.imaging
+    renderer = SceneRenderer(scene.vertices, scene.faces, scene.material, config.seed,
+                             sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows)
+    depth_at = set(np.linspace(0, plan.n_images - 1, im.depth_views).round().astype(int).tolist()) if im.depth_views else set()
+    centres = np.array([e.centre for e in plan.exposures])
+    best_view = contact_views(plan, fp.mean(axis=0))
+    gps = enu_to_wgs84(centres, origin)
+    with atomic_outdir(out) as tmp:
+        images, k = [], 0
+        thumbs = {}
+        for e in plan.exposures:
+            for cam_name in CAMERAS:
+                cam, pose = cams[cam_name], e.poses[cam_name]
+                image, depth = renderer.render(cam, pose, im.samples)
+                rel = image_name(cam_name, e.index)
+                (tmp / "images" / cam_name).mkdir(parents=True, exist_ok=True)
+                write_jpeg(tmp / "images" / rel, image, focal_mm=cam.focal_mm, focal_35mm=None,
+                           gps=tuple(float(x) for x in gps[e.index]), model=f"synthetic-rig-{cam_name}",
+                           datetime=CAPTURE_DATETIME, quality=im.jpeg_quality, extra=focal_plane_tags(cam))
+                if k in depth_at:
+                    (tmp / "gt" / "depth").mkdir(parents=True, exist_ok=True)
+                    np.save(tmp / "gt" / "depth" / f"{cam_name}_{e.index:04d}.npy", depth)
+                if e.index == best_view[cam_name]:
+                    thumbs[cam_name] = image
+                images.append({"id": k + 1, "name": rel, "camera": cam_name, "exposure": e.index, "line": e.line,
+                               "gps": [float(x) for x in gps[e.index]], "centre": [float(x) for x in e.centre],
+                               "depth": f"gt/depth/{cam_name}_{e.index:04d}.npy" if k in depth_at else None})
+                k += 1
+            log(f"exposure {e.index + 1}/{len(plan.exposures)} ({k} images, {time.perf_counter() - t0:.1f} s)")
+
+        # ground truth: scene mesh, cameras, counts
+        (tmp / "gt").mkdir(exist_ok=True)
+        write_labelled_ply(tmp / "gt" / "scene.ply", scene.vertices, scene.faces,
+                           {"building": scene.building, "kind": scene.kind, "gt_plane": scene.plane, "material": scene.material},
+                           segment_colours(scene.plane))
+        cam_ids = {c: i + 1 for i, c in enumerate(CAMERAS)}
+        entries = [(img["id"], cam_ids[img["camera"]], img["name"], plan.exposures[img["exposure"]].poses[img["camera"]]) for img in images]
+        by_frame: dict[int, dict[int, int]] = {}
+        for img in images:
+            by_frame.setdefault(img["exposure"], {})[cam_ids[img["camera"]]] = img["id"]
+        rel_poses = sensor_from_rig(plan)
+        rig = RigModel({cam_ids[c]: rel_poses[c] for c in CAMERAS},
+                       [(f + 1, by_frame[f], plan.exposures[f].poses["nadir"]) for f in sorted(by_frame)])
+        write_model(tmp / "gt" / "sparse", {cam_ids[c]: cams[c] for c in CAMERAS}, entries, rig)
+        rows = building_counts(scene, name)
+        with open(tmp / "manual_counts.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=["model", "manual_planes", "archetype"])
+            writer.writeheader()
+            writer.writerows(rows)
+        write_contact_sheet(tmp / "contact.jpg", thumbs)
+        record = dataset_record(name, scene, plan, config, origin, images, rows, cams)
+        (tmp / "dataset.json").write_text(json.dumps(record, indent=1))
+    log(f"done: {plan.n_images} images in {time.perf_counter() - t0:.1f} s -> {out}")
+    return record
+
+
+def building_counts(scene: Scene, name: str) -> list[dict]:
+    """One row per building: its roof planes as a person would count them."""
+    many = len(scene.spec.buildings) > 1
+    return [
+        {"model": f"{name}_{b}" if many else name, "manual_planes": n, "archetype": bs.archetype}
+        for b, (bs, n) in enumerate(zip(scene.spec.buildings, scene.planes_per_building))
+    ]
+
+
+def contact_views(plan: FlightPlan, target_xy: np.ndarray) -> dict[str, int]:
+    """Per camera, the exposure whose optical axis meets the ground nearest the target."""
+    out = {}
+    for cam_name in CAMERAS:
+        best, dist = 0, np.inf
+        for e in plan.exposures:
+            pose = e.poses[cam_name]
+            axis = pose.R[2]
+            if axis[2] >= 0:
+                continue
+            ground = pose.centre - axis * pose.centre[2] / axis[2]
+            d = np.linalg.norm(ground[:2] - target_xy)
+            if d < dist:
+                best, dist = e.index, d
+        out[cam_name] = best
+    return out
+
+
+def write_contact_sheet(path: Path, thumbs: dict) -> None:
+    """A row of the rig's views (nadir first), labelled, as one JPEG."""
+    tiles = []
+    for cam_name in CAMERAS:
+        if cam_name not in thumbs:
+            continue
+        img = thumbs[cam_name]
+        h = int(round(img.shape[0] * THUMB_WIDTH / img.shape[1]))
+        t = cv2.resize(img, (THUMB_WIDTH, h), interpolation=cv2.INTER_AREA)
+        cv2.putText(t, cam_name, (8, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
+        tiles.append(t)
+    if tiles:
+        sheet = np.concatenate(tiles, axis=1)
+        cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 88])
+
+
+def dataset_record(name, scene: Scene, plan: FlightPlan, config: SynthConfig, origin, images, rows, cams) -> dict:
+    return {
+        "format": "rooftops.synthetic",
+        "format_version": 1,
+        "generator": f"rooftops {__version__}",
+        "name": name,
+        "seed": config.seed,
+        "config": to_dict(config),
+        "origin": {"latitude": origin[0], "longitude": origin[1], "altitude": origin[2], "frame": "ENU, metres"},
+        "scene": {
+            "buildings": [_jsonable(asdict(b)) for b in scene.spec.buildings],
+            "trees": scene.spec.trees, "cars": scene.spec.cars,
+            "faces": int(len(scene.faces)), "kinds": list(SCENE_KINDS),
+            "roof_planes": [int(n) for n in scene.planes_per_building],
+            "footprints": [f.round(4).tolist() for f in scene.footprints],
+        },
+        "flight": {
+            "altitude": plan.altitude, "along_spacing": plan.along_spacing, "line_spacing": plan.line_spacing,
+            "front_overlap": plan.front_overlap, "side_overlap": plan.side_overlap,
+            "exposures": len(plan.exposures), "images": plan.n_images,
+        },
+        "cameras": {c: {"model": cam.model, "width": cam.width, "height": cam.height, "params": cam.params,
+                        "focal_mm": cam.focal_mm} for c, cam in cams.items()},
+        "images": images,
+        "files": {"images": "images/", "scene_mesh": "gt/scene.ply", "colmap_model": "gt/sparse/",
+                  "depth_maps": "gt/depth/", "manual_counts": "manual_counts.csv", "contact_sheet": "contact.jpg"},
+        "counts": rows,
+    }
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    return x

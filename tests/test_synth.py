@@ -1,0 +1,215 @@
+"""Synthetic oblique datasets: scenes, rig and flight, and the tiny preset end to end."""
+
+import cv2  # noqa: F401  (before pycolmap)
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+
+from rooftops.cli import main
+from rooftops.config import ConfigError, FlightConfig, RigConfig
+from rooftops.export import read_face_property
+from rooftops.synth.flight import CAMERAS, flight_plan, rig_cameras, sensor_from_rig
+from rooftops.synth.presets import preset_names, resolve
+from rooftops.synth.scene import SCENE_KINDS, BuildingSpec, Clutter, SceneSpec, build_scene
+
+
+def test_flight_plan_geometry():
+    rig, flight = RigConfig(), FlightConfig()
+    plan = flight_plan((0, 0), (20, 12), rig, flight)
+    cams = rig_cameras(rig)
+    assert plan.altitude == pytest.approx(flight.gsd * cams["nadir"].fx)
+    assert plan.front_overlap == pytest.approx(0.8) and plan.side_overlap == pytest.approx(0.6)
+    assert plan.along_spacing == pytest.approx(0.2 * rig.height * flight.gsd)
+    centres = np.array([e.centre for e in plan.exposures])
+    assert np.allclose(centres[:, 2], plan.altitude)
+    # the area (plus margin) is covered: lines span it across, exposures along
+    assert centres[:, 0].min() <= -flight.margin + plan.line_spacing and centres[:, 0].max() >= 20 + flight.margin - plan.line_spacing
+    for e in plan.exposures[:3]:
+        n = e.poses["nadir"]
+        assert n.R[2] @ [0, 0, -1] == pytest.approx(1.0)  # nadir looks straight down
+        for name in CAMERAS[1:]:
+            assert np.degrees(np.arccos(e.poses[name].R[2] @ n.R[2])) == pytest.approx(rig.oblique_tilt_deg)
+        assert np.allclose(e.poses["forward"].centre, e.centre)
+    # the rig is rigid: sensor-from-rig poses are the same at every exposure
+    rel = sensor_from_rig(plan)
+    for e in plan.exposures:
+        for name, r in rel.items():
+            R = r.R @ e.poses["nadir"].R
+            assert np.allclose(R, e.poses[name].R, atol=1e-12)
+
+
+def test_flight_plan_image_count():
+    rig = RigConfig()
+    few = flight_plan((0, 0), (20, 12), rig, FlightConfig(images=20))
+    assert few.n_images == 20 and few.front_overlap == pytest.approx(0.8)
+    many = flight_plan((0, 0), (20, 12), rig, FlightConfig(images=400))
+    assert abs(many.n_images - 400) <= 60 and many.front_overlap > 0.8
+
+
+def test_scene_ground_truth_overhang_and_clutter():
+    spec = SceneSpec((
+        BuildingSpec("gable", {"L": 12.0, "W": 8.0, "H": 5.0, "pitch": 35.0}, (0.0, 0.0), 0.0, 0.5,
+                     (Clutter("chimney", 0, (0.5, 0.5), (0.8, 0.8), 1.0),)),
+        BuildingSpec("hip", {"L": 14.0, "W": 9.0, "H": 5.0, "pitch": 30.0}, (25.0, 0.0), 90.0, 0.0),
+    ), trees=2, cars=1)
+    s = build_scene(spec)
+    assert s.planes_per_building == [2, 4]
+    assert sorted(np.unique(s.plane[s.building == 0]).tolist()) == [-1, 0, 1]
+    assert sorted(np.unique(s.plane[s.building == 1]).tolist()) == [-1, 2, 3, 4, 5]
+    assert set(np.unique(s.kind).tolist()) == set(range(len(SCENE_KINDS)))
+    # the gable's roof reaches 0.5 m beyond its walls (footprint 12 x 8 about its centre)
+    roof = s.vertices[s.faces[s.plane == 0]].reshape(-1, 3)
+    fp = s.footprints[0]
+    assert roof[:, 0].min() == pytest.approx(fp[:, 0].min() - 0.5, abs=1e-6)
+    # the chimney's top stands above the ridge
+    chimney = s.vertices[s.faces[(s.kind == SCENE_KINDS.index("object")) & (s.building == 0)]].reshape(-1, 3)
+    ridge = roof[:, 2].max()
+    assert chimney[:, 2].max() > ridge - 1.0 and len(chimney)
+
+
+def test_presets_and_errors():
+    assert {"tiny", "street", "gable", "mansard", "flat", "dormer", "complex"} <= set(preset_names())
+    name, spec, cfg = resolve("tiny", seed=3, size="800x600", gsd=0.05, images=25)
+    assert name == "tiny" and cfg.seed == 3 and (cfg.rig.width, cfg.rig.height) == (800, 600)
+    assert cfg.flight.gsd == 0.05 and cfg.flight.images == 25
+    assert resolve("hip")[1].buildings[0].archetype == "hip"
+    with pytest.raises(ConfigError, match="not an archetype"):
+        resolve("castle")
+    with pytest.raises(ConfigError, match="WxH"):
+        resolve("tiny", size="big")
+
+
+# --- the tiny preset, rendered ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    d = tmp_path_factory.mktemp("synth")
+    assert main(["synth", "tiny", "-o", str(d / "a"), "--quiet"]) == 0
+    return d
+
+
+def _hashes(folder):
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_tiny_dataset_contents(tiny):
+    d = tiny / "a"
+    record = json.loads((d / "dataset.json").read_text())
+    assert record["seed"] == 0 and record["generator"].startswith("rooftops")
+    assert 15 <= len(record["images"]) <= 25
+    for img in record["images"]:
+        im = cv2.imread(str(d / "images" / img["name"]))
+        assert im.shape == (480, 640, 3)
+        assert im.std() > 20  # textured, not blank
+    assert (d / "gt" / "sparse" / "cameras.txt").exists() and (d / "gt" / "sparse" / "images.txt").exists()
+    assert len(list((d / "gt" / "depth").glob("*.npy"))) == 5
+    assert (d / "contact.jpg").exists()
+    rows = (d / "manual_counts.csv").read_text().splitlines()
+    assert rows[0].startswith("model,manual_planes") and rows[1].split(",")[:2] == ["tiny", "2"]
+    plane = read_face_property(d / "gt" / "scene.ply", "gt_plane")
+    assert sorted(np.unique(plane).tolist()) == [-1, 0, 1]
+
+
+def test_same_seed_same_bytes(tiny):
+    assert main(["synth", "tiny", "-o", str(tiny / "b"), "--quiet"]) == 0
+    assert _hashes(tiny / "a") == _hashes(tiny / "b")
+    assert main(["synth", "tiny", "-o", str(tiny / "c"), "--seed", "1", "--quiet"]) == 0
+    assert _hashes(tiny / "a")["images/nadir/0000.jpg"] != _hashes(tiny / "c")["images/nadir/0000.jpg"]
+
+
+def _roof_corners(mesh_path):
+    """3D corners (k, 3) of the roof planes' outlines in a labelled scene mesh."""
+    import trimesh
+
+    from rooftops.outline import boundary_loops
+    from rooftops.topology import topology
+
+    mesh = trimesh.load(mesh_path, process=False)
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    plane = read_face_property(mesh_path, "gt_plane")
+    corners = []
+    for loops in boundary_loops(f, plane, topology(f)).values():
+        for loop in loops:
+            ring = v[loop]
+            a, b = ring - np.roll(ring, 1, axis=0), np.roll(ring, -1, axis=0) - ring
+            cos = np.einsum("ij,ij->i", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-12)
+            corners.append(ring[cos < np.cos(np.radians(20))])
+    return np.concatenate(corners)
+
+
+def _corner_hits(depth, uv, z, window=1, beyond=2, tol=0.3, jump=0.5):
+    """Per corner: a pixel within ``window`` px shows the roof at the corner's depth,
+    and one within ``beyond`` px shows something clearly behind it (the roof ends there)."""
+    h, w = depth.shape
+    ok = []
+    for (u, v), zc in zip(uv, z):
+        j, i = np.meshgrid(np.arange(w), np.arange(h))
+        dist = np.hypot(j + 0.5 - u, i + 0.5 - v)
+        near = depth[dist <= window + 0.5]
+        around = depth[dist <= beyond + 0.5]
+        ok.append(bool((np.abs(near - zc) < tol).any() and ((around - zc > jump) | (around == 0)).any()))
+    return np.array(ok)
+
+
+def test_roof_corners_project_onto_rendered_corners(tiny):
+    """Roof corners projected with the written COLMAP cameras land within 1 px of the
+    rendered roof's corners: the depth map shows the roof there and its edge just beyond."""
+    from rooftops.synth.camera import Camera
+    from rooftops.synth.colmap_model import read_model
+
+    d = tiny / "a"
+    record = json.loads((d / "dataset.json").read_text())
+    model = read_model(d / "gt" / "sparse")
+    corners = _roof_corners(d / "gt" / "scene.ply")
+    poses = {name: (cam_id, pose) for _, cam_id, name, pose in model.images}
+    checked = 0
+    for img in record["images"]:
+        if img["depth"] is None or img["camera"] != "nadir":
+            continue
+        depth = np.load(d / img["depth"])
+        cam_id, pose = poses[img["name"]]
+        cam = model.cameras[cam_id]
+        pc = pose.to_camera(corners)
+        uv = cam.project(pc)
+        inside = (pc[:, 2] > 0) & (uv[:, 0] > 3) & (uv[:, 1] > 3) & (uv[:, 0] < cam.width - 3) & (uv[:, 1] < cam.height - 3)
+        if inside.sum() < 3:
+            continue
+        assert _corner_hits(depth, uv[inside], pc[inside, 2]).all()
+        # a camera 3 px off does not pass: the check is sharp enough
+        shifted = Camera(cam.width, cam.height, cam.fx, cam.fy, cam.cx + 3.0, cam.cy + 3.0)
+        assert not _corner_hits(depth, shifted.project(pc[inside]), pc[inside, 2]).all()
+        checked += 1
+    assert checked >= 2
+
+
+def test_gps_exif_read_by_pycolmap_as_pose_priors(tiny, tmp_path):
+    import pycolmap
+
+    d = tiny / "a"
+    record = json.loads((d / "dataset.json").read_text())
+    options = pycolmap.FeatureExtractionOptions()
+    options.use_gpu = False
+    options.num_threads = 2
+    options.sift.max_num_features = 64
+    database = tmp_path / "database.db"
+    pycolmap.extract_features(database, d / "images", extraction_options=options, device=pycolmap.Device.cpu)
+    with pycolmap.Database.open(database) as db:
+        by_name = {im.name: im for im in db.read_all_images()}
+        priors = {p.corr_data_id.id: p for p in db.read_all_pose_priors()}
+        cameras = {c.camera_id: c for c in db.read_all_cameras()}
+    assert len(by_name) == len(record["images"])
+    for img in record["images"]:
+        image = by_name[img["name"]]
+        prior = priors[image.image_id]
+        assert prior.coordinate_system == pycolmap.PosePriorCoordinateSystem.WGS84
+        lat, lon, alt = prior.position
+        assert abs(lat - img["gps"][0]) < 1e-8 and abs(lon - img["gps"][1]) < 1e-8 and abs(alt - img["gps"][2]) < 1e-3
+        camera = cameras[image.camera_id]
+        assert camera.has_prior_focal_length
+        assert camera.focal_length == pytest.approx(record["cameras"][img["camera"]]["params"][0], rel=1e-6)
+    # one COLMAP camera per rig sensor (make, model, focal and size group the images)
+    assert len({im.camera_id for im in by_name.values()}) == len(CAMERAS)
