@@ -79,7 +79,8 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
                              sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows)
     depth_at = set(np.linspace(0, plan.n_images - 1, im.depth_views).round().astype(int).tolist()) if im.depth_views else set()
     centres = np.array([e.centre for e in plan.exposures])
-    best_view = contact_views(plan, fp.mean(axis=0))
+    roof = scene.vertices[scene.faces[scene.plane >= 0].reshape(-1)]
+    best_view = contact_views(plan, cams, np.r_[fp.mean(axis=0), roof[:, 2].mean() if len(roof) else 0.0])
     gps = enu_to_wgs84(centres, origin)
     with atomic_outdir(out) as tmp:
         images, k = [], 0
@@ -139,21 +140,15 @@ def building_counts(scene: Scene, name: str) -> list[dict]:
     ]
 
 
-def contact_views(plan: FlightPlan, target_xy: np.ndarray) -> dict[str, int]:
-    """Per camera, the exposure whose optical axis meets the ground nearest the target."""
+def contact_views(plan: FlightPlan, cams: dict, target: np.ndarray) -> dict[str, int]:
+    """Per camera, the exposure that sees the target point (3,) nearest its image centre."""
     out = {}
     for cam_name in CAMERAS:
-        best, dist = 0, np.inf
-        for e in plan.exposures:
-            pose = e.poses[cam_name]
-            axis = pose.R[2]
-            if axis[2] >= 0:
-                continue
-            ground = pose.centre - axis * pose.centre[2] / axis[2]
-            d = np.linalg.norm(ground[:2] - target_xy)
-            if d < dist:
-                best, dist = e.index, d
-        out[cam_name] = best
+        cam = cams[cam_name]
+        pts = np.array([e.poses[cam_name].to_camera(target[None])[0] for e in plan.exposures])
+        uv = cam.project(np.where(pts[:, 2:3] > 0, pts, 1.0))
+        off = np.hypot(uv[:, 0] - cam.cx, uv[:, 1] - cam.cy)
+        out[cam_name] = int(np.argmin(np.where(pts[:, 2] > 0, off, np.inf)))
     return out
 
 
@@ -211,3 +206,23 @@ def _jsonable(x):
     if isinstance(x, np.generic):
         return x.item()
     return x
+
+
+def render_contact_sheet(path, scene_spec: SceneSpec, config: SynthConfig = SynthConfig()) -> Path:
+    """Only the contact sheet of a dataset (the five views of :func:`contact_views`), for documentation."""
+    from .imaging import SceneRenderer
+
+    scene = build_scene(scene_spec, config.scene.edge_length)
+    fp = np.concatenate(scene.footprints)
+    plan = flight_plan(fp.min(axis=0), fp.max(axis=0), config.rig, config.flight, config.seed)
+    cams = rig_cameras(config.rig)
+    im = config.imaging
+    renderer = SceneRenderer(scene.vertices, scene.faces, scene.material, config.seed,
+                             sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows)
+    roof = scene.vertices[scene.faces[scene.plane >= 0].reshape(-1)]
+    views = contact_views(plan, cams, np.r_[fp.mean(axis=0), roof[:, 2].mean() if len(roof) else 0.0])
+    thumbs = {c: renderer.render(cams[c], plan.exposures[views[c]].poses[c], im.samples)[0] for c in CAMERAS}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_contact_sheet(path, thumbs)
+    return path
