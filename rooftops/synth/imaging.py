@@ -235,6 +235,10 @@ class SceneRenderer:
     sun_azimuth_deg, sun_elevation_deg : sun position (azimuth clockwise from north)
     shadows       : cast shadow rays (hard shadows); off: sun term without occlusion
 
+    Cars (material "car") get one body colour per connected component (its
+    centroid is the texture's anchor).  Texture coordinates are float32 world
+    coordinates: keep the scene within a few km of the world origin.
+
     After each :meth:`render`, :attr:`timings` holds the seconds spent in
     ``rays`` (undistortion and primary ray casts), ``shadows`` (shadow ray
     casts), ``texture`` (albedo), ``shading`` (the rest: normals, light,
@@ -377,7 +381,8 @@ class SceneRenderer:
         hit = prim != MISS
         idx = np.flatnonzero(hit)
         every = len(idx) == n
-        nrm = np.ascontiguousarray(cast["primitive_normals"].numpy().T) if every else np.take(cast["primitive_normals"].numpy(), idx, axis=0).T.copy()
+        normals = cast["primitive_normals"].numpy()  # (n, 3) unit
+        nrm = np.ascontiguousarray(normals.T) if every else np.ascontiguousarray(np.take(normals, idx, axis=0).T)
         self._clock("rays", t0)
 
         t0 = time.perf_counter()
@@ -388,7 +393,7 @@ class SceneRenderer:
         length = np.sqrt(dh[0] * dh[0] + dh[1] * dh[1] + dh[2] * dh[2])
         cos_i = np.abs(facing) / length
         footprint = th * length / np.float32(focal) / np.sqrt(np.maximum(cos_i, np.float32(MIN_FOOTPRINT_COS)))
-        local = dh * th  # (3, k); dh is a copy unless every ray hit
+        local = dh * th  # (3, k) hit points, local frame
         local += origin[:, None]
         mat = np.take(self.face_material, np.take(prim, idx))
         ndl = nrm[0] * self.sun[0] + nrm[1] * self.sun[1] + nrm[2] * self.sun[2]

@@ -12,15 +12,19 @@ buildings.  :func:`albedo` colours world points with
   body colour per car, streaks and seams on metal.
 
 The colour of a point depends only on (point, normal, material, seed, and the
-optional footprint): the texture is the same in every view, which is what
-multi-view matching needs.  Noise is evaluated in float32 on world
+optional footprint and anchor): the texture is the same in every view, which
+is what multi-view matching needs.  Noise is evaluated in float32 on world
 coordinates, exact to well under 0.1 mm within 1 km of the world origin
 (the datasets' local ENU frame).
 
 Contrast floor (checked by ``tests/test_imaging.py``): on a 1 m square of
 each material sampled at 1 cm, the standard deviation of the luminance
 (Rec. 601 weights of the albedo) inside 16 x 16 cm windows is at least
-:data:`MIN_LOCAL_STD` in 95 % of the windows, for every material.
+:data:`MIN_LOCAL_STD` in 95 % of the windows, for every material (measured
+5th percentiles: 0.04 for a black car, 0.05 roof tiles, 0.06-0.09 the rest).
+
+Speed: about 0.15 us per point with the default octaves (2 cm octave faded
+out at footprints >= 2 cm), i.e. ~0.3 s for a 1600 x 1200 image.
 """
 
 from __future__ import annotations
@@ -51,7 +55,8 @@ LATTICE_PERIOD = 1 << 16
 #: an octave is off for cells below footprint * FADE_START and fully on above
 #: footprint * FADE_END (band limiting: no detail finer than the pixel)
 FADE_START, FADE_END = 1.15, 2.0
-#: points per work unit (keeps the noise temporaries in cache) and threads
+#: points per work unit (keeps the noise temporaries in cache), and worker
+#: threads (numpy releases the GIL; on the 2-vCPU dev box 1 and 2 measure the same)
 CHUNK = 1 << 16
 THREADS = max(1, min(4, os.cpu_count() or 1))
 
@@ -221,7 +226,7 @@ def value_noise(points: np.ndarray, cell: float, seed: int, octave: int = 0, dim
     points : (k, 3) float world coordinates (evaluated in float32)
     octave : selects the lattice offset and hash salt (decorrelates octaves)
     dims   : 2 for noise of (x, y) only
-    Returns (k,) float32 in [0, 1), mean 0.5, std about 0.13: lattice values
+    Returns (k,) float32 in [0, 1), mean 0.5, std about 0.18 (0.21 in 2D): lattice values
     are hashes of the integer cell corners (tabulation hashing + an odd
     multiply), blended with smoothstep weights.
     """
@@ -364,7 +369,7 @@ def _car(p, n, c, region, seed, soft, anchor):
 
 def _metal(p, n, c, region, seed, soft, anchor):
     base = _palette(METAL_COLOURS, seed, 8, region)
-    s, u = _slope_frame(p, n)
+    _, u = _slope_frame(p, n)
     column = u / np.float32(METAL_STREAK)
     i = np.floor(column)
     f = column - i
@@ -451,12 +456,17 @@ def albedo_planar(material, points_t, normals_t, seed: int, footprint=None, anch
 
     starts = range(0, k, CHUNK)
     if THREADS > 1 and k > CHUNK:
-        with ThreadPoolExecutor(THREADS) as pool:
-            list(pool.map(work, starts))
+        list(_pool().map(work, starts))
     else:
         for start in starts:
             work(start)
     return out
+
+
+@functools.lru_cache(maxsize=1)
+def _pool() -> ThreadPoolExecutor:
+    """Worker threads shared by all calls (their scratch buffers persist)."""
+    return ThreadPoolExecutor(THREADS, thread_name_prefix="rooftops-texture")
 
 
 def albedo(material, points, normals, seed: int, footprint=None, anchor=None) -> np.ndarray:
