@@ -309,17 +309,104 @@ class SynthConfig:
         _check(self)
 
 
+# --- photogrammetry (rooftops reconstruct) ----------------------------------------------
+
+
+@dataclass(frozen=True)
+class ImagesConfig:
+    #: images smaller than this (either side, px) are refused
+    min_size: int = 200
+    #: extensions read (case-insensitive), comma-separated
+    extensions: str = ".jpg,.jpeg,.png,.tif,.tiff"
+
+
+@dataclass(frozen=True)
+class FeaturesConfig:
+    #: SIFT runs on images downscaled to at most this size (px, longest side)
+    max_image_size: int = 1600
+    max_num_features: int = 8192
+    #: threads for extraction and matching (0: all cores)
+    num_threads: int = 0
+
+
+@dataclass(frozen=True)
+class MatchingConfig:
+    #: "auto": spatial with GPS priors, else exhaustive up to ``exhaustive_max_images``, else sequential
+    mode: str = "auto"
+    #: spatial matching: this many nearest neighbours by GPS, within this distance (m)
+    spatial_max_neighbors: int = 30
+    spatial_max_distance: float = 100.0
+    #: sequential matching overlap (images)
+    sequential_overlap: int = 10
+    exhaustive_max_images: int = 60
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    #: "incremental" or "global"
+    mapper: str = "incremental"
+    #: fewer registered images than this share stops the run (the report names the others)
+    min_registered_fraction: float = 0.5
+
+
+@dataclass(frozen=True)
+class DenseConfig:
+    #: images are undistorted and downscaled to at most this size (px) for stereo
+    max_image_size: int = 800
+    #: source views per reference image
+    num_sources: int = 4
+    #: SGBM block size (odd) and disparity search range (px, a multiple of 16)
+    block_size: int = 5
+    num_disparities: int = 128
+    #: a depth survives when at least this many other views agree within ``consistency`` (relative)
+    min_consistent_views: int = 1
+    consistency: float = 0.01
+    #: use COLMAP PatchMatch where pycolmap has CUDA
+    use_patch_match: bool = True
+
+
+@dataclass(frozen=True)
+class MeshConfig:
+    #: point-cloud voxel size before meshing (m)
+    voxel_size: float = 0.05
+    #: screened Poisson octree depth
+    poisson_depth: int = 10
+    #: vertices of the lowest-density quantile are trimmed
+    density_quantile: float = 0.05
+    #: crop to the sparse points' extent plus this margin (m); 0 disables
+    crop_margin: float = 5.0
+    #: decimate to at most this many faces (0: no decimation)
+    target_faces: int = 500000
+
+
+@dataclass(frozen=True)
+class ReconstructConfig:
+    seed: int = 0
+    images: ImagesConfig = field(default_factory=ImagesConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    matching: MatchingConfig = field(default_factory=MatchingConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    dense: DenseConfig = field(default_factory=DenseConfig)
+    mesh: MeshConfig = field(default_factory=MeshConfig)
+
+    def __post_init__(self):
+        _check(self)
+
+
 _CHOICES = {
     ("SegmentConfig", "up"): ("z", "y"),
     ("DenoiseConfig", "mode"): ("auto", "on", "off"),
     ("CurvatureConfig", "neighbourhood"): ("geodesic", "ring"),
+    ("MatchingConfig", "mode"): ("auto", "spatial", "sequential", "exhaustive"),
+    ("MappingConfig", "mapper"): ("incremental", "global"),
 }
 #: numbers that may be negative (all others must be >= 0)
 _SIGNED = {"latitude", "longitude", "altitude", "k1", "k2", "heading_deg", "north_deg", "azimuth_deg", "elevation_deg"}
 _POSITIVE = {
     "radius_factor", "rings", "clusters", "n_init", "max_iter", "sigma_spatial", "sigma_normal", "width", "height",
     "fov_deg", "overlap", "sensor_width_mm", "nadir_focal_mm", "oblique_focal_mm", "gsd", "samples", "edge_length",
-    "jpeg_quality",
+    "jpeg_quality", "min_size", "max_image_size", "max_num_features", "num_sources", "block_size", "num_disparities",
+    "voxel_size", "poisson_depth",
 }
 
 
