@@ -1,4 +1,4 @@
-"""Command-line interface: ``rooftops segment | evaluate | synth | synth-building``."""
+"""Command-line interface: ``rooftops reconstruct | segment | evaluate | synth | synth-building``."""
 
 from __future__ import annotations
 
@@ -57,6 +57,20 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _reconstruct(args) -> int:
+    from .config import ReconstructConfig, load_config
+    from .recon.pipeline import reconstruct
+
+    config = load_config(args.config, args.set, cls=ReconstructConfig, section="reconstruct")
+    report = reconstruct(args.images, args.output, config, quiet=args.quiet)
+    if not args.quiet:
+        s = report["sparse"]
+        print(f"[rooftops] {s.get('registered')}/{s.get('images_usable')} images registered, mean reprojection error "
+              f"{s.get('mean_reprojection_error_px', float('nan')):.2f} px -> {args.output / 'mesh' / 'mesh.ply'}, "
+              f"{args.output / 'reconstruction.md'}", file=sys.stderr)
+    return 0
+
+
 def _synth(args) -> int:
     from .synth.dataset import generate
     from .synth.presets import resolve
@@ -109,6 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_evaluate)
 
+    rc = sub.add_parser("reconstruct", help="images -> cameras -> depth maps -> georeferenced mesh, on CPU")
+    rc.add_argument("images", type=Path, help="folder of images (sub-folders = rig cameras)")
+    rc.add_argument("-o", "--output", type=Path, required=True, help="run folder (finished stages are reused)")
+    rc.add_argument("--config", type=Path, help="YAML file; its 'reconstruct' section sets the parameters")
+    rc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. dense.max_image_size=1200")
+    rc.add_argument("--quiet", action="store_true")
+    rc.set_defaults(func=_reconstruct)
+
     sy = sub.add_parser("synth", help="render a synthetic oblique UAV dataset with exact ground truth")
     sy.add_argument("scene", help="an archetype, a preset of synthetic/presets (e.g. tiny, street), or a scene YAML file")
     sy.add_argument("-o", "--output", type=Path, required=True, help="dataset folder")
@@ -136,12 +158,13 @@ def main(argv=None) -> int:
     from .config import ConfigError
     from .evaluate import EvaluationError
     from .mesh import MeshError
+    from .recon.errors import ReconstructError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (MeshError, ConfigError, EvaluationError) as exc:
+    except (MeshError, ConfigError, EvaluationError, ReconstructError) as exc:
         print(f"rooftops: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -324,7 +324,7 @@ class ImagesConfig:
 class FeaturesConfig:
     #: SIFT runs on images downscaled to at most this size (px, longest side)
     max_image_size: int = 1600
-    max_num_features: int = 8192
+    max_num_features: int = 4096
     #: threads for extraction and matching (0: all cores)
     num_threads: int = 0
 
@@ -334,7 +334,7 @@ class MatchingConfig:
     #: "auto": spatial with GPS priors, else exhaustive up to ``exhaustive_max_images``, else sequential
     mode: str = "auto"
     #: spatial matching: this many nearest neighbours by GPS, within this distance (m)
-    spatial_max_neighbors: int = 30
+    spatial_max_neighbors: int = 20
     spatial_max_distance: float = 100.0
     #: sequential matching overlap (images)
     sequential_overlap: int = 10
@@ -356,7 +356,7 @@ class DenseConfig:
     #: source views per reference image
     num_sources: int = 4
     #: SGBM block size (odd) and disparity search range (px, a multiple of 16)
-    block_size: int = 5
+    block_size: int = 3
     num_disparities: int = 128
     #: a depth survives when at least this many other views agree within ``consistency`` (relative)
     min_consistent_views: int = 1
@@ -370,13 +370,13 @@ class MeshConfig:
     #: point-cloud voxel size before meshing (m)
     voxel_size: float = 0.05
     #: screened Poisson octree depth
-    poisson_depth: int = 10
+    poisson_depth: int = 9
     #: vertices of the lowest-density quantile are trimmed
     density_quantile: float = 0.05
     #: crop to the sparse points' extent plus this margin (m); 0 disables
     crop_margin: float = 5.0
     #: decimate to at most this many faces (0: no decimation)
-    target_faces: int = 500000
+    target_faces: int = 200000
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,195 @@
+"""``rooftops reconstruct IMAGE_DIR -o RUN_DIR``: images → cameras → depth → mesh → report.
+
+Stages (one module each, outputs under RUN_DIR, resumable — see
+:mod:`rooftops.recon.stages`):
+
+1. ``images``  (:mod:`.images`): scan and check the images, read EXIF
+2. ``sparse``  (:mod:`.sfm`): SIFT, matching, mapping, alignment to a local ENU frame
+3. ``dense``   (:mod:`.dense`): depth and normal maps on CPU (PatchMatch with CUDA)
+4. ``mesh``    (:mod:`.fusion`): fused points, screened Poisson mesh → ``mesh.ply`` / ``mesh.obj``
+5. report: ``reconstruction.json`` / ``reconstruction.md`` (+ pictures), with
+   ground-truth errors when IMAGE_DIR belongs to a synthetic dataset.
+"""
+
+from __future__ import annotations
+
+# cv2 before pycolmap (project rule)
+import cv2  # isort: skip
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..config import ReconstructConfig, RenderConfig, to_dict
+from .errors import ReconstructError
+from .stages import StageRunner
+
+
+def _key(image_dir: Path, config: ReconstructConfig, *sections) -> dict:
+    cfg = to_dict(config)
+    return {"images": str(Path(image_dir).resolve()), "version": __version__, **{s: cfg[s] for s in sections}}
+
+
+def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfig(), quiet: bool = False) -> dict:
+    """Run every stage (reusing finished ones) and write the report; returns reconstruction.json's content."""
+    import pycolmap
+
+    from ..synth.colmap_model import camera_from_colmap
+    from ..synth.camera import Pose
+    from .dense import depth_maps, load_views, select_sources, write_depth_maps
+    from .fusion import fuse_depth_maps, poisson_mesh, write_mesh, write_point_cloud
+    from .images import scan_images
+    from .sfm import run_sfm
+
+    image_dir, run_dir = Path(image_dir), Path(run_dir)
+    runner = StageRunner(run_dir, quiet)
+
+    image_set = scan_images(image_dir, config.images)
+    for name, reason in image_set.skipped:
+        runner.log(f"warning: skipped {name}: {reason}")
+    runner.log(f"{len(image_set.images)} usable images in {image_dir} ({len(image_set.skipped)} skipped)")
+    write_image_list(run_dir / "images.json", image_set)
+
+    key = _key(image_dir, config, "images", "features", "matching", "mapping")
+    if runner.done("sparse", key) is None:
+        with runner.stage("sparse", key) as (tmp, stats):
+            from ..segment import Progress
+
+            sparse = run_sfm(image_set, image_dir, tmp, config, progress=Progress(quiet))
+            stats.update(sparse.stats)
+            stats.update(origin=sparse.origin, frame=sparse.frame, unregistered=sparse.unregistered,
+                         skipped=[list(s) for s in image_set.skipped], images_usable=len(image_set.images),
+                         images_given=len(image_set.images) + len(image_set.skipped))
+    sparse_record = json.loads((run_dir / "sparse" / "stage.json").read_text())
+    rec = pycolmap.Reconstruction(str(run_dir / "sparse" / "model"))
+
+    cameras = {cid: camera_from_colmap(c) for cid, c in rec.cameras.items()}
+    images = []
+    for iid, im in sorted(rec.images.items()):
+        if not im.has_pose:
+            continue
+        m = im.cam_from_world().matrix() if callable(im.cam_from_world) else im.cam_from_world.matrix()
+        images.append((iid, im.camera_id, im.name, Pose(np.asarray(m[:, :3]), np.asarray(m[:, 3]))))
+    points = np.array([p.xyz for p in rec.points3D.values()]) if rec.num_points3D() else None
+
+    key_dense = _key(image_dir, config, "images", "features", "matching", "mapping", "dense")
+    if runner.done("dense", key_dense) is None:
+        with runner.stage("dense", key_dense) as (tmp, stats):
+            views = load_views(cameras, images, image_dir, config.dense.max_image_size)
+            sources = select_sources(views, points, config.dense.num_sources)
+            maps = depth_maps(views, sources, config.dense, progress=runner.log, points3d=points)
+            write_depth_maps(maps, tmp, views)
+            valid = [float((m.depth > 0).mean()) for m in maps]
+            stats.update(views=len(maps), valid_fraction_mean=float(np.mean(valid)) if valid else 0.0)
+
+    key_mesh = _key(image_dir, config, "images", "features", "matching", "mapping", "dense", "mesh")
+    if runner.done("mesh", key_mesh) is None:
+        with runner.stage("mesh", key_mesh) as (tmp, stats):
+            views = load_views(cameras, images, image_dir, config.dense.max_image_size)
+            maps = _read_depth_maps(run_dir / "dense", views)
+            aoi = area_of_interest(images, points, config.mesh.crop_margin)
+            cloud = fuse_depth_maps([m[0] for m in maps], [v.image for v in views], [v.camera for v in views],
+                                    [v.pose for v in views], config.mesh, aoi=aoi)
+            write_point_cloud(tmp / "fused.ply", cloud)
+            if len(cloud) == 0:
+                raise ReconstructError(f"{run_dir / 'dense'}: the depth maps hold no consistent depth; nothing to mesh")
+            vertices, faces = poisson_mesh(cloud, config.mesh, aoi)
+            write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces)
+            stats.update(points=int(len(cloud.points)), vertices=int(len(vertices)), faces=int(len(faces)))
+
+    return write_report(run_dir, image_dir, runner, sparse_record, rec, config)
+
+
+def write_image_list(path: Path, image_set) -> None:
+    """Stage 1's output: every scanned image with its size, camera group, EXIF and status."""
+    rows = [{"name": im.name, "width": im.width, "height": im.height, "camera": im.camera,
+             "gps": list(im.gps) if im.gps else None, "focal_mm": im.focal_mm, "status": im.status}
+            for im in (image_set.scanned or image_set.images)]
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"images": rows, "skipped": [list(x) for x in image_set.skipped],
+                               "rig_groups": image_set.rig_groups()}, indent=1))
+    tmp.replace(path)
+
+
+def area_of_interest(images, points, margin: float):
+    """(2, 3) box: the cameras' plan extent plus ``margin``, heights of the sparse
+    points (1st-99th percentile) plus ``margin``; None when ``margin`` is 0.
+
+    The obliques see far beyond the flown area; the user's area is the one flown over.
+    """
+    if margin <= 0 or not images:
+        return None
+    centres = np.array([pose.centre for *_, pose in images])
+    lo, hi = centres.min(axis=0), centres.max(axis=0)
+    if points is not None and len(points):
+        zlo, zhi = np.percentile(points[:, 2], [1, 99])
+    else:
+        zlo, zhi = -np.inf, np.inf
+    return np.array([[lo[0] - margin, lo[1] - margin, zlo - margin], [hi[0] + margin, hi[1] + margin, zhi + margin]])
+
+
+def _read_depth_maps(folder: Path, views) -> list:
+    out = []
+    for v in views:
+        stem = v.name.replace("/", "__")
+        depth = np.load(folder / f"{stem}.depth.npy") if (folder / f"{stem}.depth.npy").exists() else np.zeros(v.image.shape[:2], np.float32)
+        out.append((depth,))
+    return out
+
+
+def find_truth(image_dir: Path) -> Path | None:
+    """The synthetic dataset folder IMAGE_DIR belongs to (with dataset.json and gt/), if any."""
+    for d in (image_dir, image_dir.parent):
+        f = d / "dataset.json"
+        if f.exists():
+            try:
+                if json.loads(f.read_text()).get("format") == "rooftops.synthetic":
+                    return d
+            except json.JSONDecodeError:
+                return None
+    return None
+
+
+def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_record: dict, rec, config) -> dict:
+    """``reconstruction.json`` and ``reconstruction.md`` (with a picture of the mesh)."""
+    from .report import report_markdown, truth_comparison
+
+    stages = {s: json.loads((run_dir / s / "stage.json").read_text()) for s in ("sparse", "dense", "mesh") if (run_dir / s / "stage.json").exists()}
+    report = {
+        "rooftops_version": __version__,
+        "images": str(image_dir),
+        "run": str(run_dir),
+        "sparse": sparse_record["stats"],
+        "stages": {s: {"seconds": r["seconds"], "peak_rss_gib": r["peak_rss_gib"], **({"stats": r["stats"]} if s != "sparse" else {})}
+                   for s, r in stages.items()},
+        "mesh": {"ply": "mesh/mesh.ply", "obj": "mesh/mesh.obj"},
+        "config": to_dict(config),
+    }
+    truth = find_truth(image_dir)
+    if truth is not None:
+        report["truth"] = truth_comparison(truth, run_dir, rec, sparse_record["stats"])
+    pictures = _pictures(run_dir)
+    (run_dir / "reconstruction.json").write_text(json.dumps(report, indent=1))
+    (run_dir / "reconstruction.md").write_text(report_markdown(report, pictures))
+    runner.log(f"report: {run_dir / 'reconstruction.md'}")
+    return report
+
+
+def _pictures(run_dir: Path) -> list[str]:
+    """An oblique render of the mesh (mesh.png)."""
+    import trimesh
+
+    from ..render import render_png
+
+    path = run_dir / "mesh" / "mesh.ply"
+    if not path.exists():
+        return []
+    mesh = trimesh.load(path, process=False)
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        return []
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    colours = np.full((len(f), 3), 200, dtype=np.uint8)
+    render_png(run_dir / "mesh.png", v, f, colours, RenderConfig())
+    return ["mesh.png"]

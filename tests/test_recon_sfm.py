@@ -1,0 +1,404 @@
+"""Stages 1-3 of ``rooftops reconstruct``: image intake, SfM and alignment.
+
+- :func:`scan_images` on small folders written here (errors, skipped files);
+- the geometry helpers (robust similarity, levelling) on exact numbers;
+- :func:`run_sfm` on the synthetic ``tiny`` dataset against its ground truth
+  (registration, reprojection error, camera centres and rotations), the
+  alignment without GPS and with GPS on one flight line, and the error paths;
+- :func:`run_sfm` on the real Brighton images, downscaled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+
+import cv2  # isort: skip  # before pycolmap (project rule)
+import numpy as np
+import pycolmap
+import pytest
+from PIL import Image
+
+from rooftops.config import (
+    FeaturesConfig,
+    ImagesConfig,
+    MappingConfig,
+    ReconstructConfig,
+)
+from rooftops.recon import sfm
+from rooftops.recon.images import ImageSet, ReconstructError, camera_group, scan_images
+from rooftops.recon.sfm import (
+    FRAME_ARBITRARY_UP,
+    FRAME_ENU,
+    align_reconstruction,
+    down_direction,
+    level_transform,
+    robust_similarity,
+    run_sfm,
+    umeyama,
+)
+from rooftops.synth.colmap_model import read_model
+from rooftops.synth.exif import write_jpeg
+from rooftops.synth.geo import enu_to_wgs84, wgs84_to_enu
+
+from .conftest import SHARED
+
+BRIGHTON = SHARED / "data" / "brighton_uav" / "images"
+#: SIFT features per image in the SfM tests (the default 8192 doubles the matching time)
+TEST_FEATURES = 2048
+#: Brighton images are downscaled to this longest side (px), with this many features
+BRIGHTON_SIZE = 800
+BRIGHTON_FEATURES = 1024
+#: acceptance figures of the brief
+TINY_MIN_REGISTERED = 0.95
+TINY_MAX_REPROJ_PX = 1.0
+TINY_MAX_CENTRE_FRACTION = 0.01  # of the flight altitude
+TINY_MAX_ROTATION_DEG = 2.0
+BRIGHTON_MIN_REGISTERED = 0.5
+BRIGHTON_MAX_REPROJ_PX = 2.0
+
+
+def _config(features: int = TEST_FEATURES) -> ReconstructConfig:
+    return ReconstructConfig(features=FeaturesConfig(max_num_features=features))
+
+
+# --- stage 1: scan_images ------------------------------------------------------------
+
+
+def _texture(seed: int, width: int = 320, height: int = 240) -> np.ndarray:
+    """A random RGB image (h, w, 3) uint8, different for every seed."""
+    rng = np.random.default_rng(seed)
+    small = rng.integers(0, 256, (height // 8, width // 8, 3), dtype=np.uint8)
+    return cv2.resize(small, (width, height), interpolation=cv2.INTER_NEAREST)
+
+
+def _jpeg(path, seed: int, width: int = 320, height: int = 240, gps=None):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_jpeg(path, _texture(seed, width, height), focal_mm=8.8, focal_35mm=24, gps=gps)
+
+
+def test_scan_missing_and_empty_folders(tmp_path):
+    with pytest.raises(ReconstructError, match="not found"):
+        scan_images(tmp_path / "nope", ImagesConfig())
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ReconstructError, match="empty") as err:
+        scan_images(tmp_path / "empty", ImagesConfig())
+    assert "empty" in str(err.value) and str(tmp_path / "empty") in str(err.value)
+    (tmp_path / "file.jpg").write_bytes(b"x")
+    with pytest.raises(ReconstructError, match="not a folder"):
+        scan_images(tmp_path / "file.jpg", ImagesConfig())
+
+
+def test_scan_folder_of_non_images(tmp_path):
+    d = tmp_path / "docs"
+    d.mkdir()
+    (d / "notes.txt").write_text("not an image")
+    (d / "data.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ReconstructError, match="no images found") as err:
+        scan_images(d, ImagesConfig())
+    assert "2 file(s)" in str(err.value)
+    # a .jpg that is not a JPEG is examined, skipped, and then too few images remain
+    (d / "fake.jpg").write_text("this is text, not a JPEG")
+    with pytest.raises(ReconstructError, match="only 0 usable") as err:
+        scan_images(d, ImagesConfig())
+    assert "fake.jpg" in str(err.value) and "not a readable image" in str(err.value)
+
+
+def test_scan_skips_corrupt_duplicate_small_and_odd_sized(tmp_path):
+    d = tmp_path / "images"
+    for i in range(4):
+        _jpeg(d / f"IMG_{i:04d}.jpg", seed=i, gps=(52.0 + i * 1e-4, 4.35, 30.0))
+    good = (d / "IMG_0000.jpg").read_bytes()
+    (d / "IMG_0100.jpg").write_bytes(good[: len(good) // 2])  # truncated
+    (d / "IMG_0101.jpg").write_bytes(bytes(good[:200]) + bytes(np.random.default_rng(0).integers(0, 256, 3000, dtype=np.uint8)))
+    shutil.copy(d / "IMG_0001.jpg", d / "IMG_0200.jpg")  # duplicate
+    _jpeg(d / "IMG_0300.jpg", seed=30, width=160, height=120)  # too small
+    _jpeg(d / "IMG_0400.jpg", seed=40, width=400, height=300)  # other size than the group
+    (d / "readme.txt").write_text("ignored")
+    (d / "thumbs").mkdir()
+
+    s = scan_images(d, ImagesConfig(min_size=200))
+    assert s.names == [f"IMG_{i:04d}.jpg" for i in range(4)]
+    reasons = dict(s.skipped)
+    assert set(reasons) == {"IMG_0100.jpg", "IMG_0101.jpg", "IMG_0200.jpg", "IMG_0300.jpg", "IMG_0400.jpg"}
+    assert "corrupt" in reasons["IMG_0100.jpg"]
+    assert "corrupt" in reasons["IMG_0101.jpg"] or "not a readable" in reasons["IMG_0101.jpg"]
+    assert reasons["IMG_0200.jpg"] == "duplicate of IMG_0001.jpg (identical file)"
+    assert "too small" in reasons["IMG_0300.jpg"]
+    assert "400x300" in reasons["IMG_0400.jpg"] and "320x240" in reasons["IMG_0400.jpg"]
+    assert "readme.txt" not in reasons
+    im = s.images[0]
+    assert (im.width, im.height, im.camera, im.status) == (320, 240, "IMG", "ok")
+    assert im.gps == pytest.approx((52.0, 4.35, 30.0), abs=1e-7)
+    assert im.focal_mm == pytest.approx(8.8)
+    assert s.gps_fraction == 1.0
+    assert len(s.scanned) == 9
+
+
+def test_scan_camera_groups_and_too_few(tmp_path):
+    d = tmp_path / "rig"
+    for cam in ("nadir", "left"):
+        for i in range(2):
+            _jpeg(d / cam / f"{i:04d}.jpg", seed=10 * len(cam) + i)
+    # one group may have another size than the other
+    _jpeg(d / "right" / "0000.jpg", seed=77, width=400, height=300)
+    s = scan_images(d, ImagesConfig())
+    assert s.rig_groups() == {
+        "left": ["left/0000.jpg", "left/0001.jpg"],
+        "nadir": ["nadir/0000.jpg", "nadir/0001.jpg"],
+        "right": ["right/0000.jpg"],
+    }
+    assert s.gps_fraction == 0.0 and s.skipped == []
+    assert [camera_group(n) for n in ("DJI_0018.JPG", "left0003.jpg", "0001.jpg", "photo.png", "a/b/c.jpg")] == [
+        "DJI", "left", "default", "default", "a"
+    ]
+    few = tmp_path / "few"
+    _jpeg(few / "a.jpg", seed=1)
+    _jpeg(few / "b.jpg", seed=2)
+    shutil.copy(few / "b.jpg", few / "c.jpg")
+    with pytest.raises(ReconstructError, match="only 2 usable") as err:
+        scan_images(few, ImagesConfig())
+    assert str(few) in str(err.value) and "c.jpg: duplicate of b.jpg" in str(err.value)
+
+
+# --- geometry helpers ------------------------------------------------------------------
+
+
+def _random_rotation(rng) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def test_robust_similarity_rejects_outliers():
+    rng = np.random.default_rng(3)
+    src = rng.normal(size=(40, 3)) * [30.0, 20.0, 1.0]
+    R = _random_rotation(rng)
+    dst = 2.5 * src @ R.T + [100.0, -50.0, 30.0] + rng.normal(scale=0.05, size=src.shape)
+    dst[:6] += rng.normal(scale=40.0, size=(6, 3))  # six wild GPS fixes
+    s, R1, _, inliers = robust_similarity(src, dst, threshold=1.0, seed=0)
+    assert s == pytest.approx(2.5, rel=1e-3)
+    assert np.abs(R1 - R).max() < 1e-3
+    assert not inliers[:6].any() and inliers[6:].all()
+    # deterministic
+    assert robust_similarity(src, dst, threshold=1.0, seed=0)[0] == s
+    # batched Umeyama = one at a time
+    sb, Rb, _ = umeyama(np.stack([src, src[::-1]]), np.stack([dst, dst[::-1]]))
+    assert np.allclose(sb[0], sb[1]) and np.allclose(Rb[0], Rb[1])
+
+
+def test_levelling_turns_the_nadir_views_down():
+    rng = np.random.default_rng(5)
+    down = np.array([0.0, 0.0, -1.0])
+    tilt = np.radians(45.0)
+    obliques = np.array([[np.sin(tilt) * np.cos(a), np.sin(tilt) * np.sin(a), -np.cos(tilt)] for a in np.arange(4) * np.pi / 2])
+    views = np.vstack([np.tile(down, (6, 1)), np.tile(obliques, (6, 1))])  # (30, 3): 6 nadir + 24 obliques
+    centres = rng.normal(size=(30, 3)) * [20.0, 20.0, 0.1] + [0.0, 0.0, 30.0]
+    points = rng.normal(size=(200, 3)) * [20.0, 20.0, 1.0]
+    R = _random_rotation(rng)
+    d, used = down_direction(views @ R.T)
+    assert used == 6 and np.allclose(d, R @ down)
+    s, R1, t, _ = level_transform(centres @ R.T, views @ R.T, points @ R.T)
+    assert s == 1.0
+    assert np.allclose(R1 @ (R @ down), down)
+    levelled = points @ R.T @ R1.T + t
+    assert np.median(levelled[:, 2]) == pytest.approx(0.0, abs=1e-9)
+    assert (centres @ R.T @ R1.T + t)[:, 2].min() > 25.0  # cameras above the ground
+
+
+# --- stages 2-3 on the synthetic tiny dataset -----------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    from rooftops.cli import main
+
+    root = tmp_path_factory.mktemp("recon_tiny")
+    assert main(["synth", "tiny", "-o", str(root / "data"), "--quiet"]) == 0
+    return root / "data"
+
+
+@pytest.fixture(scope="module")
+def tiny_sparse(tiny, tmp_path_factory):
+    work = tmp_path_factory.mktemp("recon_tiny_work")
+    images = scan_images(tiny / "images", ImagesConfig())
+    return images, work, run_sfm(images, tiny / "images", work, _config())
+
+
+def _true_centres(tiny, origin) -> dict[str, np.ndarray]:
+    """{name: true camera centre (3,)} in the ENU frame about ``origin``."""
+    record = json.loads((tiny / "dataset.json").read_text())
+    o = record["origin"]
+    centres = np.array([im["centre"] for im in record["images"]])
+    enu = wgs84_to_enu(enu_to_wgs84(centres, (o["latitude"], o["longitude"], o["altitude"])), origin)
+    return dict(zip((im["name"] for im in record["images"]), enu))
+
+
+def _centre_errors(rec: pycolmap.Reconstruction, true: dict) -> np.ndarray:
+    return np.array([np.linalg.norm(im.projection_center() - true[im.name]) for im in rec.images.values() if im.has_pose])
+
+
+@pytest.mark.slow
+def test_tiny_sfm_matches_ground_truth(tiny, tiny_sparse):
+    images, work, sp = tiny_sparse
+    st = sp.stats
+    record = json.loads((tiny / "dataset.json").read_text())
+    altitude = record["flight"]["altitude"]
+    print(f"\ntiny: {json.dumps({k: v for k, v in st.items() if k != 'cameras'})}")
+    assert sp.frame == FRAME_ENU and st["frame"] == FRAME_ENU
+    assert st["images_given"] == len(images) == len(record["images"])
+    assert st["registered_fraction"] >= TINY_MIN_REGISTERED
+    assert st["registered"] == len(images) - len(sp.unregistered)
+    assert st["mean_reprojection_error_px"] <= TINY_MAX_REPROJ_PX
+    assert st["matching_mode"] == "spatial" and st["pose_priors"] == len(images)
+    assert set(st["cameras"]) == {"nadir", "forward", "backward", "left", "right"}
+    assert set(st["seconds"]) == {"features", "matching", "mapping", "alignment", "write"}
+    # origin: the mean GPS position
+    gps = np.array([im.gps for im in images.images])
+    assert np.allclose(sp.origin, gps.mean(axis=0))
+
+    errors = _centre_errors(sp.reconstruction, _true_centres(tiny, sp.origin))
+    print(f"tiny: centre errors median {np.median(errors):.3f} m, max {errors.max():.3f} m (altitude {altitude:.1f} m)")
+    assert errors.max() <= TINY_MAX_CENTRE_FRACTION * altitude
+    assert st["gps_residual_max_m"] <= TINY_MAX_CENTRE_FRACTION * altitude
+
+    truth = {name: pose for _, _, name, pose in read_model(tiny / "gt" / "sparse").images}
+    angles = []
+    for im in sp.reconstruction.images.values():
+        if im.has_pose:
+            R = np.asarray(im.cam_from_world().rotation.matrix())
+            cos = (np.trace(R.T @ truth[im.name].R) - 1.0) / 2.0
+            angles.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    print(f"tiny: rotation errors median {np.median(angles):.3f} deg, max {np.max(angles):.3f} deg")
+    assert np.max(angles) <= TINY_MAX_ROTATION_DEG
+
+    # the aligned model on disk, and the database
+    again = pycolmap.Reconstruction(work / "model")
+    assert again.num_reg_images() == st["registered"] and again.num_points3D() == st["points3d"]
+    assert _centre_errors(again, _true_centres(tiny, sp.origin)).max() <= TINY_MAX_CENTRE_FRACTION * altitude
+    assert (work / "database.db").is_file()
+    assert not list(work.glob(".mapper-*"))
+
+
+def _without_gps(images: ImageSet, keep=lambda name: False) -> ImageSet:
+    infos = [im if keep(im.name) else dataclasses.replace(im, gps=None) for im in images.images]
+    return dataclasses.replace(images, images=infos)
+
+
+def _scrambled(work, seed: int) -> pycolmap.Reconstruction:
+    """The tiny model moved by a random similarity."""
+    rec = pycolmap.Reconstruction(work / "model")
+    rng = np.random.default_rng(seed)
+    rec.transform(pycolmap.Sim3d(0.37, pycolmap.Rotation3d(_random_rotation(rng)), rng.normal(size=3) * 50.0))
+    return rec
+
+
+@pytest.mark.slow
+def test_tiny_alignment_without_gps_and_on_one_line(tiny, tiny_sparse):
+    images, work, _ = tiny_sparse
+    record = json.loads((tiny / "dataset.json").read_text())
+    altitude = record["flight"]["altitude"]
+
+    # no GPS: z up (the nadir camera looks straight down), scale arbitrary
+    rec = _scrambled(work, 1)
+    origin, frame, stats = align_reconstruction(rec, _without_gps(images), seed=0)
+    assert origin is None and frame == FRAME_ARBITRARY_UP and "arbitrary" in stats["alignment"]
+    nadir = [im for im in rec.images.values() if im.has_pose and im.name.startswith("nadir/")]
+    for im in nadir:
+        assert np.degrees(np.arccos(-im.viewing_direction()[2])) < 1.0
+    points = np.array([p.xyz for p in rec.points3D.values()])
+    assert np.median(points[:, 2]) == pytest.approx(0.0, abs=1e-6)
+    assert all(im.projection_center()[2] > 0 for im in nadir)
+
+    # GPS on one flight line only (collinear positions): the nadir views fix the roll
+    line0 = {im["name"] for im in record["images"] if im["line"] == 0}
+    rec = _scrambled(work, 2)
+    origin, frame, stats = align_reconstruction(rec, _without_gps(images, keep=lambda n: n in line0), seed=0)
+    assert frame == FRAME_ENU and "one line" in stats["alignment"]
+    errors = _centre_errors(rec, _true_centres(tiny, origin))
+    assert errors.max() <= TINY_MAX_CENTRE_FRACTION * altitude
+
+
+def test_run_sfm_errors(tmp_path, monkeypatch):
+    """The error paths of run_sfm, with the COLMAP steps replaced."""
+    d = tmp_path / "images"
+    for i in range(4):
+        _jpeg(d / f"IMG_{i:04d}.jpg", seed=i)
+    images = scan_images(d, ImagesConfig())
+    monkeypatch.setattr(sfm, "_extract", lambda *a: {"imported": images.names, "keypoints": {}, "cameras": 1, "pose_priors": 0})
+    monkeypatch.setattr(sfm, "_match", lambda *a: {"pairs_matched": 6, "pairs_verified": 0, "inlier_matches": 0})
+    monkeypatch.setattr(sfm, "_map", lambda *a: ({}, "incremental"))
+    with pytest.raises(ReconstructError, match="no model could be built") as err:
+        run_sfm(images, d, tmp_path / "work", _config())
+    assert "IMG_0003.jpg" in str(err.value)
+
+    # a model with one image of four: below min_registered_fraction
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(pycolmap.Camera(camera_id=1, model="SIMPLE_PINHOLE", width=320, height=240, params=[300.0, 160.0, 120.0]))
+    rec.add_image_with_trivial_frame(pycolmap.Image(name="IMG_0002.jpg", camera_id=1, image_id=1), pycolmap.Rigid3d())
+    monkeypatch.setattr(sfm, "_map", lambda *a: ({0: rec}, "incremental"))
+    config = dataclasses.replace(_config(), mapping=MappingConfig(min_registered_fraction=0.5))
+    with pytest.raises(ReconstructError, match="only 1 of 4 images registered") as err:
+        run_sfm(images, d, tmp_path / "work", config)
+    message = str(err.value)
+    assert all(n in message for n in ("IMG_0000.jpg", "IMG_0001.jpg", "IMG_0003.jpg")) and "IMG_0002.jpg" not in message.split("not registered:")[1]
+
+    # names not under image_dir
+    with pytest.raises(ReconstructError, match="not found there"):
+        run_sfm(images, tmp_path, tmp_path / "work", _config())
+
+
+# --- stages 2-3 on real images (Brighton, DJI Phantom 3) -------------------------------
+
+
+@pytest.fixture(scope="module")
+def brighton(tmp_path_factory):
+    if not BRIGHTON.is_dir():
+        pytest.skip(f"{BRIGHTON} not available")
+    out = tmp_path_factory.mktemp("brighton") / "images"
+    out.mkdir()
+    for path in sorted(BRIGHTON.glob("*.JPG")):
+        with Image.open(path) as im:
+            exif = im.info["exif"]
+            im.thumbnail((BRIGHTON_SIZE, BRIGHTON_SIZE), Image.LANCZOS)
+            im.save(out / path.name, quality=92, exif=exif)
+    return out
+
+
+@pytest.mark.slow
+def test_brighton_sfm(brighton, tmp_path):
+    images = scan_images(brighton, ImagesConfig())
+    assert len(images) == 18 and images.gps_fraction == 1.0
+    sp = run_sfm(images, brighton, tmp_path / "work", _config(BRIGHTON_FEATURES))
+    st = sp.stats
+    print(
+        f"\nbrighton: {st['registered']}/{st['images_given']} registered ({st['registered_fraction']:.0%}), "
+        f"reprojection {st['mean_reprojection_error_px']:.3f} px, GPS residuals median "
+        f"{st.get('gps_residual_median_m')} m max {st.get('gps_residual_max_m')} m, seconds {st['seconds']}"
+    )
+    assert st["registered_fraction"] >= BRIGHTON_MIN_REGISTERED
+    assert st["mean_reprojection_error_px"] <= BRIGHTON_MAX_REPROJ_PX
+    assert sp.frame == FRAME_ENU
+    # the ground lies below the cameras: z is up
+    points = np.array([p.xyz for p in sp.reconstruction.points3D.values()])
+    centres = np.array([im.projection_center() for im in sp.reconstruction.images.values() if im.has_pose])
+    assert np.median(points[:, 2]) < centres[:, 2].min()
+
+
+def test_choose_matching():
+    from rooftops.config import MatchingConfig
+    from rooftops.recon.images import ImageInfo
+    from rooftops.recon.sfm import choose_matching
+
+    def image_set(n, with_gps):
+        infos = [ImageInfo(f"{i:04d}.jpg", path=None, gps=(52.0, 4.0, 30.0) if i < with_gps else None) for i in range(n)]
+        return ImageSet(root=None, images=infos)
+
+    assert choose_matching(image_set(10, 10), MatchingConfig())[0] == "spatial"
+    assert choose_matching(image_set(10, 5), MatchingConfig())[0] == "exhaustive"  # half is not most
+    assert choose_matching(image_set(61, 0), MatchingConfig())[0] == "sequential"
+    mode, why = choose_matching(image_set(10, 0), MatchingConfig(mode="spatial"))
+    assert mode == "exhaustive" and "no GPS" in why
+    assert choose_matching(image_set(10, 10), MatchingConfig(mode="sequential"))[0] == "sequential"
+    assert choose_matching(image_set(100, 100), MatchingConfig(mode="exhaustive"))[0] == "exhaustive"
