@@ -76,6 +76,7 @@ segment:
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
     max_normal_spread_deg: 30.0  # and their (filtered) face normals agree: the arccos of the length of the area-weighted mean normal is at most this (0 on a plane, 45 for two perpendicular walls; noisy synthetic roofs reach about 20)
+    min_height_above_ground: 2.0  # and their mean height is at least this above the ground (mesh units: metres; the roofs of cars in a reconstructed scene stay below it)
     join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this
     join_rms_factor: 0.5  # ... and the joined plane's RMS distance is at most this factor x median edge length
     object_max_area_fraction: 0.1  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes whose total area is at most this fraction of the roof area

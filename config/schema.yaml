@@ -234,6 +234,9 @@ properties:
           max_normal_spread_deg:
             type: number
             default: 30.0
+          min_height_above_ground:
+            type: number
+            default: 2.0
           join_angle_deg:
             type: number
             default: 4.0

@@ -157,6 +157,9 @@ class RoofConfig:
     #: area-weighted mean normal is at most this (0 on a plane, 45 for two
     #: perpendicular walls; noisy synthetic roofs reach about 20)
     max_normal_spread_deg: float = 30.0
+    #: and their mean height is at least this above the ground (mesh units: metres;
+    #: the roofs of cars in a reconstructed scene stay below it)
+    min_height_above_ground: float = 2.0
     #: adjacent roof segments are one plane when their normals differ by at most this
     join_angle_deg: float = 4.0
     #: ... and the joined plane's RMS distance is at most this factor x median edge length

@@ -14,7 +14,8 @@ Every final segment gets a plane fit and one class of :data:`CLASSES`:
   plane area — ``max(min_area_fraction x largest candidate,
   min_area_edge_factor x median edge²)`` — and ``min_width`` wide on
   average, with face normals that agree (spread at most
-  ``max_normal_spread_deg``: two walls merged into one segment are no roof);
+  ``max_normal_spread_deg``: two walls merged into one segment are no roof),
+  and at least ``min_height_above_ground`` above the ground (cars are not roofs);
 - ``wall``: within ``90 - max_tilt_deg`` of vertical;
 - ``other``: the rest (small fragments, downward-facing overhangs).
 
@@ -127,7 +128,9 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     cls[ground] = GROUND
     wide = 2.0 * planes.area >= config.min_width * adj.perimeter
     planar = planes.spread <= config.max_normal_spread_deg
-    roof = up & big & wide & planar & ~ground
+    ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
+    raised = planes.centre[:, 2] - ground_z >= config.min_height_above_ground
+    roof = up & big & wide & planar & raised & ~ground
     cls[roof] = ROOF
     objects = _roof_objects(cls, planes, adj, config)
     cls[objects] = OBJECT

@@ -176,6 +176,10 @@ def test_roof_corners_project_onto_rendered_corners(tiny):
         pc = pose.to_camera(corners)
         uv = cam.project(pc)
         inside = (pc[:, 2] > 0) & (uv[:, 0] > 3) & (uv[:, 1] > 3) & (uv[:, 0] < cam.width - 3) & (uv[:, 1] < cam.height - 3)
+        # corners hidden behind something nearer (a tree crown) show nothing to compare
+        ij = np.clip(np.floor(uv).astype(int), 0, [cam.width - 1, cam.height - 1])
+        seen = depth[ij[:, 1], ij[:, 0]] > pc[:, 2] - 0.5
+        inside &= seen
         if inside.sum() < 3:
             continue
         assert _corner_hits(depth, uv[inside], pc[inside, 2]).all()

@@ -44,6 +44,10 @@ MAX_DRAWS = 50
 ROAD_WIDTH = 5.0
 #: edge length of the ground's triangles (m)
 GROUND_EDGE = 12.0
+#: trees: trunk radius (m), crown icosphere subdivisions and radial jitter (fraction)
+TRUNK_RADIUS = 0.2
+CROWN_SUBDIVISIONS = 2
+CROWN_JITTER = 0.18
 
 
 @dataclass(frozen=True)
@@ -238,18 +242,21 @@ def _prism(base: np.ndarray, z0: float, z1: float, kind: str) -> list[Polygon]:
     return out
 
 
-def _tree(centre: np.ndarray, height: float, radius: float) -> list[Polygon]:
-    """A trunk and an octagonal double-cone crown."""
-    ang = np.linspace(0, 2 * np.pi, 9)[:-1]
-    trunk = centre + 0.15 * np.c_[np.cos(ang[::2]), np.sin(ang[::2])]
-    out = _prism(trunk, 0.0, 0.35 * height, "tree")[1:]
-    ring = np.c_[centre + radius * np.c_[np.cos(ang), np.sin(ang)], np.full(8, 0.6 * height)]
-    top, bottom = np.r_[centre, height], np.r_[centre, 0.3 * height]
-    for i in range(8):
-        a, b = ring[i], ring[(i + 1) % 8]
-        side = (a + b)[:2] / 2 - centre  # horizontal, away from the trunk
-        out.append(Polygon(np.array([a, b, top]), "tree", np.r_[side, radius]))
-        out.append(Polygon(np.array([b, a, bottom]), "tree", np.r_[side, -radius]))
+def _tree(centre: np.ndarray, height: float, radius: float, rng: np.random.Generator) -> list[Polygon]:
+    """A trunk and a lumpy crown: an icosphere (subdivided twice) with random radial
+    jitter, so that no part of it is planar (low-poly crowns would be "roof planes")."""
+    import trimesh
+
+    ang = np.linspace(0, 2 * np.pi, 5)[:-1]
+    trunk = centre + TRUNK_RADIUS * np.c_[np.cos(ang), np.sin(ang)]
+    out = _prism(trunk, 0.0, 0.45 * height, "tree")[1:]
+    sphere = trimesh.creation.icosphere(subdivisions=CROWN_SUBDIVISIONS)
+    v = sphere.vertices * (1.0 + rng.uniform(-CROWN_JITTER, CROWN_JITTER, size=(len(sphere.vertices), 1)))
+    half = 0.5 * (height - 0.3 * height)
+    v = v * [radius, radius, half] + np.r_[centre, 0.3 * height + half]
+    for f in sphere.faces:
+        tri = v[f]
+        out.append(Polygon(tri, "tree", tri.mean(axis=0) - np.r_[centre, 0.3 * height + half]))
     return out
 
 
@@ -324,7 +331,7 @@ def build_scene(spec: SceneSpec, edge_length: float = 1.0) -> Scene:
             c = rng.uniform(lo + 3.0, hi - 3.0)
             r = float(rng.uniform(1.5, 3.0))
             if lawn_inner.contains(shapely.Point(c)) and not taken.intersects(shapely.Point(c).buffer(r)):
-                tree = _tree(c, float(rng.uniform(5.0, 11.0)), r)
+                tree = _tree(c, float(rng.uniform(5.0, 11.0)), r, rng)
                 polys += tree
                 materials += ["tree"] * len(tree)
                 owner += [-1] * len(tree)
