@@ -38,7 +38,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
 
     from ..synth.colmap_model import camera_from_colmap
     from ..synth.camera import Pose
-    from .dense import depth_maps, load_views, select_sources, write_depth_maps
+    from .dense import depth_maps, load_views, read_depth_maps, select_sources, write_depth_maps
     from .fusion import fuse_depth_maps, poisson_mesh, write_mesh, write_point_cloud
     from .images import scan_images
     from .sfm import run_sfm
@@ -88,10 +88,11 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     if runner.done("mesh", key_mesh) is None:
         with runner.stage("mesh", key_mesh) as (tmp, stats):
             views = load_views(cameras, images, image_dir, config.dense.max_image_size)
-            maps = _read_depth_maps(run_dir / "dense", views)
+            maps = {m.name: m for m in read_depth_maps(run_dir / "dense")}
+            views = [v for v in views if v.name in maps]
             aoi = area_of_interest(images, points, config.mesh.crop_margin)
-            cloud = fuse_depth_maps([m[0] for m in maps], [v.image for v in views], [v.camera for v in views],
-                                    [v.pose for v in views], config.mesh, aoi=aoi)
+            cloud = fuse_depth_maps([maps[v.name].depth for v in views], [v.image for v in views], [v.camera for v in views],
+                                    [v.pose for v in views], config.mesh, normals=[maps[v.name].normal for v in views], aoi=aoi)
             write_point_cloud(tmp / "fused.ply", cloud)
             if len(cloud) == 0:
                 raise ReconstructError(f"{run_dir / 'dense'}: the depth maps hold no consistent depth; nothing to mesh")
@@ -128,15 +129,6 @@ def area_of_interest(images, points, margin: float):
     else:
         zlo, zhi = -np.inf, np.inf
     return np.array([[lo[0] - margin, lo[1] - margin, zlo - margin], [hi[0] + margin, hi[1] + margin, zhi + margin]])
-
-
-def _read_depth_maps(folder: Path, views) -> list:
-    out = []
-    for v in views:
-        stem = v.name.replace("/", "__")
-        depth = np.load(folder / f"{stem}.depth.npy") if (folder / f"{stem}.depth.npy").exists() else np.zeros(v.image.shape[:2], np.float32)
-        out.append((depth,))
-    return out
 
 
 def find_truth(image_dir: Path) -> Path | None:
