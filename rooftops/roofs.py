@@ -389,11 +389,8 @@ def plane_records(face_plane, p, vertices, faces, normals, areas, topo, toleranc
         return []
     on = face_plane >= 0
     fp = face_plane[on]
-    mom = Moments.of_faces(vertices[faces[on]], areas[on]).reduce(fp, p)
-    normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
-    facing = np.stack([np.bincount(fp, weights=(normals[on, d] * areas[on]), minlength=p) for d in range(3)], axis=1)
-    normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
-    mesh_area = np.bincount(fp, weights=areas[on], minlength=p)
+    fit = segment_planes(fp, vertices, faces[on], normals[on], areas[on])
+    normal, centre, rms, mesh_area = fit.normal, fit.centre, fit.rms, fit.area
     count = np.bincount(fp, minlength=p)
     zf = vertices[faces[on], 2]
     zlo = np.full(p, np.inf)

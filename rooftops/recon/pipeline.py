@@ -36,8 +36,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     """Run every stage (reusing finished ones) and write the report; returns reconstruction.json's content."""
     import pycolmap
 
-    from ..synth.colmap_model import camera_from_colmap
-    from ..synth.camera import Pose
+    from ..synth.colmap_model import read_model
     from .dense import depth_maps, load_views, read_depth_maps, select_sources, write_depth_maps
     from .fusion import fuse_depth_maps, poisson_mesh, write_mesh, write_point_cloud
     from .images import scan_images
@@ -65,29 +64,24 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     sparse_record = json.loads((run_dir / "sparse" / "stage.json").read_text())
     rec = pycolmap.Reconstruction(str(run_dir / "sparse" / "model"))
 
-    cameras = {cid: camera_from_colmap(c) for cid, c in rec.cameras.items()}
-    images = []
-    for iid, im in sorted(rec.images.items()):
-        if not im.has_pose:
-            continue
-        m = im.cam_from_world().matrix() if callable(im.cam_from_world) else im.cam_from_world.matrix()
-        images.append((iid, im.camera_id, im.name, Pose(np.asarray(m[:, :3]), np.asarray(m[:, 3]))))
+    cameras, images, _ = read_model(run_dir / "sparse" / "model")
     points = np.array([p.xyz for p in rec.points3D.values()]) if rec.num_points3D() else None
 
     key_dense = _key(image_dir, config, "images", "features", "matching", "mapping", "dense")
+    key_mesh = _key(image_dir, config, "images", "features", "matching", "mapping", "dense", "mesh")
+    views = None
+    if runner.done("dense", key_dense) is None or runner.done("mesh", key_mesh) is None:
+        views = load_views(cameras, images, image_dir, config.dense.max_image_size)
     if runner.done("dense", key_dense) is None:
         with runner.stage("dense", key_dense) as (tmp, stats):
-            views = load_views(cameras, images, image_dir, config.dense.max_image_size)
             sources = select_sources(views, points, config.dense.num_sources)
             maps = depth_maps(views, sources, config.dense, progress=runner.log, points3d=points)
             write_depth_maps(maps, tmp, views)
             valid = [float((m.depth > 0).mean()) for m in maps]
             stats.update(views=len(maps), valid_fraction_mean=float(np.mean(valid)) if valid else 0.0)
 
-    key_mesh = _key(image_dir, config, "images", "features", "matching", "mapping", "dense", "mesh")
     if runner.done("mesh", key_mesh) is None:
         with runner.stage("mesh", key_mesh) as (tmp, stats):
-            views = load_views(cameras, images, image_dir, config.dense.max_image_size)
             maps = {m.name: m for m in read_depth_maps(run_dir / "dense")}
             views = [v for v in views if v.name in maps]
             aoi = area_of_interest(images, points, config.mesh.crop_margin)
@@ -100,7 +94,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
             write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces)
             stats.update(points=int(len(cloud.points)), vertices=int(len(vertices)), faces=int(len(faces)))
 
-    return write_report(run_dir, image_dir, runner, sparse_record, rec, config)
+    return write_report(run_dir, image_dir, runner, sparse_record, images, config)
 
 
 def write_image_list(path: Path, image_set) -> None:
@@ -144,7 +138,7 @@ def find_truth(image_dir: Path) -> Path | None:
     return None
 
 
-def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_record: dict, rec, config) -> dict:
+def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_record: dict, images, config) -> dict:
     """``reconstruction.json`` and ``reconstruction.md`` (with a picture of the mesh)."""
     from .report import report_markdown, truth_comparison
 
@@ -161,7 +155,7 @@ def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_rec
     }
     truth = find_truth(image_dir)
     if truth is not None:
-        report["truth"] = truth_comparison(truth, run_dir, rec, sparse_record["stats"])
+        report["truth"] = truth_comparison(truth, run_dir, images, sparse_record["stats"])
     pictures = _pictures(run_dir)
     (run_dir / "reconstruction.json").write_text(json.dumps(report, indent=1))
     (run_dir / "reconstruction.md").write_text(report_markdown(report, pictures))

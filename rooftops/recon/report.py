@@ -27,8 +27,11 @@ def frame_shift(run_origin, truth_origin) -> np.ndarray:
     return np.asarray(wgs84_to_enu(np.asarray(truth_origin, float), np.asarray(run_origin, float)), float).reshape(3)
 
 
-def truth_comparison(dataset: Path, run_dir: Path, rec, sparse_stats: dict) -> dict:
-    """Camera and surface errors of a run against its synthetic dataset."""
+def truth_comparison(dataset: Path, run_dir: Path, images, sparse_stats: dict) -> dict:
+    """Camera and surface errors of a run against its synthetic dataset.
+
+    images: the run's registered images [(image_id, camera_id, name, Pose)].
+    """
     import trimesh
 
     from ..export import read_face_property, write_labelled_ply
@@ -47,15 +50,12 @@ def truth_comparison(dataset: Path, run_dir: Path, rec, sparse_stats: dict) -> d
     model = read_model(dataset / "gt" / "sparse")
     true = {name: pose for _, _, name, pose in model.images}
     pos_err, rot_err = [], []
-    for im in rec.images.values():
-        if not im.has_pose or im.name not in true:
+    for _, _, name, pose in images:
+        if name not in true:
             continue
-        m = np.asarray(im.cam_from_world().matrix() if callable(im.cam_from_world) else im.cam_from_world.matrix())
-        R, t = m[:, :3], m[:, 3]
-        centre = -R.T @ t
-        tp = true[im.name]
-        pos_err.append(float(np.linalg.norm(centre - (tp.centre + shift))))
-        cos = (np.trace(R @ tp.R.T) - 1.0) / 2.0
+        tp = true[name]
+        pos_err.append(float(np.linalg.norm(pose.centre - (tp.centre + shift))))
+        cos = (np.trace(pose.R @ tp.R.T) - 1.0) / 2.0
         rot_err.append(float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))))
     altitude = float(record["flight"]["altitude"])
     out["cameras"] = {
