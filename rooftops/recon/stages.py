@@ -77,7 +77,12 @@ class StageRunner:
             record = json.loads(path.read_text())
         except json.JSONDecodeError:
             return None
-        return record if record.get("key") == key else None
+        if record.get("key") != key:
+            return None
+        # a stage whose outputs were deleted since (e.g. a workflow removing a stale mesh) runs again
+        if not all((self.run_dir / stage / f).exists() for f in record.get("files", [])):
+            return None
+        return record
 
     @contextmanager
     def stage(self, stage: str, key: dict):
@@ -98,7 +103,9 @@ class StageRunner:
             shutil.rmtree(tmp, ignore_errors=True)
             self.log(f"{stage} failed after {time.perf_counter() - t0:.1f} s")
             raise
-        record = {"key": key, "seconds": round(time.perf_counter() - t0, 3), "peak_rss_gib": round(mem.peak / 2**30, 3), "stats": stats}
+        files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
+        record = {"key": key, "seconds": round(time.perf_counter() - t0, 3), "peak_rss_gib": round(mem.peak / 2**30, 3),
+                  "files": files, "stats": stats}
         (tmp / "stage.json").write_text(json.dumps(record, indent=1))
         final = self.run_dir / stage
         shutil.rmtree(final, ignore_errors=True)
