@@ -1,68 +1,80 @@
-# Segmentation of one building mesh into roof planes (`rooftops segment`),
-# and its scores against ground truth where the dataset has labels (`rooftops evaluate`).
+# A dataset's mesh -> per-building tiles (checkpoint) -> roof planes of each tile as
+# independent jobs (`rooftops segment`) -> joined roof planes of the dataset (`rooftops join`).
+
+
+checkpoint tiles:
+    input:
+        mesh=mesh_of,
+    output:
+        directory("results/{dataset}/tiles"),
+    params:
+        rooftops=ROOFTOPS,
+        config_file=section_config_file("tiles"),
+    log:
+        "logs/tiles/{dataset}.log",
+    benchmark:
+        "results/benchmarks/tiles/{dataset}.tsv"
+    conda:
+        "../envs/rooftops.yaml"
+    resources:
+        mem_mb=4000,
+        runtime=20,
+    shell:
+        "{params.rooftops} tiles {input.mesh} -o {output} --config {params.config_file} > {log} 2>&1"
 
 
 rule segment:
     input:
-        mesh=mesh_of,
+        mesh="results/{dataset}/tiles/{tile}.ply",
     output:
-        ply="results/{dataset}/segments.ply",
-        json="results/{dataset}/segments.json",
-        roofs="results/{dataset}/roofs.json",
-        cityjson="results/{dataset}/roofs.city.json",
-        geojson="results/{dataset}/roofs.geojson",
-        pictures=multiext("results/{dataset}/", "segments.png", "roofs.png"),
+        ply="results/{dataset}/buildings/{tile}/segments.ply",
+        json="results/{dataset}/buildings/{tile}/segments.json",
+        roofs="results/{dataset}/buildings/{tile}/roofs.json",
+        cityjson="results/{dataset}/buildings/{tile}/roofs.city.json",
+        geojson="results/{dataset}/buildings/{tile}/roofs.geojson",
+        pictures=multiext("results/{dataset}/buildings/{tile}/", "segments.png", "roofs.png"),
     params:
         rooftops=ROOFTOPS,
         config_file=section_config_file("segment"),
     log:
-        "logs/segment/{dataset}.log",
+        "logs/segment/{dataset}/{tile}.log",
     benchmark:
-        "results/benchmarks/segment/{dataset}.tsv"
+        "results/benchmarks/segment/{dataset}/{tile}.tsv"
     threads: 1
     conda:
         "../envs/rooftops.yaml"
     resources:
         mem_mb=4000,
+        runtime=30,
     shell:
-        "{params.rooftops} segment {input.mesh} -o results/{wildcards.dataset}"
+        "{params.rooftops} segment {input.mesh} -o results/{wildcards.dataset}/buildings/{wildcards.tile}"
         " --config {params.config_file} > {log} 2>&1"
 
 
-rule evaluate_labels:
+rule join:
+    """The dataset's roof planes: every tile's buildings in one mesh, roofs.json, CityJSON, GeoJSON."""
     input:
-        roofs="results/{dataset}/roofs.json",
-        labels="resources/synthetic/{dataset}.ply",
+        unpack(join_input),
     output:
-        json="results/{dataset}/evaluation.json",
-        md="results/{dataset}/evaluation.md",
-        picture="results/{dataset}/evaluation.png",
+        ply="results/{dataset}/segments.ply",
+        json="results/{dataset}/segments.json",
+        roofs="results/{dataset}/roofs.json",
+        buildings="results/{dataset}/buildings.json",
+        cityjson="results/{dataset}/roofs.city.json",
+        geojson="results/{dataset}/roofs.geojson",
+        picture=report("results/{dataset}/roofs.png", caption="../report/roofs.rst", category="Roof planes", labels={"dataset": "{dataset}"}),
     params:
         rooftops=ROOFTOPS,
-        config_file=section_config_file("evaluate"),
+        args=join_args,
     log:
-        "logs/evaluate/{dataset}.log",
+        "logs/join/{dataset}.log",
+    benchmark:
+        "results/benchmarks/join/{dataset}.tsv"
     conda:
         "../envs/rooftops.yaml"
     resources:
-        mem_mb=2000,
+        mem_mb=4000,
+        runtime=20,
     shell:
-        "{params.rooftops} evaluate results/{wildcards.dataset} --labels {input.labels}"
-        " --config {params.config_file} > {log} 2>&1"
-
-
-rule evaluate_counts:
-    input:
-        roofs=expand("results/{dataset}/roofs.json", dataset=counted_names()),
-        counts=counts_csv(),
-    output:
-        json="results/counts/evaluation.json",
-        md="results/counts/evaluation.md",
-    params:
-        rooftops=ROOFTOPS,
-    log:
-        "logs/evaluate/counts.log",
-    conda:
-        "../envs/rooftops.yaml"
-    shell:
-        "{params.rooftops} evaluate results --counts {input.counts} -o results/counts > {log} 2>&1"
+        "{params.rooftops} join results/{wildcards.dataset}/tiles results/{wildcards.dataset}/buildings -o results/{wildcards.dataset}"
+        " {params.args} > {log} 2>&1"

@@ -4,10 +4,58 @@ description: rooftops workflow configuration
 type: object
 additionalProperties: false
 required:
-- demo
+- synthetic
+- buildings
+- samples
+- reconstruct
 - segment
+- evaluate
 properties:
-  demo:
+  synthetic:
+    type: object
+    additionalProperties: false
+    required:
+    - presets
+    - images
+    - size
+    - gsd
+    - seed
+    properties:
+      presets:
+        type: array
+        items:
+          enum:
+          - chimney
+          - chimneys
+          - complex
+          - cross_gable
+          - dormer
+          - flat
+          - gable
+          - hip
+          - mansard
+          - street
+          - tiny
+        uniqueItems: true
+      images:
+        type:
+        - integer
+        - 'null'
+        minimum: 1
+      size:
+        type:
+        - string
+        - 'null'
+        pattern: ^[0-9]+x[0-9]+$
+      gsd:
+        type:
+        - number
+        - 'null'
+        exclusiveMinimum: 0
+      seed:
+        type: integer
+        minimum: 0
+  buildings:
     type: object
     additionalProperties: false
     required:
@@ -28,6 +76,7 @@ properties:
           - dormer
           - chimney
           - complex
+        uniqueItems: true
       faces:
         type: integer
         minimum: 100
@@ -37,22 +86,121 @@ properties:
       noise:
         type: number
         minimum: 0
-  meshes:
-    type:
-    - object
-    - 'null'
-    additionalProperties:
-      type: string
-  manual_counts:
+  samples:
     type:
     - string
     - 'null'
-  datasets:
-    type:
-    - array
-    - 'null'
-    items:
-      type: string
+  reconstruct:
+    type: object
+    additionalProperties: false
+    properties:
+      seed:
+        type: integer
+        default: 0
+      images:
+        type: object
+        additionalProperties: false
+        properties:
+          min_size:
+            type: integer
+            default: 200
+          extensions:
+            type: string
+            default: .jpg,.jpeg,.png,.tif,.tiff
+      features:
+        type: object
+        additionalProperties: false
+        properties:
+          max_image_size:
+            type: integer
+            default: 1600
+          max_num_features:
+            type: integer
+            default: 4096
+          num_threads:
+            type: integer
+            default: 0
+      matching:
+        type: object
+        additionalProperties: false
+        properties:
+          mode:
+            type: string
+            enum:
+            - auto
+            - spatial
+            - sequential
+            - exhaustive
+            default: auto
+          spatial_max_neighbors:
+            type: integer
+            default: 20
+          spatial_max_distance:
+            type: number
+            default: 100.0
+          sequential_overlap:
+            type: integer
+            default: 10
+          exhaustive_max_images:
+            type: integer
+            default: 60
+      mapping:
+        type: object
+        additionalProperties: false
+        properties:
+          mapper:
+            type: string
+            enum:
+            - incremental
+            - global
+            default: incremental
+          min_registered_fraction:
+            type: number
+            default: 0.5
+      dense:
+        type: object
+        additionalProperties: false
+        properties:
+          max_image_size:
+            type: integer
+            default: 800
+          num_sources:
+            type: integer
+            default: 4
+          block_size:
+            type: integer
+            default: 3
+          num_disparities:
+            type: integer
+            default: 128
+          min_consistent_views:
+            type: integer
+            default: 1
+          consistency:
+            type: number
+            default: 0.01
+          use_patch_match:
+            type: boolean
+            default: true
+      mesh:
+        type: object
+        additionalProperties: false
+        properties:
+          voxel_size:
+            type: number
+            default: 0.05
+          poisson_depth:
+            type: integer
+            default: 9
+          density_quantile:
+            type: number
+            default: 0.05
+          crop_margin:
+            type: number
+            default: 5.0
+          target_faces:
+            type: integer
+            default: 200000
   segment:
     type: object
     additionalProperties: false
