@@ -1,4 +1,4 @@
-"""Command-line interface: ``rooftops reconstruct | segment | evaluate | synth | synth-building``."""
+"""Command-line interface: ``rooftops reconstruct | segment | evaluate | summary | synth | synth-building``."""
 
 from __future__ import annotations
 
@@ -54,6 +54,19 @@ def _evaluate(args) -> int:
         else:
             summary = f"{s['detected']}/{s['manual']} = {s['ratio']:.2%}, mean min/max {s['mean_min_max']:.3f}"
         print(f"[rooftops] {summary} -> {', '.join(map(str, paths))}", file=sys.stderr)
+    return 0
+
+
+def _summary(args) -> int:
+    from .summary import summarise, write_summary
+
+    summary = summarise(args.manifest)
+    paths = write_summary(summary, args.output)
+    if not args.quiet:
+        st, c = summary["status"], summary["counts"]
+        ratio = f"; detected/manual {c['detected']}/{c['manual']}" + (f" = {c['ratio']:.2%}" if c["ratio"] is not None else "") if c else ""
+        print(f"[rooftops] {st['datasets']} datasets: {st['ok']} ok, {st['failed']} failed, {st['not_run']} not run{ratio} "
+              f"-> {', '.join(map(str, paths))}", file=sys.stderr)
     return 0
 
 
@@ -123,6 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_evaluate)
 
+    sm = sub.add_parser("summary", help="the cross-dataset accuracy report of a workflow run (Markdown, HTML, plots)")
+    sm.add_argument("manifest", type=Path, help="MANIFEST.json written by the workflow (datasets, results, logs, benchmarks)")
+    sm.add_argument("-o", "--output", type=Path, required=True, help="output folder (accuracy.md/.html/.png, time_per_stage.png, summary.json)")
+    sm.add_argument("--quiet", action="store_true")
+    sm.set_defaults(func=_summary)
+
     rc = sub.add_parser("reconstruct", help="images -> cameras -> depth maps -> georeferenced mesh, on CPU")
     rc.add_argument("images", type=Path, help="folder of images (sub-folders = rig cameras)")
     rc.add_argument("-o", "--output", type=Path, required=True, help="run folder (finished stages are reused)")
@@ -159,12 +178,13 @@ def main(argv=None) -> int:
     from .evaluate import EvaluationError
     from .mesh import MeshError
     from .recon.errors import ReconstructError
+    from .summary import SummaryError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (MeshError, ConfigError, EvaluationError, ReconstructError) as exc:
+    except (MeshError, ConfigError, EvaluationError, ReconstructError, SummaryError) as exc:
         print(f"rooftops: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
