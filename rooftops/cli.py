@@ -1,4 +1,4 @@
-"""Command-line interface: ``rooftops reconstruct | segment | evaluate | summary | synth | synth-building``."""
+"""Command-line interface: ``rooftops reconstruct | tiles | segment | join | evaluate | summary | synth | synth-building``."""
 
 from __future__ import annotations
 
@@ -67,6 +67,34 @@ def _summary(args) -> int:
         ratio = f"; detected/manual {c['detected']}/{c['manual']}" + (f" = {c['ratio']:.2%}" if c["ratio"] is not None else "") if c else ""
         print(f"[rooftops] {st['datasets']} datasets: {st['ok']} ok, {st['failed']} failed, {st['not_run']} not run{ratio} "
               f"-> {', '.join(map(str, paths))}", file=sys.stderr)
+    return 0
+
+
+def _tiles(args) -> int:
+    from .config import TileConfig, load_config
+    from .tiles import write_tiles
+
+    config = load_config(args.config, args.set, cls=TileConfig, section="tiles")
+    rec = write_tiles(args.mesh, args.output, config)
+    if not args.quiet:
+        names = ", ".join(f"{t['name']} ({t['faces']} faces, {t['footprint_area']:.0f} m²)" for t in rec["tiles"]) or "none"
+        print(f"[rooftops] {len(rec['tiles'])} building tile(s) of {rec['mesh_faces']} faces: {names}; "
+              f"{rec['unassigned_faces']} faces in no tile -> {args.output / 'tiles.json'}", file=sys.stderr)
+    return 0
+
+
+def _join(args) -> int:
+    import json
+
+    from .tiles import join_tiles
+
+    paths = join_tiles(args.tiles, args.buildings, args.output, reconstruction=args.reconstruction, mesh=args.mesh)
+    if not args.quiet:
+        b = json.loads((args.output / "roofs.json").read_text())["building"]
+        n = len(json.loads((args.output / "buildings.json").read_text())["buildings"])
+        where = "WGS84 GeoJSON" if (args.output / "roofs_local.geojson").exists() else "local coordinates"
+        print(f"[rooftops] {n} tile(s) joined: {b['roof_plane_count']} roof planes ({b['roof_type']}, {where}) -> "
+              f"{', '.join(map(str, paths))}", file=sys.stderr)
     return 0
 
 
@@ -142,6 +170,24 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--quiet", action="store_true")
     sm.set_defaults(func=_summary)
 
+    tl = sub.add_parser("tiles", help="split a scene mesh into per-building tiles, each segmented on its own")
+    tl.add_argument("mesh", type=Path, help="z-up metric mesh of the scene (OBJ, PLY, OFF, STL, GLB or glTF)")
+    tl.add_argument("-o", "--output", type=Path, required=True, help="tiles folder: tiles.json, <tile>.ply, tiles.png (replaced)")
+    tl.add_argument("--config", type=Path, help="YAML file; its 'tiles' section sets the parameters")
+    tl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. margin=6")
+    tl.add_argument("--quiet", action="store_true")
+    tl.set_defaults(func=_tiles)
+
+    jn = sub.add_parser("join", help="join the segmentations of the tiles into the roof planes of the scene")
+    jn.add_argument("tiles", type=Path, help="tiles folder of 'rooftops tiles'")
+    jn.add_argument("buildings", type=Path, help="folder of the tiles' 'rooftops segment' OUTDIRs, one per tile name")
+    jn.add_argument("-o", "--output", type=Path, required=True, help="output folder (the scene's segments.ply, roofs.json, ...)")
+    jn.add_argument("--reconstruction", type=Path, help="reconstruction.json of 'rooftops reconstruct' (or a synthetic "
+                    "dataset.json): its origin puts roofs.geojson in WGS84 longitude/latitude")
+    jn.add_argument("--mesh", type=Path, help="the mesh the tiles were cut from (default: the one tiles.json names)")
+    jn.add_argument("--quiet", action="store_true")
+    jn.set_defaults(func=_join)
+
     rc = sub.add_parser("reconstruct", help="images -> cameras -> depth maps -> georeferenced mesh, on CPU")
     rc.add_argument("images", type=Path, help="folder of images (sub-folders = rig cameras)")
     rc.add_argument("-o", "--output", type=Path, required=True, help="run folder (finished stages are reused)")
@@ -179,12 +225,13 @@ def main(argv=None) -> int:
     from .mesh import MeshError
     from .recon.errors import ReconstructError
     from .summary import SummaryError
+    from .tiles import TileError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (MeshError, ConfigError, EvaluationError, ReconstructError, SummaryError) as exc:
+    except (MeshError, ConfigError, EvaluationError, ReconstructError, SummaryError, TileError) as exc:
         print(f"rooftops: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

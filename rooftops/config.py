@@ -211,6 +211,37 @@ class EvaluateConfig:
 
 
 @dataclass(frozen=True)
+class TileConfig:
+    #: split the mesh into per-building tiles (false: one tile holding every face)
+    enabled: bool = True
+    #: edge of the raster cells of the ground model and the footprints (m); it
+    #: grows by itself where the mesh would need more than 25 million cells
+    cell_size: float = 0.5
+    #: the ground is a grey opening of the lowest heights with a window this
+    #: wide (m): it must be wider than the widest building (courtyards aside)
+    ground_window: float = 60.0
+    #: faces whose centroid is at least this high above the ground are raised (m;
+    #: cars and garden walls stay below it)
+    min_height: float = 2.0
+    #: raised parts closer than this are one component (m)
+    gap: float = 1.0
+    #: components whose footprint covers at least this are buildings (m²); smaller
+    #: ones (trees, sheds) join the nearest building's tile or none
+    min_footprint_area: float = 30.0
+    #: every face within this of a building's footprint joins the tile of the
+    #: nearest building (m): a ring of ground for the segmentation to find the ground
+    margin: float = 4.0
+    #: write tiles.png, the mesh coloured by tile
+    render: bool = True
+
+    def __post_init__(self):
+        _check(self)
+        for name in ("cell_size", "ground_window"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"TileConfig.{name}: {getattr(self, name)!r} must be positive")
+
+
+@dataclass(frozen=True)
 class SegmentConfig:
     seed: int = 0
     up: str = "z"

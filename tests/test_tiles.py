@@ -1,0 +1,280 @@
+"""Per-building tiles: `rooftops tiles` -> `rooftops segment` per tile -> `rooftops join` -> `rooftops evaluate`."""
+
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+
+from rooftops.cli import main
+from rooftops.config import ConfigError, TileConfig, load_config
+from rooftops.export import read_face_property, roofs_schema, write_labelled_ply
+from rooftops.synth.scene import SCENE_KINDS, build_scene, random_scene
+from rooftops.tiles import (
+    SOURCE_FACE,
+    TileError,
+    building_tiles,
+    join_tiles,
+    write_tiles,
+)
+
+from .cityjson_check import check as check_cityjson
+
+ROOF = SCENE_KINDS.index("roof")
+#: geographic origin of the fake reconstruction (lat, lon, ellipsoidal height)
+ORIGIN = (52.0116, 4.3571, 31.5)
+
+
+def _write_scene(path, scene):
+    write_labelled_ply(path, scene.vertices, scene.faces,
+                       {"building": scene.building, "kind": scene.kind, "gt_plane": scene.plane})
+
+
+def _run_all(tmp, scene, reconstruction=None):
+    """tiles -> segment each tile -> join, through the CLI; returns (tiles.json, OUTDIR)."""
+    _write_scene(tmp / "scene.ply", scene)
+    assert main(["tiles", str(tmp / "scene.ply"), "-o", str(tmp / "tiles"), "--quiet"]) == 0
+    index = json.loads((tmp / "tiles" / "tiles.json").read_text())
+    for t in index["tiles"]:
+        assert main(["segment", str(tmp / "tiles" / t["file"]), "-o", str(tmp / "buildings" / t["name"]), "--quiet"]) == 0
+    args = ["join", str(tmp / "tiles"), str(tmp / "buildings"), "-o", str(tmp / "out"), "--quiet"]
+    if reconstruction is not None:
+        args += ["--reconstruction", str(reconstruction)]
+    assert main(args) == 0
+    return index, tmp / "out"
+
+
+@pytest.fixture(scope="module")
+def street(tmp_path_factory):
+    """The `street` preset (six buildings, eight trees, four cars), georeferenced by a fake reconstruction."""
+    from rooftops.synth.presets import resolve
+
+    tmp = tmp_path_factory.mktemp("street")
+    _, spec, cfg = resolve("street")
+    scene = build_scene(spec, cfg.scene.edge_length)
+    rec = tmp / "reconstruction.json"
+    rec.write_text(json.dumps({"sparse": {"origin": list(ORIGIN), "frame": "enu"}}))
+    index, out = _run_all(tmp, scene, rec)
+    label = np.full(len(scene.faces), -1)
+    for t in index["tiles"]:
+        label[read_face_property(tmp / "tiles" / t["file"], SOURCE_FACE)] = t["id"]
+    return scene, index, label, tmp, out
+
+
+def test_street_each_building_in_one_tile(street):
+    scene, index, label, tmp, _ = street
+    n_buildings = len(scene.planes_per_building)
+    assert n_buildings == 6
+    roof = scene.kind == ROOF
+    for b in range(n_buildings):
+        tiles = np.unique(label[scene.building == b])  # roofs, walls, roof clutter
+        assert len(tiles) == 1 and tiles[0] >= 0, f"building {b} in tiles {tiles}"
+    for t in range(len(index["tiles"])):
+        assert len(np.unique(scene.building[roof & (label == t)])) <= 1, f"tile {t} holds roofs of several buildings"
+    with_roofs = {int(label[roof & (scene.building == b)][0]) for b in range(n_buildings)}
+    assert len(with_roofs) == n_buildings
+    # the other tiles are trees standing alone (with their ground)
+    for t in set(range(len(index["tiles"]))) - with_roofs:
+        assert set(np.unique(scene.kind[label == t])) <= {SCENE_KINDS.index(k) for k in ("tree", "ground", "car")}
+    # every tile holds ground around its building; faces far from all buildings are in none
+    for t in with_roofs:
+        assert (scene.kind[label == t] == SCENE_KINDS.index("ground")).any()
+    assert index["unassigned_faces"] == int((label < 0).sum()) > 0
+    # tiles carry the input's face properties through, in input order
+    t0 = index["tiles"][min(with_roofs)]
+    src = read_face_property(tmp / "tiles" / t0["file"], SOURCE_FACE)
+    assert (np.diff(src) > 0).all()
+    assert np.array_equal(read_face_property(tmp / "tiles" / t0["file"], "gt_plane"), scene.plane[src])
+    assert (tmp / "tiles" / "tiles.png").exists()
+
+
+def test_street_join_and_evaluate(street):
+    scene, index, label, tmp, out = street
+    per_tile = [json.loads((tmp / "buildings" / t["name"] / "roofs.json").read_text()) for t in index["tiles"]]
+    roofs = json.loads((out / "roofs.json").read_text())
+    jsonschema.validate(roofs, roofs_schema())
+    total = sum(r["building"]["roof_plane_count"] for r in per_tile)
+    assert roofs["building"]["roof_plane_count"] == total == len(roofs["planes"])
+    assert roofs["building"]["roof_type"] == "multiple"
+    assert [p["id"] for p in roofs["planes"]] == list(range(total))
+    assert [b["name"] for b in roofs["buildings"]] == [t["name"] for t in index["tiles"]]
+    assert len(json.loads((out / "buildings.json").read_text())["buildings"]) == len(index["tiles"])
+    # the joined mesh is the scene's, face for face
+    assert np.array_equal(read_face_property(out / "segments.ply", "building"), label)
+    roof_plane = read_face_property(out / "segments.ply", "roof_plane")
+    assert roof_plane.max() + 1 == total
+    assert (roof_plane[label < 0] == -1).all()
+
+    assert main(["evaluate", str(out), "--labels", str(tmp / "scene.ply"), "--quiet"]) == 0
+    ev = json.loads((out / "evaluation.json").read_text())
+    s = ev["scores"]
+    assert ev["truth"]["transfer"] == "none"
+    assert s["n_truth"] == sum(scene.planes_per_building) == 26
+    assert s["correctness"] == 1.0
+    assert s["large"]["completeness"] == s["large"]["correctness"] == 1.0
+    # what is missed: the dormer house's four dormer roofs of 1 m² (two triangles of the
+    # 1 m scene mesh each), far below the smallest roof plane the segmentation keeps
+    missed = [t for t in s["truth_planes"] if t["matched"] is None]
+    assert len(missed) == s["n_truth"] - s["tp"] <= 4
+    assert all(t["area"] < 2.0 for t in missed)
+
+    counts = tmp / "counts.csv"
+    counts.write_text(f"model,manual_planes\nout,{s['n_truth']}\n")
+    assert main(["evaluate", str(tmp), "--counts", str(counts), "-o", str(tmp / "counts"), "--quiet"]) == 0
+    ec = json.loads((tmp / "counts" / "evaluation.json").read_text())
+    assert ec["models"][0]["detected_planes"] == total
+    assert ec["models"][0]["triangles"] == len(scene.faces)
+
+
+def test_street_geo_outputs(street):
+    from cityjson_lib import CityModel
+
+    from rooftops.synth.geo import wgs84_to_enu
+
+    *_, out = street
+    roofs = json.loads((out / "roofs.json").read_text())
+    names = {b["name"] for b in roofs["buildings"] if b["roof_plane_count"] > 0}
+    geo = json.loads((out / "roofs.geojson").read_text())
+    local = json.loads((out / "roofs_local.geojson").read_text())
+    assert "crs" not in geo and len(geo["features"]) == len(local["features"]) == len(roofs["planes"])
+    assert {f["properties"]["building"] for f in geo["features"]} == names
+    for f, g in zip(geo["features"], local["features"]):
+        assert f["id"] == g["id"] and f["geometry"]["type"] == "Polygon"
+        lonlat = np.asarray(f["geometry"]["coordinates"][0])
+        assert np.abs(lonlat[:, 0] - ORIGIN[1]).max() < 0.01 and np.abs(lonlat[:, 1] - ORIGIN[0]).max() < 0.01
+        x, y = lonlat[:, 0], lonlat[:, 1]
+        assert 0.5 * np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) > 0  # right-hand rule (RFC 7946)
+        enu = wgs84_to_enu(np.c_[lonlat[:, 1], lonlat[:, 0], np.zeros(len(lonlat))], ORIGIN)
+        assert np.abs(enu[:, :2] - np.asarray(g["geometry"]["coordinates"][0])).max() < 0.01  # 1 cm
+    path = out / "roofs.city.json"
+    errors, warnings = check_cityjson(path)
+    assert errors == [] and warnings == []
+    CityModel.parse_document_bytes(path.read_bytes())
+    city = json.loads(path.read_text())
+    assert {k for k, co in city["CityObjects"].items() if co["type"] == "Building"} == names
+    assert city["metadata"]["rooftops_origin"]["latitude"] == ORIGIN[0]
+    roof_ids = sorted(s["rooftops_id"] for co in city["CityObjects"].values() for g in co.get("geometry", [])
+                      for s in g.get("semantics", {}).get("surfaces", []) if s["type"] == "RoofSurface")
+    assert set(roof_ids) == set(range(len(roofs["planes"])))
+
+
+def test_clean_street_scores_one(tmp_path):
+    """A street without the dormer house: every roof plane found, no other."""
+    from rooftops.evaluate import evaluate_labels
+
+    scene = build_scene(random_scene(["gable", "hip", "flat", "cross_gable", "mansard", "complex"], seed=1, trees=6, cars=3))
+    index, out = _run_all(tmp_path, scene)
+    assert len(index["tiles"]) >= 6
+    s = evaluate_labels(out, tmp_path / "scene.ply")["scores"]
+    assert s["n_pred"] == s["n_truth"] == sum(scene.planes_per_building)
+    assert s["completeness"] == s["correctness"] == 1.0
+    b = json.loads((out / "roofs.json").read_text())["building"]
+    assert b["roof_plane_count"] == s["n_truth"]
+
+
+@pytest.mark.parametrize("archetype", ["gable", "flat", "complex"])
+def test_single_building(archetype):
+    from rooftops.synth.buildings import building_mesh
+
+    b = building_mesh(archetype, target_faces=15_000, seed=1)
+    tiling = building_tiles(b.vertices, b.faces)
+    assert len(tiling.tiles) == 1
+    assert (tiling.label[b.kind > 0] == 0).all()  # walls, roofs, objects
+    assert np.array_equal(building_tiles(b.vertices, b.faces).label, tiling.label)  # deterministic
+    # without any ground: one tile of every face
+    bare = b.faces[b.kind > 0]
+    alone = building_tiles(b.vertices, bare)
+    assert len(alone.tiles) == 1 and (alone.label == 0).all()
+    # tiling off: one tile of everything
+    assert (building_tiles(b.vertices, b.faces, TileConfig(enabled=False)).label == 0).all()
+
+
+def _ground(n=20, size=60.0):
+    """A flat square of ground: vertices (n*n, 3), faces."""
+    g = np.linspace(0, size, n)
+    x, y = np.meshgrid(g, g, indexing="ij")
+    v = np.c_[x.ravel(), y.ravel(), np.zeros(n * n)]
+    i = np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]
+    i = i.ravel()
+    f = np.concatenate([np.c_[i, i + n, i + 1], np.c_[i + 1, i + n, i + n + 1]])
+    return v, f
+
+
+def test_no_buildings(tmp_path):
+    v, f = _ground()
+    write_labelled_ply(tmp_path / "ground.ply", v, f, {})
+    rec = write_tiles(tmp_path / "ground.ply", tmp_path / "tiles")
+    assert rec["tiles"] == [] and rec["unassigned_faces"] == len(f)
+    (tmp_path / "buildings").mkdir()
+    join_tiles(tmp_path / "tiles", tmp_path / "buildings", tmp_path / "out")
+    roofs = json.loads((tmp_path / "out" / "roofs.json").read_text())
+    jsonschema.validate(roofs, roofs_schema())
+    assert roofs["building"]["roof_plane_count"] == 0 and roofs["building"]["roof_type"] == "none"
+    assert (read_face_property(tmp_path / "out" / "segments.ply", "building") == -1).all()
+    assert check_cityjson(tmp_path / "out" / "roofs.city.json")[0] == []
+
+
+def test_rerun_replaces_stale_tiles(tmp_path):
+    from rooftops.synth.buildings import building_mesh
+
+    b = building_mesh("gable", target_faces=6000, seed=2)
+    write_labelled_ply(tmp_path / "house.ply", b.vertices, b.faces, {})
+    write_tiles(tmp_path / "house.ply", tmp_path / "tiles")
+    (tmp_path / "tiles" / "b007.ply").write_text("stale")
+    rec = write_tiles(tmp_path / "house.ply", tmp_path / "tiles", TileConfig(render=False))
+    assert sorted(p.name for p in (tmp_path / "tiles").iterdir()) == ["b000.ply", "tiles.json"]
+    assert [t["name"] for t in rec["tiles"]] == ["b000"]
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(TileError, match="not a tiles folder"):
+        write_tiles(tmp_path / "house.ply", other)
+    assert (other / "notes.txt").read_text() == "mine"
+
+
+def test_config_section(tmp_path):
+    path = tmp_path / "config.yaml"
+    path.write_text("segment: {seed: 1}\ntiles: {margin: 6, min_footprint_area: 50}\n")
+    cfg = load_config(path, ["gap=2"], cls=TileConfig, section="tiles")
+    assert (cfg.margin, cfg.min_footprint_area, cfg.gap, cfg.cell_size) == (6.0, 50.0, 2.0, 0.5)
+    assert load_config(tmp_path / "config.yaml", cls=TileConfig, section="tiles").margin == 6.0
+    with pytest.raises(ConfigError, match="unknown"):
+        load_config(None, ["nope=1"], cls=TileConfig, section="tiles")
+    with pytest.raises(ConfigError, match="cell_size"):
+        TileConfig(cell_size=0.0)
+
+
+def test_bad_input(tmp_path, capsys):
+    from rooftops.synth.buildings import building_mesh
+
+    def fails(args, text):
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert text in err, err
+
+    fails(["tiles", str(tmp_path / "missing.ply"), "-o", str(tmp_path / "t")], "missing.ply: no such file")
+    (tmp_path / "empty.ply").write_bytes(b"")
+    fails(["tiles", str(tmp_path / "empty.ply"), "-o", str(tmp_path / "t")], "empty.ply: the file is empty")
+    fails(["join", str(tmp_path), str(tmp_path), "-o", str(tmp_path / "o")], "tiles.json: missing")
+
+    b = building_mesh("gable", target_faces=6000, seed=2)
+    write_labelled_ply(tmp_path / "house.ply", b.vertices, b.faces, {})
+    tiles = tmp_path / "tiles"
+    assert main(["tiles", str(tmp_path / "house.ply"), "-o", str(tiles), "--set", "render=false", "--quiet"]) == 0
+    (tmp_path / "buildings").mkdir()
+    fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o")], "b000: missing; run 'rooftops segment")
+    assert main(["segment", str(tiles / "b000.ply"), "-o", str(tmp_path / "buildings" / "b000"), "--quiet",
+                 "--set", "render.enabled=false"]) == 0
+    bad = tmp_path / "reconstruction.json"
+    bad.write_text("{not json")
+    fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o"), "--reconstruction", str(bad)],
+          "reconstruction.json: not valid JSON")
+    bad.write_text(json.dumps({"sparse": {"origin": None}}))  # no GPS: local coordinates only
+    assert main(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o"), "--reconstruction", str(bad), "--quiet"]) == 0
+    assert not (tmp_path / "o" / "roofs_local.geojson").exists()
+    # the mesh changed after tiling
+    write_labelled_ply(tmp_path / "house.ply", b.vertices + 1.0, b.faces, {})
+    fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o")], "not those of the mesh")
+    index = json.loads((tiles / "tiles.json").read_text())
+    (tiles / "tiles.json").write_text(json.dumps(dict(index, format_version=99)))
+    fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o")], "run 'rooftops tiles' again")
