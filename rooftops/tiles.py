@@ -668,7 +668,7 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
 
     tiles_dir, buildings_dir, outdir = Path(tiles_dir), Path(buildings_dir), Path(outdir)
     index = read_tiles(tiles_dir)
-    if not buildings_dir.is_dir():
+    if index["tiles"] and not buildings_dir.is_dir():
         raise TileError(f"{buildings_dir}: not a folder (expected one 'rooftops segment' OUTDIR per tile)")
     origin = read_origin(reconstruction) if reconstruction is not None else None
     candidates = [Path(mesh)] if mesh is not None else [Path(index["mesh"]), Path(index.get("mesh_resolved", index["mesh"]))]

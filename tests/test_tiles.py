@@ -205,8 +205,7 @@ def test_no_buildings(tmp_path):
     write_labelled_ply(tmp_path / "ground.ply", v, f, {})
     rec = write_tiles(tmp_path / "ground.ply", tmp_path / "tiles")
     assert rec["tiles"] == [] and rec["unassigned_faces"] == len(f)
-    (tmp_path / "buildings").mkdir()
-    join_tiles(tmp_path / "tiles", tmp_path / "buildings", tmp_path / "out")
+    join_tiles(tmp_path / "tiles", tmp_path / "buildings", tmp_path / "out")  # no BUILDINGS_DIR needed
     roofs = json.loads((tmp_path / "out" / "roofs.json").read_text())
     jsonschema.validate(roofs, roofs_schema())
     assert roofs["building"]["roof_plane_count"] == 0 and roofs["building"]["roof_type"] == "none"
