@@ -1,5 +1,6 @@
 # rooftops — set-up and the two main commands.
-#   make demo   set up (system library, .venv, packages) and run the main job
+#   make demo   set up (system library, .venv, packages) and run the main job: the
+#               synthetic preset suite from rendered images to results/summary/accuracy.html
 #   make test   set up and run the test suite
 PYTHON ?= python3
 VENV   := .venv
@@ -28,12 +29,12 @@ $(STAMP): pyproject.toml
 
 demo: setup
 	$(BIN)/snakemake --cores 2 --printshellcmds
-	@echo "results: results/demo_<archetype>/ (segments.ply, roofs.json, roofs.city.json, roofs.geojson, *.png, evaluation.md), results/counts/evaluation.md; logs in logs/"
+	@echo "report: results/summary/accuracy.html (and accuracy.md); per dataset results/<name>/ (roofs.json, roofs.city.json, roofs.geojson, roofs.png, evaluation.md, reconstruct/reconstruction.md); logs in logs/"
 
 test: setup
 	$(BIN)/python -m pytest -q
 	$(BIN)/snakemake --lint
-	$(BIN)/snakemake --cores 2 --dry-run --quiet
+	$(BIN)/snakemake --cores 2 --dry-run --quiet rules
 
 bench: setup
 	$(BIN)/python benchmarks/segment_speed.py

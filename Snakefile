@@ -3,6 +3,7 @@
 # Run: snakemake --cores 2    (config/config.yaml, checked by workflow/schemas/config.schema.yaml)
 # Cluster: snakemake --profile workflow/profiles/slurm    (README: "Running on a cluster")
 import json
+import os
 import subprocess
 import sys
 
@@ -47,5 +48,8 @@ onerror:
     script = Path(workflow.basedir) / "workflow" / "scripts" / "summary.py"
     done = subprocess.run([sys.executable, str(script), str(raw), "results/summary"])
     raw.unlink()
+    # dated back, so that the next run's summary rule sees them as stale and writes them again
+    for path in Path("results/summary").iterdir():
+        os.utime(path, (0, 0))
     if done.returncode == 0:
         print("rooftops: some jobs failed (see above and logs/); the summary marks them: results/summary/accuracy.md")

@@ -1,27 +1,86 @@
-# rooftops workflow configuration. Every key is checked by config/schema.yaml.
-# The 'segment' section is generated from rooftops/config.py: python -m rooftops.config
+# rooftops workflow configuration, checked at start-up by workflow/schemas/config.schema.yaml.
+# Generated from rooftops/config.py (python -m rooftops.config); copy it and pass
+# --configfile to change it.  Results: results/<dataset>/, results/summary/accuracy.{md,html}.
 
-# Demo / default dataset: synthetic building meshes with exact roof-plane labels.
-demo:
-  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer chimney complex
-  faces: 50000   # approximate triangles per building
+# Synthetic UAV datasets (presets of synthetic/presets, or archetypes) rendered into
+# resources/datasets/<preset>/ and run through the whole workflow: images -> cameras ->
+# mesh -> per-building tiles -> roof planes -> scores against their exact ground truth.
+synthetic:
+  presets: [gable, mansard, flat, dormer]
+  images: 30      # images per dataset (null: as many as the preset's flight plan needs)
+  size: 800x600   # image size, WxH (null: the preset's own, 1600x1200 by default)
+  gsd: 0.05       # nadir ground sample distance, m (null: the preset's own); sets the flying height
   seed: 0
-  noise: 0.0     # Gaussian vertex noise, fraction of the building size
 
-# Rendered oblique UAV datasets to (re)generate into resources/datasets/<name>:
-# presets of synthetic/presets (tiny, street, gable, ...), archetypes or scene files.
-datasets: [tiny]
+# Synthetic building meshes without images (exact labels), segmented directly.
+buildings:
+  archetypes: []  # any of: flat gable hip mansard cross_gable dormer chimney complex
+  faces: 50000    # approximate triangles per building
+  seed: 0
+  noise: 0.0      # Gaussian vertex noise, fraction of the building size
 
-# Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
-meshes: {}
+# Your own data: a sample sheet (tab-separated, header row, one dataset per row;
+# checked by workflow/schemas/samples.schema.yaml):
+#   name           the dataset's name (results/<name>/)
+#   images         a folder of images (nadir + obliques, GPS EXIF used)  } exactly one
+#   mesh           a ready mesh (PLY/OBJ/OFF/STL/glTF): no reconstruction } of the two
+#   rig            optional: COLMAP rig configuration (JSON) of the images
+#   manual_planes  optional: manually counted roof planes (the count table)
+#   labels         optional: ground truth, a PLY with an integer face property
+#                  (evaluate.label_property) in the frame of the mesh / reconstruction
+# Relative paths are relative to the working directory.  Example: config/datasets.example.tsv
+samples: null
 
-# Manually counted roof planes of your meshes: a CSV with columns model (the
-# name under 'meshes'), manual_planes[, triangles]; results/counts/evaluation.md
-# compares them with the detected counts. The demo datasets use their exact counts.
-manual_counts: null
+# Photogrammetry (`rooftops reconstruct`, rooftops.config.ReconstructConfig).
+reconstruct:
+  seed: 0
+  images:
+    min_size: 200  # images smaller than this (either side, px) are refused
+    extensions: .jpg,.jpeg,.png,.tif,.tiff  # extensions read (case-insensitive), comma-separated
+    rig: null  # COLMAP rig-config JSON of the camera rig (image_prefix, ref_sensor, cam_from_rig_*; `--rig`); null: the rig of the synthetic dataset the images belong to, if any
+    folder_rig: false  # without a rig file: the camera folders are one rig with unknown sensor poses (estimated after mapping)
+  features:
+    max_image_size: 1600  # SIFT runs on images downscaled to at most this size (px, longest side)
+    max_num_features: 4096
+    num_threads: 0  # threads for extraction and matching (0: all cores)
+  matching:
+    mode: auto  # "auto": spatial with GPS priors, else exhaustive up to ``exhaustive_max_images``, else sequential
+    spatial_max_neighbors: 20  # spatial matching: this many nearest neighbours by GPS, within this distance (m)
+    spatial_max_distance: 100.0
+    sequential_overlap: 10  # sequential matching overlap (images)
+    exhaustive_max_images: 60
+  mapping:
+    mapper: incremental  # "incremental" or "global"
+    min_registered_fraction: 0.5  # fewer registered images than this share stops the run (the report names the others)
+    use_rig: true  # use the rig of the images stage (one pose per exposure, the cameras rigid in it)
+    refine_rig: false  # bundle adjustment refines the given sensor poses of the rig (false: kept as given)
+  dense:
+    max_image_size: 800  # images are undistorted and downscaled to at most this size (px) for stereo
+    num_sources: 4  # source views per reference image
+    block_size: 3  # SGBM block size (odd) and disparity search range (px, a multiple of 16)
+    num_disparities: 128
+    min_consistent_views: 1  # a depth survives when at least this many other views agree within ``consistency`` (relative)
+    consistency: 0.01
+    use_patch_match: true  # use COLMAP PatchMatch where pycolmap has CUDA
+  mesh:
+    voxel_size: 0.05  # point-cloud voxel size before meshing (m)
+    poisson_depth: 9  # screened Poisson octree depth
+    density_quantile: 0.05  # vertices of the lowest-density quantile are trimmed
+    crop_margin: 5.0  # crop to the sparse points' extent plus this margin (m); 0 disables
+    target_faces: 200000  # decimate to at most this many faces (0: no decimation)
 
-# Parameters of the segmentation (rooftops.config.SegmentConfig; lengths are
-# factors of the median edge length). `rooftops segment --config` reads this section.
+# Per-building tiles of a mesh (`rooftops tiles`, rooftops.config.TileConfig): each tile is segmented as its own job.
+tiles:
+  enabled: true  # split the mesh into per-building tiles (false: one tile holding every face)
+  cell_size: 0.5  # edge of the raster cells of the ground model and the footprints (m); it grows by itself where the mesh would need more than 25 million cells
+  ground_window: 60.0  # the ground is a grey opening of the lowest heights with a window this wide (m): it must be wider than the widest building (courtyards aside)
+  min_height: 2.0  # faces whose centroid is at least this high above the ground are raised (m; cars and garden walls stay below it)
+  gap: 1.0  # raised parts closer than this are one component (m)
+  min_footprint_area: 30.0  # components whose footprint covers at least this are buildings (m²); smaller ones (trees, sheds) join the nearest building's tile or none
+  margin: 4.0  # every face within this of a building's footprint joins the tile of the nearest building (m): a ring of ground for the segmentation to find the ground
+  render: true  # write tiles.png, the mesh coloured by tile
+
+# Segmentation (`rooftops segment`, rooftops.config.SegmentConfig; lengths are factors of the median edge length).
 segment:
   seed: 0
   up: z

@@ -352,6 +352,11 @@ class ImagesConfig:
     min_size: int = 200
     #: extensions read (case-insensitive), comma-separated
     extensions: str = ".jpg,.jpeg,.png,.tif,.tiff"
+    #: COLMAP rig-config JSON of the camera rig (image_prefix, ref_sensor, cam_from_rig_*; `--rig`);
+    #: null: the rig of the synthetic dataset the images belong to, if any
+    rig: str | None = None
+    #: without a rig file: the camera folders are one rig with unknown sensor poses (estimated after mapping)
+    folder_rig: bool = False
 
 
 @dataclass(frozen=True)
@@ -381,6 +386,10 @@ class MappingConfig:
     mapper: str = "incremental"
     #: fewer registered images than this share stops the run (the report names the others)
     min_registered_fraction: float = 0.5
+    #: use the rig of the images stage (one pose per exposure, the cameras rigid in it)
+    use_rig: bool = True
+    #: bundle adjustment refines the given sensor poses of the rig (false: kept as given)
+    refine_rig: bool = False
 
 
 @dataclass(frozen=True)
@@ -464,6 +473,8 @@ def _field_types(cls) -> dict:
 
 def _coerce(cls, name: str, value, where: str):
     kind = _field_types(cls)[name]
+    if value is None and type(None) in typing.get_args(kind):
+        return None
     if dataclasses.is_dataclass(kind):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping")
@@ -543,7 +554,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
             raise ConfigError(f"{path}: expected a mapping at the top level")
         if section in data and isinstance(data[section], dict):
             data = data[section]
-        elif any(k in data for k in ("demo", "segment", "evaluate")):
+        elif any(k in data for k in ("synthetic", "segment", "evaluate", "reconstruct")):
             data = {}  # a workflow config without this section
     data = apply_overrides(data, overrides or [])
     for key, value in top.items():
@@ -560,10 +571,15 @@ def json_schema(cls=SegmentConfig) -> dict:
         if dataclasses.is_dataclass(kind):
             props[f.name] = json_schema(kind)
             continue
+        optional = type(None) in typing.get_args(kind)
+        if optional:
+            kind = next(k for k in typing.get_args(kind) if k is not type(None))
         entry = {bool: {"type": "boolean"}, int: {"type": "integer"}, float: {"type": "number"}}.get(
             kind, {"type": "string"}
         )
         entry = dict(entry)
+        if optional:
+            entry["type"] = [entry["type"], "null"]
         choices = _CHOICES.get((cls.__name__, f.name))
         if choices:
             entry["enum"] = list(choices)
@@ -575,33 +591,39 @@ def json_schema(cls=SegmentConfig) -> dict:
 # --- the workflow's config files, generated from the classes above --------------------
 
 _WORKFLOW_HEAD = """\
-# rooftops workflow configuration. Every key is checked by config/schema.yaml.
-# The 'segment' section is generated from rooftops/config.py: python -m rooftops.config
+# rooftops workflow configuration, checked at start-up by workflow/schemas/config.schema.yaml.
+# Generated from rooftops/config.py (python -m rooftops.config); copy it and pass
+# --configfile to change it.  Results: results/<dataset>/, results/summary/accuracy.{md,html}.
 
-# Demo / default dataset: synthetic building meshes with exact roof-plane labels.
-demo:
-  archetypes: [gable, mansard, flat, dormer]  # any of: flat gable hip mansard cross_gable dormer chimney complex
-  faces: 50000   # approximate triangles per building
+# Synthetic UAV datasets (presets of synthetic/presets, or archetypes) rendered into
+# resources/datasets/<preset>/ and run through the whole workflow: images -> cameras ->
+# mesh -> per-building tiles -> roof planes -> scores against their exact ground truth.
+synthetic:
+  presets: [gable, mansard, flat, dormer]
+  images: 30      # images per dataset (null: as many as the preset's flight plan needs)
+  size: 800x600   # image size, WxH (null: the preset's own, 1600x1200 by default)
+  gsd: 0.05       # nadir ground sample distance, m (null: the preset's own); sets the flying height
   seed: 0
-  noise: 0.0     # Gaussian vertex noise, fraction of the building size
 
-# Rendered oblique UAV datasets to (re)generate into resources/datasets/<name>:
-# presets of synthetic/presets (tiny, street, gable, ...), archetypes or scene files.
-datasets: [tiny]
+# Synthetic building meshes without images (exact labels), segmented directly.
+buildings:
+  archetypes: []  # any of: flat gable hip mansard cross_gable dormer chimney complex
+  faces: 50000    # approximate triangles per building
+  seed: 0
+  noise: 0.0      # Gaussian vertex noise, fraction of the building size
 
-# Meshes of your own to segment: name: path (OBJ, PLY, OFF, STL, GLB/glTF).
-meshes: {}
-
-# Manually counted roof planes of your meshes: a CSV with columns model (the
-# name under 'meshes'), manual_planes[, triangles]; results/counts/evaluation.md
-# compares them with the detected counts. The demo datasets use their exact counts.
-manual_counts: null
-
-# Parameters of the segmentation (rooftops.config.SegmentConfig; lengths are
-# factors of the median edge length). `rooftops segment --config` reads this section.
-segment:
+# Your own data: a sample sheet (tab-separated, header row, one dataset per row;
+# checked by workflow/schemas/samples.schema.yaml):
+#   name           the dataset's name (results/<name>/)
+#   images         a folder of images (nadir + obliques, GPS EXIF used)  } exactly one
+#   mesh           a ready mesh (PLY/OBJ/OFF/STL/glTF): no reconstruction } of the two
+#   rig            optional: COLMAP rig configuration (JSON) of the images
+#   manual_planes  optional: manually counted roof planes (the count table)
+#   labels         optional: ground truth, a PLY with an integer face property
+#                  (evaluate.label_property) in the frame of the mesh / reconstruction
+# Relative paths are relative to the working directory.  Example: config/datasets.example.tsv
+samples: null
 """
-
 
 def _field_comments() -> dict:
     """The ``#:`` comments above each field in this file, by (class, field)."""
@@ -642,46 +664,68 @@ def workflow_config_yaml() -> str:
             note = comments.get((type(obj).__name__, f.name))
             out.append(" " * indent + f"{f.name}: {text}" + (f"  # {note}" if note else ""))
 
-    emit(SegmentConfig(), 2)
-    out += ["", "# Thresholds of `rooftops evaluate` (rooftops.config.EvaluateConfig).", "evaluate:"]
-    emit(EvaluateConfig(), 2)
+    for section, cls, note in _WORKFLOW_SECTIONS:
+        out += ["", f"# {note}", f"{section}:"]
+        emit(cls(), 2)
     return "\n".join(out) + "\n"
 
 
 def workflow_schema() -> dict:
-    """JSON Schema of ``config/config.yaml``."""
+    """JSON Schema of the workflow's ``config/config.yaml``."""
     from .synth.buildings import ARCHETYPES
+    from .synth.presets import preset_names
 
+    scenes = sorted(set(preset_names()) | set(ARCHETYPES))
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "description": "rooftops workflow configuration",
         "type": "object",
         "additionalProperties": False,
-        "required": ["demo", "segment"],
+        "required": ["synthetic", "buildings", "samples"] + [s for s, *_ in _WORKFLOW_SECTIONS],
         "properties": {
-            "demo": {
+            "synthetic": {
+                "type": "object",
+                "additionalProperties": False,
+                "required": ["presets", "images", "size", "gsd", "seed"],
+                "properties": {
+                    "presets": {"type": "array", "items": {"enum": scenes}, "uniqueItems": True},
+                    "images": {"type": ["integer", "null"], "minimum": 1},
+                    "size": {"type": ["string", "null"], "pattern": "^[0-9]+x[0-9]+$"},
+                    "gsd": {"type": ["number", "null"], "exclusiveMinimum": 0},
+                    "seed": {"type": "integer", "minimum": 0},
+                },
+            },
+            "buildings": {
                 "type": "object",
                 "additionalProperties": False,
                 "required": ["archetypes", "faces", "seed", "noise"],
                 "properties": {
-                    "archetypes": {"type": "array", "items": {"enum": list(ARCHETYPES)}},
+                    "archetypes": {"type": "array", "items": {"enum": list(ARCHETYPES)}, "uniqueItems": True},
                     "faces": {"type": "integer", "minimum": 100},
                     "seed": {"type": "integer", "minimum": 0},
                     "noise": {"type": "number", "minimum": 0},
                 },
             },
-            "meshes": {"type": ["object", "null"], "additionalProperties": {"type": "string"}},
-            "manual_counts": {"type": ["string", "null"]},
-            "datasets": {"type": ["array", "null"], "items": {"type": "string"}},
-            "segment": json_schema(),
-            "evaluate": json_schema(EvaluateConfig),
+            "samples": {"type": ["string", "null"]},
+            **{section: json_schema(cls) for section, cls, _ in _WORKFLOW_SECTIONS},
         },
     }
 
 
+#: the package's sections of the workflow config: (key, class, comment)
+_WORKFLOW_SECTIONS = (
+    ("reconstruct", ReconstructConfig, "Photogrammetry (`rooftops reconstruct`, rooftops.config.ReconstructConfig)."),
+    ("tiles", TileConfig, "Per-building tiles of a mesh (`rooftops tiles`, rooftops.config.TileConfig): each tile is segmented as its own job."),
+    ("segment", SegmentConfig, "Segmentation (`rooftops segment`, rooftops.config.SegmentConfig; lengths are factors of the median edge length)."),
+    ("evaluate", EvaluateConfig, "Thresholds of `rooftops evaluate` (rooftops.config.EvaluateConfig)."),
+)
+WORKFLOW_CONFIG = Path(__file__).resolve().parents[1] / "config" / "config.yaml"
+WORKFLOW_SCHEMA = Path(__file__).resolve().parents[1] / "workflow" / "schemas" / "config.schema.yaml"
+
+
 if __name__ == "__main__":  # regenerate the workflow's config files
-    root = Path(__file__).resolve().parents[1] / "config"
-    (root / "config.yaml").write_text(workflow_config_yaml())
+    WORKFLOW_CONFIG.write_text(workflow_config_yaml())
     header = "# JSON Schema of config/config.yaml (generated: python -m rooftops.config).\n"
-    (root / "schema.yaml").write_text(header + yaml.safe_dump(workflow_schema(), sort_keys=False))
-    print(f"wrote {root / 'config.yaml'} and {root / 'schema.yaml'}")
+    WORKFLOW_SCHEMA.parent.mkdir(parents=True, exist_ok=True)
+    WORKFLOW_SCHEMA.write_text(header + yaml.safe_dump(workflow_schema(), sort_keys=False))
+    print(f"wrote {WORKFLOW_CONFIG} and {WORKFLOW_SCHEMA}")

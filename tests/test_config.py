@@ -9,9 +9,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def test_workflow_config_files_mirror_the_config_classes():
-    """config/config.yaml and schema.yaml are generated (python -m rooftops.config)."""
+    """config/config.yaml and its schema are generated (python -m rooftops.config)."""
     assert (REPO / "config" / "config.yaml").read_text() == workflow_config_yaml()
-    assert yaml.safe_load((REPO / "config" / "schema.yaml").read_text()) == workflow_schema()
+    assert yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text()) == workflow_schema()
     cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
     assert cfg["segment"] == to_dict(SegmentConfig())
 

@@ -23,15 +23,15 @@ def snakemake(args, workdir, **kw):
     return subprocess.run(SNAKEMAKE + ["--directory", str(workdir)] + args, cwd=REPO, capture_output=True, text=True, **kw)
 
 
-def write_config(workdir, samples=True, **changes):
+def write_config(workdir, with_samples=True, **changes):
     cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
     cfg["synthetic"].update(presets=["tiny"], images=None, size=None, gsd=None)
     cfg["buildings"].update(archetypes=["hip"], faces=5000)
-    cfg["samples"] = str(workdir / "samples.tsv") if samples else None
+    cfg["samples"] = str(workdir / "samples.tsv") if with_samples else None
     cfg["reconstruct"]["features"]["max_num_features"] = 2048
     for key, value in changes.items():
         cfg[key] = value
-    path = workdir / ("config.yaml" if samples else "config_ok.yaml")
+    path = workdir / ("config.yaml" if with_samples else "config_ok.yaml")
     path.write_text(yaml.safe_dump(cfg))
     return path
 
@@ -96,7 +96,7 @@ def test_resumed_run_finishes_the_good_datasets_and_marks_the_failed_one(run):
 
 def test_rerun_does_nothing_and_a_deleted_mesh_reruns_only_its_dataset(run):
     work = run["work"]
-    ok = write_config(work, samples=False)
+    ok = write_config(work, with_samples=False)
     done = snakemake(["--cores", "2", "--configfile", str(ok)], work)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
     summary = json.loads((work / "results" / "summary" / "summary.json").read_text())
@@ -129,7 +129,7 @@ def test_rerun_does_nothing_and_a_deleted_mesh_reruns_only_its_dataset(run):
     ({"samples": "missing.tsv"}, "config key 'samples': sample sheet missing.tsv not found"),
 ])
 def test_bad_config_stops_at_start_naming_the_key(tmp_path, change, message):
-    bad = write_config(tmp_path, samples=False, **change)
+    bad = write_config(tmp_path, with_samples=False, **change)
     proc = snakemake(["--cores", "1", "--dry-run", "--configfile", str(bad)], tmp_path)
     out = proc.stdout + proc.stderr
     assert proc.returncode != 0 and message in out, out[-2000:]

@@ -124,8 +124,10 @@ def labelled():
 
 
 def all_outputs():
-    """Per dataset its roof planes and, with ground truth, its evaluation; the summary."""
-    out = expand("results/{dataset}/roofs.json", dataset=list(DATASETS))
+    """Per dataset its mesh (when reconstructed: a product of its own, so a deleted mesh is
+    made again), roof planes and, with ground truth, evaluation; the summary."""
+    out = [f"results/{n}/reconstruct/{f}" for n in DATASETS if reconstructed(n) for f in ("mesh/mesh.ply", "reconstruction.md")]
+    out += expand("results/{dataset}/roofs.json", dataset=list(DATASETS))
     out += expand("results/{dataset}/evaluation.json", dataset=labelled())
     out += ["results/summary/accuracy.md", "results/summary/accuracy.html"]
     return out

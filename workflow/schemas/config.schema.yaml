@@ -8,6 +8,7 @@ required:
 - buildings
 - samples
 - reconstruct
+- tiles
 - segment
 - evaluate
 properties:
@@ -107,6 +108,14 @@ properties:
           extensions:
             type: string
             default: .jpg,.jpeg,.png,.tif,.tiff
+          rig:
+            type:
+            - string
+            - 'null'
+            default: null
+          folder_rig:
+            type: boolean
+            default: false
       features:
         type: object
         additionalProperties: false
@@ -157,6 +166,12 @@ properties:
           min_registered_fraction:
             type: number
             default: 0.5
+          use_rig:
+            type: boolean
+            default: true
+          refine_rig:
+            type: boolean
+            default: false
       dense:
         type: object
         additionalProperties: false
@@ -201,6 +216,34 @@ properties:
           target_faces:
             type: integer
             default: 200000
+  tiles:
+    type: object
+    additionalProperties: false
+    properties:
+      enabled:
+        type: boolean
+        default: true
+      cell_size:
+        type: number
+        default: 0.5
+      ground_window:
+        type: number
+        default: 60.0
+      min_height:
+        type: number
+        default: 2.0
+      gap:
+        type: number
+        default: 1.0
+      min_footprint_area:
+        type: number
+        default: 30.0
+      margin:
+        type: number
+        default: 4.0
+      render:
+        type: boolean
+        default: true
   segment:
     type: object
     additionalProperties: false
