@@ -103,6 +103,10 @@ def _reconstruct(args) -> int:
     from .recon.pipeline import reconstruct
 
     config = load_config(args.config, args.set, cls=ReconstructConfig, section="reconstruct")
+    if args.rig is not None:
+        import dataclasses
+
+        config = dataclasses.replace(config, images=dataclasses.replace(config.images, rig=str(args.rig)))
     report = reconstruct(args.images, args.output, config, quiet=args.quiet)
     if not args.quiet:
         s = report["sparse"]
@@ -193,6 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("-o", "--output", type=Path, required=True, help="run folder (finished stages are reused)")
     rc.add_argument("--config", type=Path, help="YAML file; its 'reconstruct' section sets the parameters")
     rc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. dense.max_image_size=1200")
+    rc.add_argument("--rig", type=Path, metavar="RIG.json",
+                    help="camera rig in COLMAP's rig_config.json format (images.rig; default: a synthetic dataset's own rig)")
     rc.add_argument("--quiet", action="store_true")
     rc.set_defaults(func=_reconstruct)
 

@@ -1,13 +1,17 @@
-"""`rooftops reconstruct` end to end on the tiny synthetic dataset, resuming, and bad input."""
+"""`rooftops reconstruct` end to end on the tiny synthetic dataset (with its
+rig), resuming, and bad input (a bad rig file among it)."""
 
 import cv2  # noqa: F401  (before pycolmap)
 
 import json
 import shutil
 
+import numpy as np
+import pycolmap
 import pytest
 
 from rooftops.cli import main
+from rooftops.synth.colmap_model import read_model
 
 #: settings that keep the end-to-end test short (the defaults are for real work)
 FAST = ["mesh.poisson_depth=9", "mesh.target_faces=60000", "features.max_num_features=2048"]
@@ -42,6 +46,37 @@ def test_report_meets_the_bars(run):
     md = (run / "run" / "reconstruction.md").read_text()
     assert "| roofs | 10 cm |" in md and "![mesh.png](mesh.png)" in md
     assert (run / "run" / "mesh" / "mesh.ply").exists() and (run / "run" / "mesh" / "mesh.obj").exists()
+
+
+def test_the_rig_of_the_dataset_is_used(run):
+    """rig_config.json holds the dataset's five cameras at their true poses; the
+    mapped model poses each exposure as one frame of five images."""
+    configs = json.loads((run / "run" / "rig_config.json").read_text())
+    assert len(configs) == 1
+    cams = {c["image_prefix"]: c for c in configs[0]["cameras"]}
+    assert sorted(cams) == ["backward/", "forward/", "left/", "nadir/", "right/"]
+    assert cams["nadir/"] == {"image_prefix": "nadir/", "ref_sensor": True}
+    truth = read_model(run / "tiny" / "gt" / "sparse")
+    folder = {camera_id: name.split("/")[0] + "/" for _, camera_id, name, _ in truth.images}
+    assert folder[truth.rig.ref_camera_id] == "nadir/"
+    for camera_id, pose in truth.rig.sensor_from_rig.items():
+        c = cams[folder[camera_id]]
+        if camera_id == truth.rig.ref_camera_id:
+            continue
+        R = pycolmap.Rotation3d(np.roll(c["cam_from_rig_rotation"], -1)).matrix()  # [w,x,y,z] -> pycolmap's [x,y,z,w]
+        assert np.allclose(R, pose.R, atol=1e-12) and np.allclose(c["cam_from_rig_translation"], pose.t, atol=1e-12)
+    # COLMAP reads the file as written
+    assert len(pycolmap.read_rig_config(run / "run" / "rig_config.json")[0].cameras) == 5
+
+    report = json.loads((run / "run" / "reconstruction.json").read_text())
+    rig = report["sparse"]["rig"]
+    assert rig["used"] and rig["source"] == "dataset" and rig["poses"] == "given" and not rig["refined"]
+    assert (rig["rigs"], rig["sensors"], rig["frames"], rig["max_images_per_frame"]) == (1, 5, 4, 5)
+    model = read_model(run / "run" / "sparse" / "model")
+    assert model.rig is not None and len(model.rig.frames) == 4
+    assert all(len(members) == 5 for _, members, _ in model.rig.frames)
+    assert len(model.images) == report["sparse"]["registered"] == 20
+    assert "Rig (dataset" in (run / "run" / "reconstruction.md").read_text()
 
 
 def test_segmentation_of_the_reconstructed_mesh(run):
@@ -83,3 +118,18 @@ def test_bad_input(tmp_path, run, capsys):
     assert "few" in _error(capsys, _args(few, tmp_path / "r3"))
     for r in ("r1", "r2", "r3"):
         assert not (tmp_path / r / "mesh").exists() and not (tmp_path / r / "reconstruction.json").exists()
+
+
+def test_bad_rig_file(tmp_path, run, capsys):
+    images = run / "tiny" / "images"
+    bad = tmp_path / "rig.json"
+    bad.write_text(json.dumps([{"cameras": [{"image_prefix": "nadir/"}, {"image_prefix": "left/"}]}]))
+    err = _error(capsys, _args(images, tmp_path / "r4", "--rig", str(bad)))
+    assert str(bad) in err and "ref_sensor" in err
+    bad.write_text("[{")
+    err = _error(capsys, _args(images, tmp_path / "r5", "--rig", str(bad)))
+    assert str(bad) in err and "not valid JSON" in err
+    err = _error(capsys, _args(images, tmp_path / "r6", "--rig", str(tmp_path / "none.json")))
+    assert str(tmp_path / "none.json") in err and "not found" in err
+    for r in ("r4", "r5", "r6"):
+        assert not (tmp_path / r / "sparse").exists() and not (tmp_path / r / "rig_config.json").exists()

@@ -5,7 +5,11 @@
 - :func:`run_sfm` on the synthetic ``tiny`` dataset against its ground truth
   (registration, reprojection error, camera centres and rotations), the
   alignment without GPS and with GPS on one flight line, and the error paths;
-- :func:`run_sfm` on the real Brighton images, downscaled.
+- the camera rig (:mod:`rooftops.recon.rig`): rig files checked against the
+  images, the synthetic dataset's rig, the camera folders as a rig with
+  unknown poses, and those poses estimated on the tiny model;
+- :func:`run_sfm` on the real Brighton images, downscaled, and every stage of
+  ``rooftops reconstruct`` on them.
 """
 
 from __future__ import annotations
@@ -28,11 +32,13 @@ from rooftops.config import (
 )
 from rooftops.recon import sfm
 from rooftops.recon.images import ImageSet, ReconstructError, camera_group, scan_images
+from rooftops.recon.rig import resolve_rig, rig_from_dataset, rig_from_file, rig_from_folders
 from rooftops.recon.sfm import (
     FRAME_ARBITRARY_UP,
     FRAME_ENU,
     align_reconstruction,
     down_direction,
+    estimate_rig,
     level_transform,
     robust_similarity,
     run_sfm,
@@ -57,6 +63,14 @@ TINY_MAX_CENTRE_FRACTION = 0.01  # of the flight altitude
 TINY_MAX_ROTATION_DEG = 2.0
 BRIGHTON_MIN_REGISTERED = 0.5
 BRIGHTON_MAX_REPROJ_PX = 2.0
+#: every stage on the Brighton images: the bars, and settings that keep the run short
+BRIGHTON_ALL_MIN_REGISTERED = 0.9
+BRIGHTON_ALL_MAX_REPROJ_PX = 1.0
+BRIGHTON_ALL_MAX_GPS_MEDIAN_M = 2.0
+BRIGHTON_ALL_MIN_FACES = 10_000
+BRIGHTON_ALL_FACES = 60_000
+BRIGHTON_ALL_SETTINGS = [f"features.max_num_features={BRIGHTON_FEATURES}", "mesh.poisson_depth=9",
+                         f"mesh.target_faces={BRIGHTON_ALL_FACES}"]
 
 
 def _config(features: int = TEST_FEATURES) -> ReconstructConfig:
@@ -160,6 +174,127 @@ def test_scan_camera_groups_and_too_few(tmp_path):
     with pytest.raises(ReconstructError, match="only 2 usable") as err:
         scan_images(few, ImagesConfig())
     assert str(few) in str(err.value) and "c.jpg: duplicate of b.jpg" in str(err.value)
+
+
+# --- the camera rig --------------------------------------------------------------------
+
+#: a forward oblique 45 deg from the nadir: cam_from_rig rotation [w, x, y, z] about x
+OBLIQUE_WXYZ = [float(np.cos(np.pi / 8)), float(-np.sin(np.pi / 8)), 0.0, 0.0]
+
+
+def _rig_folder(tmp_path, shared=True) -> ImageSet:
+    d = tmp_path / "rig"
+    for k, cam in enumerate(("nadir", "forward")):
+        for i in range(3):
+            _jpeg(d / cam / f"{i if shared else 10 * k + i:04d}.jpg", seed=10 * k + i)
+    return scan_images(d, ImagesConfig())
+
+
+def _write(path, data) -> str:
+    path.write_text(data if isinstance(data, str) else json.dumps(data))
+    return str(path)
+
+
+def test_rig_file_is_checked(tmp_path):
+    images = _rig_folder(tmp_path)
+    good = [{"cameras": [{"image_prefix": "forward/", "cam_from_rig_rotation": OBLIQUE_WXYZ, "cam_from_rig_translation": [0, 0, 0]},
+                         {"image_prefix": "nadir/", "ref_sensor": True}]}]
+    rig = rig_from_file(_write(tmp_path / "good.json", good), images)
+    assert rig.source == "file" and rig.poses_known and rig.num_sensors == 2
+    assert rig.configs[0]["cameras"][0] == {"image_prefix": "nadir/", "ref_sensor": True}  # the reference first
+    # COLMAP reads what the images stage writes
+    _write(tmp_path / "again.json", rig.configs)
+    (read,) = pycolmap.read_rig_config(tmp_path / "again.json")
+    assert [c.image_prefix for c in read.cameras] == ["nadir/", "forward/"] and read.cameras[0].ref_sensor
+    assert np.allclose(read.cameras[1].cam_from_rig.rotation.quat, OBLIQUE_WXYZ[1:] + OBLIQUE_WXYZ[:1])
+    # poses may be left out: estimated after mapping
+    assert not rig_from_file(_write(tmp_path / "nopose.json", [{"cameras": [{"image_prefix": "nadir/", "ref_sensor": True},
+                                                                              {"image_prefix": "forward/"}]}]), images).poses_known
+
+    forward = {"image_prefix": "forward/", "cam_from_rig_rotation": OBLIQUE_WXYZ, "cam_from_rig_translation": [0, 0, 0]}
+    nadir = {"image_prefix": "nadir/", "ref_sensor": True}
+    bad = {
+        "missing.json": (None, "not found"),
+        "syntax.json": ("[{cameras: ", "not valid JSON"),
+        "object.json": ({"rigs": []}, "expected a list of rigs"),
+        "no_ref.json": ([{"cameras": [forward, {"image_prefix": "nadir/"}]}], "exactly one camera must have"),
+        "two_refs.json": ([{"cameras": [nadir, {"image_prefix": "forward/", "ref_sensor": True}]}], "found 2"),
+        "ref_pose.json": ([{"cameras": [{**nadir, "cam_from_rig_rotation": [1, 0, 0, 0], "cam_from_rig_translation": [0, 0, 0]}, forward]}],
+                          "reference sensor"),
+        "not_unit.json": ([{"cameras": [nadir, {**forward, "cam_from_rig_rotation": [1, 1, 0, 0]}]}], "not a unit quaternion"),
+        "short.json": ([{"cameras": [nadir, {**forward, "cam_from_rig_rotation": [1, 0, 0]}]}], "list of 4 numbers"),
+        "half_pose.json": ([{"cameras": [nadir, {"image_prefix": "forward/", "cam_from_rig_rotation": OBLIQUE_WXYZ}]}], "give both"),
+        "typo.json": ([{"cameras": [nadir, {**forward, "cam_from_rig_rotaton": [1, 0, 0, 0]}]}], "unknown key"),
+        "no_images.json": ([{"cameras": [nadir, {**forward, "image_prefix": "oblique/"}]}], "no usable image name starts with 'oblique/'"),
+        "nested.json": ([{"cameras": [nadir, {**forward, "image_prefix": "nadir/0"}]}], "is a prefix of"),
+    }
+    for name, (content, message) in bad.items():
+        path = tmp_path / name
+        if content is not None:
+            _write(path, content)
+        with pytest.raises(ReconstructError, match=message) as err:
+            rig_from_file(path, images)
+        assert str(path) in str(err.value), name
+    # one rig camera is one camera group
+    flat = tmp_path / "flat"
+    for cam in ("left", "leftwing", "right"):
+        for i in range(2):
+            _jpeg(flat / f"{cam}_{i:04d}.jpg", seed=200 + 10 * len(cam) + i)
+    path = _write(tmp_path / "groups.json", [{"cameras": [{"image_prefix": "left", "ref_sensor": True}, {"image_prefix": "right"}]}])
+    with pytest.raises(ReconstructError, match="several camera groups") as err:
+        rig_from_file(path, scan_images(flat, ImagesConfig()))
+    assert path in str(err.value)
+    # an exposure must be named alike under every camera
+    unshared = _rig_folder(tmp_path / "unshared", shared=False)
+    with pytest.raises(ReconstructError, match="share a name") as err:
+        rig_from_file(tmp_path / "good.json", unshared)
+    assert str(tmp_path / "good.json") in str(err.value)
+
+
+def test_rig_from_folders(tmp_path):
+    images = _rig_folder(tmp_path)
+    rig, why = rig_from_folders(images)
+    assert rig is not None and not rig.poses_known and rig.source == "folders"
+    # the group with the most images is the reference (ties: the first by name)
+    assert rig.configs == [{"cameras": [{"image_prefix": "forward/", "ref_sensor": True}, {"image_prefix": "nadir/"}]}]
+    # flat names: the file-name prefixes, with their separator
+    flat = tmp_path / "flat"
+    for cam in ("left", "right"):
+        for i in range(2):
+            _jpeg(flat / f"{cam}_{i:04d}.jpg", seed=100 + 10 * len(cam) + i)
+    rig, _ = rig_from_folders(scan_images(flat, ImagesConfig()))
+    assert [c["image_prefix"] for c in rig.configs[0]["cameras"]] == ["left_", "right_"]
+    # exposures not named alike (separate flights, say): no rig
+    rig, why = rig_from_folders(_rig_folder(tmp_path / "unshared", shared=False))
+    assert rig is None and "share a name" in why
+    # off by default
+    assert resolve_rig(images, images.root, ImagesConfig())[0] is None
+    assert resolve_rig(images, images.root, ImagesConfig(folder_rig=True))[0].source == "folders"
+
+
+def test_rig_of_the_synthetic_dataset(tiny):
+    images = scan_images(tiny / "images", ImagesConfig())
+    rig, note = resolve_rig(images, tiny / "images", ImagesConfig(), dataset=tiny)
+    assert rig.source == "dataset" and rig.poses_known and "exact" in note
+    truth = pycolmap.Reconstruction(tiny / "gt" / "sparse")
+    (true_rig,) = [r for r in truth.rigs.values() if r.num_sensors() > 1]
+    folder = {im.camera_id: im.name.split("/")[0] + "/" for im in truth.images.values()}
+    cams = {c["image_prefix"]: c for c in rig.configs[0]["cameras"]}
+    assert len(cams) == 5 and cams[folder[true_rig.ref_sensor_id.id]] == {"image_prefix": "nadir/", "ref_sensor": True}
+    for sensor, pose in true_rig.non_ref_sensors.items():
+        c = cams[folder[sensor.id]]
+        x, y, z, w = pose.rotation.quat
+        assert np.allclose(c["cam_from_rig_rotation"], [w, x, y, z], atol=1e-12)
+        assert np.allclose(c["cam_from_rig_translation"], pose.translation, atol=1e-12)
+    # the dataset folder itself as the image folder: its names start with images/
+    whole = scan_images(tiny, ImagesConfig())
+    rig, _ = rig_from_dataset(tiny, tiny, whole)
+    assert sorted(c["image_prefix"] for c in rig.configs[0]["cameras"]) == [f"images/{c}/" for c in ("backward", "forward", "left", "nadir", "right")]
+    # one camera folder only: no rig
+    assert rig_from_dataset(tiny, tiny / "images" / "nadir", scan_images(tiny / "images" / "nadir", ImagesConfig()))[0] is None
+    # a rig file wins over the dataset's
+    path = _write(tiny.parent / "mine.json", [{"cameras": [{"image_prefix": "nadir/", "ref_sensor": True}, {"image_prefix": "left/"}]}])
+    assert resolve_rig(images, tiny / "images", ImagesConfig(rig=path), dataset=tiny)[0].source == "file"
 
 
 # --- geometry helpers ------------------------------------------------------------------
@@ -320,6 +455,36 @@ def test_tiny_alignment_without_gps_and_on_one_line(tiny, tiny_sparse):
     assert errors.max() <= TINY_MAX_CENTRE_FRACTION * altitude
 
 
+@pytest.mark.slow
+def test_tiny_rig_poses_estimated(tiny, tiny_sparse, tmp_path):
+    """A rig with unknown sensor poses, applied to the tiny model mapped without
+    it: the poses are estimated close to the truth, frames hold five images."""
+    images, work, sp = tiny_sparse
+    rig, _ = rig_from_folders(images)
+    assert rig is not None and not rig.poses_known
+    shutil.copy(work / "database.db", tmp_path / "database.db")
+    rec, st = estimate_rig(sp.reconstruction, tmp_path / "database.db", rig, tmp_path, _config())
+    assert st["estimated"] and st["reprojection_after_px"] <= TINY_MAX_REPROJ_PX
+    frames = [f for f in rec.frames.values() if f.has_pose()]
+    assert len(frames) == 4 and all(len(list(f.data_ids)) == 5 for f in frames)
+    stats = sfm.rig_stats(rec, [c["image_prefix"] for c in rig.configs[0]["cameras"]])
+    assert stats["rigs"] == 1 and stats["sensors"] == 5 and stats["frames"] == 4 and stats["images_in_frames"] == 20
+    # the estimated sensor rotations against the truth (relative to the reference camera)
+    truth = pycolmap.Reconstruction(tiny / "gt" / "sparse")
+    true_r = {im.name.split("/")[0] + "/": im.cam_from_world().rotation.matrix() for im in truth.images.values() if im.name.endswith("0000.jpg")}
+    ref = rig.configs[0]["cameras"][0]["image_prefix"]
+    for prefix, pose in stats["sensor_from_rig"].items():
+        if pose == "reference":
+            assert prefix == ref
+            continue
+        R = pycolmap.Rotation3d(np.roll(pose["rotation_wxyz"], -1)).matrix()
+        expected = true_r[prefix] @ true_r[ref].T
+        angle = np.degrees(np.arccos(np.clip((np.trace(R.T @ expected) - 1) / 2, -1, 1)))
+        assert angle < 0.5, (prefix, angle)
+    assert sp.reconstruction.num_reg_images() == len(images)  # the input model is left as it was
+    assert all(len(list(f.data_ids)) == 1 for f in sp.reconstruction.frames.values())
+
+
 def test_run_sfm_errors(tmp_path, monkeypatch):
     """The error paths of run_sfm, with the COLMAP steps replaced."""
     d = tmp_path / "images"
@@ -355,7 +520,7 @@ def test_run_sfm_errors(tmp_path, monkeypatch):
 @pytest.fixture(scope="module")
 def brighton(tmp_path_factory):
     if not BRIGHTON.is_dir():
-        pytest.skip(f"{BRIGHTON} not available")
+        pytest.skip(f"{BRIGHTON} not available (the Brighton DJI images live in ../shared beside the repository)")
     out = tmp_path_factory.mktemp("brighton") / "images"
     out.mkdir()
     for path in sorted(BRIGHTON.glob("*.JPG")):
@@ -384,6 +549,38 @@ def test_brighton_sfm(brighton, tmp_path):
     points = np.array([p.xyz for p in sp.reconstruction.points3D.values()])
     centres = np.array([im.projection_center() for im in sp.reconstruction.images.values() if im.has_pose])
     assert np.median(points[:, 2]) < centres[:, 2].min()
+
+
+@pytest.mark.slow
+def test_brighton_every_stage(brighton, tmp_path):
+    """``rooftops reconstruct`` on the downscaled Brighton images: images ->
+    sparse -> dense -> mesh -> report."""
+    from rooftops.cli import main
+    from rooftops.recon.report import _fmt
+
+    run = tmp_path / "run"
+    sets = [x for s in BRIGHTON_ALL_SETTINGS for x in ("--set", s)]
+    assert main(["reconstruct", str(brighton), "-o", str(run), "--quiet", *sets]) == 0
+    report = json.loads((run / "reconstruction.json").read_text())
+    s = report["sparse"]
+    seconds = {k: v["seconds"] for k, v in report["stages"].items()}
+    print(f"\nbrighton, every stage: {s['registered']}/{s['images_given']} registered, reprojection "
+          f"{s['mean_reprojection_error_px']:.3f} px, GPS residuals median {s.get('gps_residual_median_m')} m, "
+          f"{report['stages']['mesh']['stats']['faces']} faces, seconds {seconds}")
+    assert s["images_given"] == s["images_usable"] == 18
+    assert s["registered_fraction"] >= BRIGHTON_ALL_MIN_REGISTERED
+    assert s["mean_reprojection_error_px"] <= BRIGHTON_ALL_MAX_REPROJ_PX
+    assert s["frame"] == FRAME_ENU and s["origin"] is not None
+    assert s["gps_residual_median_m"] < BRIGHTON_ALL_MAX_GPS_MEDIAN_M
+    assert s["rig"]["used"] is False  # one camera: no rig
+    mesh = report["stages"]["mesh"]["stats"]
+    assert BRIGHTON_ALL_MIN_FACES <= mesh["faces"] <= BRIGHTON_ALL_FACES and mesh["vertices"] > 0
+    assert report["stages"]["dense"]["stats"]["views"] == s["registered"]
+    assert (run / "mesh" / "mesh.ply").is_file() and (run / "mesh" / "mesh.obj").is_file()
+    assert "truth" not in report  # real images: no ground truth
+    md = (run / "reconstruction.md").read_text()
+    assert f"| {s['registered']} ({_fmt(100 * s['registered_fraction'], ' %')}) |" in md
+    assert f"| {_fmt(s['mean_reprojection_error_px'], ' px')} |" in md
 
 
 def test_choose_matching():

@@ -20,7 +20,9 @@ in the reconstruction: the first folder level of the image's relative path
 (``nadir/0001.jpg`` -> ``nadir``); for images directly in the folder the file
 name's prefix before its last ``_`` or its trailing digits
 (``DJI_0018.JPG`` -> ``DJI``, ``left0003.jpg`` -> ``left``); else
-:data:`DEFAULT_CAMERA`.
+:data:`DEFAULT_CAMERA`.  The groups are also the cameras of a rig
+(:mod:`rooftops.recon.rig`: one exposure = the same name under each camera's
+folder or prefix, as COLMAP's rig support expects).
 """
 
 from __future__ import annotations

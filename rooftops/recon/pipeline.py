@@ -3,7 +3,8 @@
 Stages (one module each, outputs under RUN_DIR, resumable — see
 :mod:`rooftops.recon.stages`):
 
-1. ``images``  (:mod:`.images`): scan and check the images, read EXIF
+1. ``images``  (:mod:`.images`, :mod:`.rig`): scan and check the images, read
+   EXIF; the camera rig, when known, as ``rig_config.json`` (COLMAP's format)
 2. ``sparse``  (:mod:`.sfm`): SIFT, matching, mapping, alignment to a local ENU frame
 3. ``dense``   (:mod:`.dense`): depth and normal maps on CPU (PatchMatch with CUDA)
 4. ``mesh``    (:mod:`.fusion`): fused points, screened Poisson mesh → ``mesh.ply`` / ``mesh.obj``
@@ -40,6 +41,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     from .dense import depth_maps, load_views, read_depth_maps, select_sources, write_depth_maps
     from .fusion import fuse_depth_maps, poisson_mesh, write_mesh, write_point_cloud
     from .images import scan_images
+    from .rig import RIG_CONFIG_NAME, resolve_rig, write_rig_config
     from .sfm import run_sfm
 
     image_dir, run_dir = Path(image_dir), Path(run_dir)
@@ -50,14 +52,19 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
         runner.log(f"warning: skipped {name}: {reason}")
     runner.log(f"{len(image_set.images)} usable images in {image_dir} ({len(image_set.skipped)} skipped)")
     write_image_list(run_dir / "images.json", image_set)
+    rig, rig_note = resolve_rig(image_set, image_dir, config.images, find_truth(image_dir))
+    write_rig_config(run_dir / RIG_CONFIG_NAME, rig)
+    runner.log(rig_note + (f" -> {run_dir / RIG_CONFIG_NAME}" if rig is not None else ""))
 
     key = _key(image_dir, config, "images", "features", "matching", "mapping")
+    key["rig"] = rig.configs if rig is not None else None
     if runner.done("sparse", key) is None:
         with runner.stage("sparse", key) as (tmp, stats):
             from ..segment import Progress
 
-            sparse = run_sfm(image_set, image_dir, tmp, config, progress=Progress(quiet))
+            sparse = run_sfm(image_set, image_dir, tmp, config, progress=Progress(quiet), rig=rig)
             stats.update(sparse.stats)
+            stats["rig"] = {**stats.get("rig", {}), "how": rig_note}
             stats.update(origin=sparse.origin, frame=sparse.frame, unregistered=sparse.unregistered,
                          skipped=[list(s) for s in image_set.skipped], images_usable=len(image_set.images),
                          images_given=len(image_set.images) + len(image_set.skipped))
@@ -67,8 +74,8 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     cameras, images, _ = read_model(run_dir / "sparse" / "model")
     points = np.array([p.xyz for p in rec.points3D.values()]) if rec.num_points3D() else None
 
-    key_dense = _key(image_dir, config, "images", "features", "matching", "mapping", "dense")
-    key_mesh = _key(image_dir, config, "images", "features", "matching", "mapping", "dense", "mesh")
+    key_dense = {**_key(image_dir, config, "images", "features", "matching", "mapping", "dense"), "rig": key["rig"]}
+    key_mesh = {**_key(image_dir, config, "images", "features", "matching", "mapping", "dense", "mesh"), "rig": key["rig"]}
     views = None
     if runner.done("dense", key_dense) is None or runner.done("mesh", key_mesh) is None:
         views = load_views(cameras, images, image_dir, config.dense.max_image_size)

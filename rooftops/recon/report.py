@@ -108,6 +108,14 @@ def report_markdown(report: dict, pictures: list[str]) -> str:
         f"{_fmt(s.get('gps_residual_median_m'), ' m')} / {_fmt(s.get('gps_residual_max_m'), ' m')} | {s.get('frame', '–')} |",
         "",
     ]
+    rig = s.get("rig") or {}
+    if rig.get("used"):
+        poses = {"given": "as given" + (", refined by bundle adjustment" if rig.get("refined") else ", kept fixed"),
+                 "estimated": "estimated from the reconstruction, then refined"}.get(rig.get("poses"), rig.get("poses"))
+        lines += [(f"Rig ({rig.get('source')}: `{rig.get('origin')}`): {rig.get('sensors')} cameras, {rig.get('frames')} exposures "
+                   f"of up to {rig.get('max_images_per_frame')} images posed as one; sensor poses {poses}."), ""]
+    elif rig:
+        lines += [f"Rig: none used ({rig.get('note') or rig.get('how') or 'none known'}).", ""]
     if s.get("gsd_m"):
         lines += [f"Ground sample distance (nadir, median): {s['gsd_m'] * 100:.2f} cm.", ""]
     if s.get("skipped"):

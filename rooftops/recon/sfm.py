@@ -9,11 +9,20 @@ and returns a :class:`Sparse` model:
    gets its own intrinsics, and the image ids follow the sorted names), then
    SIFT runs on the CPU (``FeaturesConfig``).  The EXIF GPS positions become
    WGS84 pose priors in the database, the EXIF focal lengths focal priors.
+   A rig (:mod:`rooftops.recon.rig`) whose sensor poses are known is applied
+   to the database here (``pycolmap.apply_rig_config``): one frame per
+   exposure holds its images, and mapping estimates one pose per frame with
+   the sensors at their given poses (``mapping.refine_rig`` lets bundle
+   adjustment refine them; ``mapping.use_rig: false`` ignores the rig).
 2. **matching** — spatial (GPS neighbours) when most images have GPS,
    exhaustive for small sets, sequential otherwise (``MatchingConfig``);
    COLMAP verifies every pair geometrically (two-view RANSAC).
 3. **mapping** — incremental (or global) SfM; the model with the most
-   registered images is kept.
+   registered images is kept.  A rig with unknown sensor poses is applied
+   only now: its poses are the averages over the registered exposures
+   (``apply_rig_config`` with the reconstruction), then one bundle
+   adjustment with the rig rigid (refining its sensor poses) follows; the
+   incremental mapper builds no model from unknown sensor poses.
 4. **alignment** — with GPS: the similarity transform from the registered
    camera centres to their GPS positions in a local ENU frame about the mean
    GPS position (:func:`robust_similarity`: RANSAC over 3-point Umeyama fits,
@@ -45,6 +54,7 @@ pycolmap 4.2 notes (checked by introspection):
 from __future__ import annotations
 
 import contextlib
+import json
 import shutil
 import tempfile
 import time
@@ -58,6 +68,7 @@ import pycolmap
 
 from ..synth.geo import wgs84_to_enu
 from .images import ImageSet, ReconstructError, format_names
+from .rig import RIG_CONFIG_NAME, Rig
 
 #: frame of a model aligned to GPS: local ENU about ``Sparse.origin`` (m)
 FRAME_ENU = "enu"
@@ -421,6 +432,7 @@ def _map(database: Path, image_dir: Path, work_dir: Path, names: list[str], conf
             options.image_names = list(names)
             options.mapper.global_positioning.use_gpu = False
             options.mapper.bundle_adjustment.ceres.use_gpu = False
+            options.mapper.refine_sensor_from_rig = bool(config.mapping.refine_rig)
             models = pycolmap.global_mapping(database, image_dir, out, options=options)
             mapper = "global"
         else:
@@ -429,11 +441,76 @@ def _map(database: Path, image_dir: Path, work_dir: Path, names: list[str], conf
             options.random_seed = seed
             options.image_names = list(names)
             options.ba_use_gpu = False
+            options.ba_refine_sensor_from_rig = bool(config.mapping.refine_rig)
             models = pycolmap.incremental_mapping(database, image_dir, out, options=options)
             mapper = "incremental"
     finally:
         shutil.rmtree(out, ignore_errors=True)
     return dict(models), mapper
+
+
+def _apply_rig(database: Path, rig: Rig, work_dir: Path, reconstruction: pycolmap.Reconstruction | None = None) -> None:
+    """Apply ``rig`` to the database (and to ``reconstruction``, estimating
+    the unknown sensor poses from it) through COLMAP's own reader of
+    ``work_dir/rig_config.json``."""
+    path = work_dir / RIG_CONFIG_NAME
+    path.write_text(json.dumps(rig.configs, indent=2) + "\n")
+    try:
+        configs = pycolmap.read_rig_config(path)
+        with pycolmap.Database.open(database) as db:
+            pycolmap.apply_rig_config(configs, db, reconstruction)
+    except (RuntimeError, ValueError, TypeError) as exc:
+        raise ReconstructError(f"{rig.origin}: COLMAP cannot apply the rig configuration ({exc})") from None
+
+
+def estimate_rig(rec: pycolmap.Reconstruction, database: Path, rig: Rig, work_dir: Path, config) -> tuple[pycolmap.Reconstruction, dict]:
+    """``rec`` with ``rig`` applied, its unknown sensor poses estimated from
+    the registered images (COLMAP averages them over the frames) and one
+    bundle adjustment with the rig rigid, refining the sensor poses; and
+    stats.  Where COLMAP cannot do it (a rig camera without a registered
+    image), ``rec`` unchanged and the reason."""
+    before = float(rec.compute_mean_reprojection_error())
+    out = pycolmap.Reconstruction(rec)
+    try:
+        _apply_rig(database, rig, work_dir, out)
+    except ReconstructError as exc:
+        return rec, {"estimated": False, "note": f"rig not applied: {exc}"}
+    options = pycolmap.BundleAdjustmentOptions()
+    options.refine_sensor_from_rig = True
+    options.print_summary = False
+    options.ceres.use_gpu = False
+    options.ceres.solver_options.num_threads = _threads(config.features.num_threads)
+    pycolmap.bundle_adjustment(out, options)
+    return out, {"estimated": True, "reprojection_before_px": before,
+                 "reprojection_after_px": float(out.compute_mean_reprojection_error())}
+
+
+def rig_stats(rec: pycolmap.Reconstruction, prefixes: list[str] = ()) -> dict:
+    """The rigs of a model with more than one sensor: {rigs, sensors, frames
+    (registered frames of those rigs), images_in_frames, max_images_per_frame,
+    sensor_from_rig ({camera: "reference" or {rotation_wxyz, translation}})};
+    a camera is named by the one of ``prefixes`` its images start with, else
+    by its id."""
+    multi = {rid: r for rid, r in rec.rigs.items() if r.num_sensors() > 1}
+    frames = [f for f in rec.frames.values() if f.rig_id in multi and f.has_pose()]
+    sizes = [sum(1 for d in f.data_ids if d.sensor_id.type == pycolmap.SensorType.CAMERA) for f in frames]
+    folder = {}
+    for im in rec.images.values():
+        for p in prefixes:
+            if im.name.startswith(p):
+                folder.setdefault(int(im.camera_id), p)
+    poses = {}
+    for r in multi.values():
+        poses[folder.get(int(r.ref_sensor_id.id), str(r.ref_sensor_id.id))] = "reference"
+        for sensor, pose in sorted(r.non_ref_sensors.items(), key=lambda kv: kv[0].id):
+            if pose is None:
+                continue
+            x, y, z, w = (float(v) for v in pose.rotation.quat)
+            poses[folder.get(int(sensor.id), str(sensor.id))] = {
+                "rotation_wxyz": [w, x, y, z], "translation": [float(v) for v in pose.translation]}
+    return {"rigs": len(multi), "sensors": sum(r.num_sensors() for r in multi.values()), "frames": len(frames),
+            "images_in_frames": int(sum(sizes)), "max_images_per_frame": int(max(sizes, default=0)),
+            "sensor_from_rig": poses}
 
 
 def _registered(rec: pycolmap.Reconstruction) -> list:
@@ -535,7 +612,7 @@ def _round(value):
     return value
 
 
-def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None) -> Sparse:
+def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig: Rig | None = None) -> Sparse:
     """Features, matching, mapping and alignment of ``image_set``.
 
     Parameters
@@ -553,6 +630,9 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None) -> 
         ``matching``, ``mapping``, ``seed``).
     progress
         Optional :class:`~rooftops.segment.Progress` (``stage`` / ``done`` / ``fail``).
+    rig
+        Optional :class:`~rooftops.recon.rig.Rig` (:func:`~rooftops.recon.rig.resolve_rig`);
+        used unless ``mapping.use_rig`` is false.
 
     Returns
     -------
@@ -562,7 +642,10 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None) -> 
     matching_mode / matching_reason, pairs_matched, pairs_verified, mapper,
     models, cameras ({group: {model, params}}), frame, alignment,
     gps_residual_median_m / gps_residual_max_m (with GPS), nadir_tilt_deg,
-    seconds ({features, matching, mapping, alignment, write}).
+    rig ({used, and with a rig: source, poses ("given" / "estimated"),
+    refined, rigs, sensors, frames, images_in_frames, sensor_from_rig}),
+    seconds ({features, matching, mapping, alignment, write}, and rig with
+    a rig).
 
     Raises
     ------
@@ -602,6 +685,22 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None) -> 
             )
             progress.done(f"({len(ext['imported'])} images, {ext['cameras']} cameras, {kp.mean():.0f} features per image)")
 
+            use_rig = rig is not None and bool(config.mapping.use_rig)
+            rig_record: dict = {"used": False}
+            if rig is not None:
+                rig_record.update(rig.summary())
+                if not use_rig:
+                    rig_record["note"] = "mapping.use_rig is false"
+            if use_rig and rig.poses_known:
+                t0 = step("rig")
+                _apply_rig(database, rig, work_dir)
+                with pycolmap.Database.open(database) as db:
+                    rig_record.update(used=True, database_frames=int(db.num_frames()))
+                rig_record["refined"] = bool(config.mapping.refine_rig)
+                seconds["rig"] = time.perf_counter() - t0
+                progress.done(f"({rig.num_sensors} cameras, sensor poses given"
+                              f"{', refined' if config.mapping.refine_rig else ', kept fixed'})")
+
             mode, why = choose_matching(image_set, config.matching)
             t0 = step(f"matching ({mode})")
             stats.update(matching_mode=mode, matching_reason=why)
@@ -625,6 +724,19 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None) -> 
             unregistered = [n for n in names if n not in registered]
             fraction = len(registered) / len(names)
             progress.done(f"({len(registered)} of {len(names)} images registered, {rec.num_points3D()} points)")
+            if use_rig and not rig.poses_known:
+                t0 = step("rig (estimating the sensor poses)")
+                rec, est = estimate_rig(rec, database, rig, work_dir, config)
+                seconds["rig"] = time.perf_counter() - t0
+                rig_record.update(est)
+                if est["estimated"]:
+                    rig_record.update(used=True, poses="estimated", refined=True)
+                    registered = {im.name for im in _registered(rec)}
+                    unregistered = [n for n in names if n not in registered]
+                    fraction = len(registered) / len(names)
+                    progress.done(f"(reprojection {est['reprojection_before_px']:.3f} -> {est['reprojection_after_px']:.3f} px)")
+                else:
+                    progress.done("(not applied)")
             if fraction < config.mapping.min_registered_fraction:
                 raise ReconstructError(
                     f"{image_dir}: only {len(registered)} of {len(names)} images registered "
@@ -667,6 +779,8 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None) -> 
         points3d=int(rec.num_points3D()),
         mean_observations_per_image=float(rec.compute_mean_observations_per_reg_image()),
         cameras=dict(sorted(by_camera.items())),
+        rig={**rig_record, **(rig_stats(rec, [c["image_prefix"] for r in rig.configs for c in r["cameras"]])
+                              if rig_record["used"] else {})},
         frame=frame,
         **align_stats,
         seconds=seconds,
