@@ -602,7 +602,7 @@ synthetic:
   presets: [gable, mansard, flat, dormer]
   images: 30      # images per dataset (null: as many as the preset's flight plan needs)
   size: 800x600   # image size, WxH (null: the preset's own, 1600x1200 by default)
-  gsd: 0.05       # nadir ground sample distance, m (null: the preset's own); sets the flying height
+  gsd: 0.07       # nadir ground sample distance, m (null: the preset's own); sets the flying height (37 m at 800x600)
   seed: 0
 
 # Synthetic building meshes without images (exact labels), segmented directly.

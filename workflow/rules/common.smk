@@ -9,8 +9,10 @@ import jsonschema
 import yaml
 from snakemake.exceptions import WorkflowError
 
-# the package's command, run by the interpreter that runs this workflow
-ROOFTOPS = f"{sys.executable} -m rooftops"
+# the package's command: run by the interpreter that runs this workflow (the .venv of
+# `make setup`), or by the rule's own environment with --software-deployment-method conda
+_CONDA = any(str(m).lower().endswith("conda") for m in workflow.deployment_settings.deployment_method)
+ROOFTOPS = "python -m rooftops" if _CONDA else f"{sys.executable} -m rooftops"
 SAMPLES_SCHEMA = Path(workflow.basedir) / "workflow" / "schemas" / "samples.schema.yaml"
 
 
