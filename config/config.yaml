@@ -76,7 +76,7 @@ tiles:
   ground_window: 60.0  # the ground is a grey opening of the lowest heights with a window this wide (m): it must be wider than the widest building (courtyards aside)
   min_height: 2.0  # faces whose centroid is at least this high above the ground are raised (m; cars and garden walls stay below it)
   gap: 1.0  # raised parts closer than this are one component (m)
-  min_footprint_area: 30.0  # components whose footprint covers at least this are buildings (m²); smaller ones (trees, sheds) join the nearest building's tile or none
+  min_footprint_area: 30.0  # components whose footprint covers at least this are buildings (m²); the raised faces of smaller ones (trees, cars, sheds) are in no tile
   margin: 4.0  # every face within this of a building's footprint joins the tile of the nearest building (m): a ring of ground for the segmentation to find the ground
   render: true  # write tiles.png, the mesh coloured by tile
 

@@ -225,8 +225,8 @@ class TileConfig:
     min_height: float = 2.0
     #: raised parts closer than this are one component (m)
     gap: float = 1.0
-    #: components whose footprint covers at least this are buildings (m²); smaller
-    #: ones (trees, sheds) join the nearest building's tile or none
+    #: components whose footprint covers at least this are buildings (m²); the
+    #: raised faces of smaller ones (trees, cars, sheds) are in no tile
     min_footprint_area: float = 30.0
     #: every face within this of a building's footprint joins the tile of the
     #: nearest building (m): a ring of ground for the segmentation to find the ground

@@ -21,10 +21,13 @@ How the tiles are found (all on a raster of ``TileConfig.cell_size``):
    west to east (then south to north) and named ``b000``, ``b001``, ...;
 4. every face whose vertices or centroid come within ``margin`` of a
    building's footprint goes to the tile of the nearest building: the
-   building, whatever stands on it or next to it, and a ring of ground (the
-   segmentation tells roofs from ground by the ground's height).  A roof
-   lies on its own building's footprint (distance 0), so neighbours' roofs
-   never share a tile.  Farther faces belong to no tile (-1).
+   building, whatever stands on it, and a ring of ground (the segmentation
+   tells roofs from ground by the ground's height).  A roof lies on its own
+   building's footprint (distance 0), so neighbours' roofs never share a
+   tile.  Farther faces belong to no tile (-1), and so do the raised faces of
+   the small components (trees, cars, sheds below ``min_footprint_area``):
+   they are not the building, and the planar bits of a reconstructed tree
+   crown would pass for small roof planes.
 
 Files: :func:`write_tiles` writes TILES_DIR/``tiles.json`` (format
 ``rooftops.tiles`` version 1), one PLY per tile (the faces in input order,
@@ -264,6 +267,9 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     best = np.argmin(d, axis=1)
     pick = probes[np.arange(m), best]
     label = np.where(d[np.arange(m), best] <= config.margin, nearest[pick], -1).astype(np.int64)
+    # raised faces of small components (trees, cars, sheds) stay out of every tile
+    face_comp = comp.reshape(-1)[grid.index(centroid[:, :2])]
+    label[raised & (tile_of_comp[face_comp] < 0)] = -1
 
     tiles = [_tile_record(t, np.flatnonzero(owner.reshape(-1) == t), label, grid, ground, tri) for t in range(len(big))]
     stats.update(unassigned_faces=int((label < 0).sum()))

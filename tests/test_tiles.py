@@ -200,6 +200,28 @@ def _ground(n=20, size=60.0):
     return v, f
 
 
+def test_small_raised_neighbours_stay_out_of_the_tile():
+    """A small tree 3 m from a house is in no tile (a reconstructed crown's planar bits are no roofs)."""
+    import trimesh
+
+    from rooftops.synth.buildings import building_mesh
+
+    b = building_mesh("gable", target_faces=15_000, seed=1)
+    house = b.faces[b.kind > 0]
+    gv, gf = _ground(n=61, size=60.0)
+    gv = gv - [30.0, 30.0, 0.0]
+    lo, hi = b.vertices[np.unique(house)].min(axis=0), b.vertices[np.unique(house)].max(axis=0)
+    crown = trimesh.creation.icosphere(subdivisions=2, radius=1.5)
+    tv = np.asarray(crown.vertices) + [hi[0] + 3.0 + 1.5, 0.5 * (lo[1] + hi[1]), 4.0]
+    vertices = np.concatenate([b.vertices, gv, tv])
+    faces = np.concatenate([house, gf + len(b.vertices), np.asarray(crown.faces) + len(b.vertices) + len(gv)])
+    tiling = building_tiles(vertices, faces)
+    assert len(tiling.tiles) == 1
+    assert (tiling.label[: len(house)] == 0).all()
+    assert (tiling.label[len(house) + len(gf):] == -1).all(), "the tree crown must be in no tile"
+    assert (tiling.label[len(house): len(house) + len(gf)] == 0).any()  # the ring of ground
+
+
 def test_no_buildings(tmp_path):
     v, f = _ground()
     write_labelled_ply(tmp_path / "ground.ply", v, f, {})
