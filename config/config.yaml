@@ -19,7 +19,10 @@ buildings:
   seed: 0
   noise: 0.0      # Gaussian vertex noise, fraction of the building size
 
-# Your own data: a sample sheet (tab-separated, header row, one dataset per row;
+# Your own image folders, one dataset each (named after the folder), e.g. [flights/north, flights/south].
+image_folders: []
+
+# Or a sample sheet (tab-separated, header row, one dataset per row;
 # checked by workflow/schemas/samples.schema.yaml):
 #   name           the dataset's name (results/<name>/)
 #   images         a folder of images (nadir + obliques, GPS EXIF used)  } exactly one

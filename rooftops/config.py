@@ -612,7 +612,10 @@ buildings:
   seed: 0
   noise: 0.0      # Gaussian vertex noise, fraction of the building size
 
-# Your own data: a sample sheet (tab-separated, header row, one dataset per row;
+# Your own image folders, one dataset each (named after the folder), e.g. [flights/north, flights/south].
+image_folders: []
+
+# Or a sample sheet (tab-separated, header row, one dataset per row;
 # checked by workflow/schemas/samples.schema.yaml):
 #   name           the dataset's name (results/<name>/)
 #   images         a folder of images (nadir + obliques, GPS EXIF used)  } exactly one
@@ -681,7 +684,7 @@ def workflow_schema() -> dict:
         "description": "rooftops workflow configuration",
         "type": "object",
         "additionalProperties": False,
-        "required": ["synthetic", "buildings", "samples"] + [s for s, *_ in _WORKFLOW_SECTIONS],
+        "required": ["synthetic", "buildings", "image_folders", "samples"] + [s for s, *_ in _WORKFLOW_SECTIONS],
         "properties": {
             "synthetic": {
                 "type": "object",
@@ -706,6 +709,7 @@ def workflow_schema() -> dict:
                     "noise": {"type": "number", "minimum": 0},
                 },
             },
+            "image_folders": {"type": "array", "items": {"type": "string"}, "uniqueItems": True},
             "samples": {"type": ["string", "null"]},
             **{section: json_schema(cls) for section, cls, _ in _WORKFLOW_SECTIONS},
         },

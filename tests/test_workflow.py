@@ -127,6 +127,7 @@ def test_rerun_does_nothing_and_a_deleted_mesh_reruns_only_its_dataset(run):
     ({"synthetic": {"presets": ["castle"], "images": None, "size": None, "gsd": None, "seed": 0}}, "'castle' is not one of"),
     ({"synthetic": {"presets": ["tiny"], "images": "many", "size": None, "gsd": None, "seed": 0}}, "['synthetic']['images']"),
     ({"samples": "missing.tsv"}, "config key 'samples': sample sheet missing.tsv not found"),
+    ({"image_folders": ["nowhere"]}, "config key 'image_folders[0]': folder nowhere not found"),
 ])
 def test_bad_config_stops_at_start_naming_the_key(tmp_path, change, message):
     bad = write_config(tmp_path, with_samples=False, **change)
@@ -155,3 +156,22 @@ def test_slurm_profile_plans_the_default_workflow(tmp_path):
     assert proc.returncode == 0, out[-3000:]
     assert "reconstruct" in out and "synth_dataset" in out and "summary" in out
     assert "cpus_per_task=16" in out or "cpus_per_task: 16" in out or "mem_mb=32000" in out, out[-3000:]
+
+
+def test_dry_run_plans_image_folders_a_sample_sheet_and_meshes(tmp_path):
+    """A realistic mix: two flights given as folders, a sheet with a flight (with rig and counts) and a mesh."""
+    for name in ("north", "south", "block7"):
+        (tmp_path / "flights" / name).mkdir(parents=True)
+    (tmp_path / "rig.json").write_text("[]")
+    (tmp_path / "house.ply").write_text("ply")
+    (tmp_path / "samples.tsv").write_text("name\timages\tmesh\trig\tmanual_planes\n"
+                                          "block7\tflights/block7\t\trig.json\t12\nhouse\t\thouse.ply\t\t6\n")
+    cfg = write_config(tmp_path, image_folders=["flights/north", "flights/south"])
+    proc = snakemake(["--cores", "2", "--dry-run", "--configfile", str(cfg)], tmp_path)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    for name in ("north", "south", "block7"):
+        assert f"logs/reconstruct/{name}.log" in out
+    assert "--rig rig.json" in out or "rig.json" in out
+    assert "input: house.ply" in out  # the mesh goes straight to the tiles
+    assert "logs/reconstruct/house.log" not in out

@@ -2,6 +2,7 @@
 # come from, and small helpers of the rules.  No processing happens here.
 import csv
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -67,13 +68,21 @@ def configured_datasets():
     for archetype in config["buildings"]["archetypes"]:
         mesh = f"resources/synthetic/building_{archetype}.ply"
         out[f"building_{archetype}"] = {"kind": "mesh", "archetype": archetype, "mesh": mesh, "labels": mesh}
+    for i, folder in enumerate(config.get("image_folders") or []):
+        name = Path(folder).resolve().name
+        if not Path(folder).is_dir():
+            raise WorkflowError(f"config key 'image_folders[{i}]': folder {folder} not found")
+        if name in out or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+            raise WorkflowError(f"config key 'image_folders[{i}]': {folder} gives the dataset name {name!r}, "
+                                "which is taken or not a valid name (letters, digits, _ . -); use the sample sheet to name it")
+        out[name] = {"kind": "images", "images": folder}
     if config.get("samples"):
         for name, row in read_samples(config["samples"]).items():
             if name in out:
                 raise WorkflowError(f"{config['samples']}: dataset name {name!r} is also a synthetic dataset of the config")
             out[name] = row
     if not out:
-        raise WorkflowError("the configuration names no dataset: set synthetic.presets, buildings.archetypes or samples")
+        raise WorkflowError("the configuration names no dataset: set synthetic.presets, buildings.archetypes, image_folders or samples")
     return out
 
 

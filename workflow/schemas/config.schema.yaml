@@ -6,6 +6,7 @@ additionalProperties: false
 required:
 - synthetic
 - buildings
+- image_folders
 - samples
 - reconstruct
 - tiles
@@ -87,6 +88,11 @@ properties:
       noise:
         type: number
         minimum: 0
+  image_folders:
+    type: array
+    items:
+      type: string
+    uniqueItems: true
   samples:
     type:
     - string
