@@ -70,6 +70,7 @@ reconstruct:
     poisson_depth: 9  # screened Poisson octree depth
     density_quantile: 0.05  # vertices of the lowest-density quantile are trimmed
     crop_margin: 5.0  # crop to the sparse points' extent plus this margin (m); 0 disables
+    max_hole_area: 4.0  # holes the trimming cuts into the surface (no depth there: shadowed or grazing parts) up to this area (m²) keep the Poisson surface; 0 disables
     target_faces: 200000  # decimate to at most this many faces (0: no decimation)
 
 # Per-building tiles of a mesh (`rooftops tiles`, rooftops.config.TileConfig): each tile is segmented as its own job.
@@ -139,6 +140,8 @@ segment:
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
     max_normal_spread_deg: 30.0  # and their (filtered) face normals agree: the arccos of the length of the area-weighted mean normal is at most this (0 on a plane, 45 for two perpendicular walls; noisy synthetic roofs reach about 20)
     min_height_above_ground: 2.0  # and their mean height is at least this above the ground (mesh units: metres; the roofs of cars in a reconstructed scene stay below it)
+    isolated_max_area_fraction: 0.1  # a roof candidate smaller than this fraction of the largest one must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown)
+    min_carrier_contact: 0.25
     join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this
     join_rms_factor: 0.5  # ... and the joined plane's RMS distance is at most this factor x median edge length
     object_max_area_fraction: 0.1  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes whose total area is at most this fraction of the roof area

@@ -160,6 +160,11 @@ class RoofConfig:
     #: and their mean height is at least this above the ground (mesh units: metres;
     #: the roofs of cars in a reconstructed scene stay below it)
     min_height_above_ground: float = 2.0
+    #: a roof candidate smaller than this fraction of the largest one must share
+    #: at least ``min_carrier_contact`` of its border with walls or other roof
+    #: candidates (the planar bits of a tree crown are bordered by the crown)
+    isolated_max_area_fraction: float = 0.1
+    min_carrier_contact: float = 0.25
     #: adjacent roof segments are one plane when their normals differ by at most this
     join_angle_deg: float = 4.0
     #: ... and the joined plane's RMS distance is at most this factor x median edge length
@@ -418,6 +423,9 @@ class MeshConfig:
     density_quantile: float = 0.05
     #: crop to the sparse points' extent plus this margin (m); 0 disables
     crop_margin: float = 5.0
+    #: holes the trimming cuts into the surface (no depth there: shadowed or
+    #: grazing parts) up to this area (m²) keep the Poisson surface; 0 disables
+    max_hole_area: float = 4.0
     #: decimate to at most this many faces (0: no decimation)
     target_faces: int = 200000
 

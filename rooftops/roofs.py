@@ -16,6 +16,9 @@ Every final segment gets a plane fit and one class of :data:`CLASSES`:
   average, with face normals that agree (spread at most
   ``max_normal_spread_deg``: two walls merged into one segment are no roof),
   and at least ``min_height_above_ground`` above the ground (cars are not roofs);
+  a candidate smaller than ``isolated_max_area_fraction`` of the largest must
+  share ``min_carrier_contact`` of its border with walls or other candidates
+  (planar bits of a tree crown are bordered by the crown);
 - ``wall``: within ``90 - max_tilt_deg`` of vertical;
 - ``other``: the rest (small fragments, downward-facing overhangs).
 
@@ -131,6 +134,15 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
     raised = planes.centre[:, 2] - ground_z >= config.min_height_above_ground
     roof = up & big & wide & planar & raised & ~ground
+    # small candidates bordered mostly by neither walls nor other candidates (tree crowns) are no roofs
+    if roof.any():
+        carrier = roof | (cls == WALL)
+        contact = (np.bincount(adj.i, adj.length * carrier[adj.j], minlength=k)
+                   + np.bincount(adj.j, adj.length * carrier[adj.i], minlength=k))
+        inner = np.bincount(adj.i, adj.length, minlength=k) + np.bincount(adj.j, adj.length, minlength=k)
+        carried = contact >= config.min_carrier_contact * np.maximum(inner, 1e-12)
+        small = planes.area < config.isolated_max_area_fraction * planes.area[roof].max()
+        roof &= carried | ~small
     cls[roof] = ROOF
     objects = _roof_objects(cls, planes, adj, config)
     cls[objects] = OBJECT

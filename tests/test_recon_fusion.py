@@ -312,3 +312,18 @@ def test_write_point_cloud(tmp_path, clean):
     raw = pc.metadata["_ply_raw"]["vertex"]["data"]
     assert np.array_equal(raw["support"], cloud.support) and np.allclose(raw["nz"], cloud.normals[:, 2], atol=1e-6)
     assert np.array_equal(np.c_[raw["red"], raw["green"], raw["blue"]], cloud.colours)
+
+
+def test_enclosed_holes_are_kept_large_trims_are_not():
+    """Small dropped patches inside the surface are holes (kept); the big dropped region is not."""
+    g = np.linspace(0.0, 20.0, 81)  # 0.25 m grid
+    x, y = np.meshgrid(g, g, indexing="ij")
+    v = np.c_[x.ravel(), y.ravel(), np.zeros(x.size)]
+    n = len(g)
+    i = (np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+    f = np.concatenate([np.c_[i, i + n, i + 1], np.c_[i + 1, i + n, i + n + 1]])
+    hole = (np.abs(v[:, 0] - 5) < 0.6) & (np.abs(v[:, 1] - 5) < 0.6)  # about 1.4 m²
+    far = v[:, 0] > 14.0  # a 6 m strip: 120 m²
+    keep = fusion.enclosed_holes(v, f, hole | far, max_area=4.0)
+    assert keep[hole].all() and not keep[far].any()
+    assert not fusion.enclosed_holes(v, f, hole, max_area=0.5).any()

@@ -245,3 +245,25 @@ def test_renders(chimney_outdir):
         assert img is not None and img.shape == (900, 1200, 3)
         assert len(np.unique(img.reshape(-1, 3), axis=0)) >= 5  # segments in several colours and shades
         assert (img != 255).any(axis=2).mean() > 0.1  # the building fills a good part of the view
+
+
+def test_small_candidates_must_border_walls_or_roofs():
+    """A 3 m² up-facing patch bordered by a tree crown's other bits is no roof; the same
+    patch on a main roof (a dormer plane) is one."""
+    from rooftops.roofs import OTHER, ROOF, Adjacency, SegmentPlanes, classify_segments
+
+    up, down, side = [0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]
+    # 0 ground, 1 main roof, 2 wall, 3 patch in a crown, 4 crown bit (faces down),
+    # 5 dormer plane, 6 dormer wall (under the dormer plane, on the main roof)
+    area = np.array([500.0, 100.0, 40.0, 3.0, 3.0, 3.0, 1.5])
+    normal = np.array([up, [0.0, 0.6, 0.8], side, [0.0, 0.3, 0.95], down, [0.5, 0.0, 0.87], side])
+    centre = np.array([[0, 0, 0.1], [0, 0, 6], [0, 0, 3], [12, 0, 5], [12, 0, 4.5], [0, 2, 6.5], [0, 2, 6.0]])
+    planes = SegmentPlanes(area, normal, centre, np.einsum("ij,ij->i", normal, centre), np.zeros(7), np.zeros(7), None)
+    i, j = np.array([0, 1, 3, 1, 1, 5]), np.array([2, 2, 4, 5, 6, 6])
+    adj = Adjacency(i, j, np.array([40.0, 20.0, 5.0, 3.0, 2.0, 2.0]), np.array([0.0, 5.0, 5.0, 6.0, 5.8, 6.6]),
+                    np.zeros(7, dtype=bool) | (np.arange(7) == 0), np.array([80.0, 40.0, 20.0, 5.0, 6.0, 5.0, 5.0]))
+    cls = classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig())
+    assert cls[1] == ROOF and cls[5] == ROOF
+    assert cls[3] == OTHER
+    # with the rule off the crown patch passes
+    assert classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig(isolated_max_area_fraction=0.0))[3] == ROOF

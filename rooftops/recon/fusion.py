@@ -518,7 +518,8 @@ def poisson_mesh(cloud: PointCloud, config: MeshConfig = DEFAULT_CONFIG, aoi=Non
 
     Steps: Poisson (Open3D, on coordinates recentred at the cloud's centre);
     trim vertices below the density quantile and (MAX_GAP_VOXELS) far from
-    every cloud point; crop; drop connected pieces smaller than
+    every cloud point, except small holes inside the surface
+    (``max_hole_area``, :func:`enclosed_holes`), and back faces; crop; drop connected pieces smaller than
     MIN_PIECE_VOXEL_AREAS voxel areas; decimate.
 
     Returns vertices (n, 3) float64 world and faces (m, 3) int64.
@@ -547,12 +548,14 @@ def poisson_mesh(cloud: PointCloud, config: MeshConfig = DEFAULT_CONFIG, aoi=Non
 
         mesh.compute_vertex_normals()
         dist, near = cKDTree(cloud.points - centre).query(vertices - centre)
+        if MAX_GAP_VOXELS > 0:
+            drop |= dist > MAX_GAP_VOXELS * voxel
+        if config.max_hole_area > 0:
+            drop &= ~enclosed_holes(vertices, faces, drop, config.max_hole_area)
         # the far side of thin sheets seen from one side (eaves, the scene's underside)
         # faces away from its nearest samples' normals
         facing = np.einsum("ij,ij->i", np.asarray(mesh.vertex_normals), cloud.normals[near])
         drop |= facing < BACKFACE_COS
-        if MAX_GAP_VOXELS > 0:
-            drop |= dist > MAX_GAP_VOXELS * voxel
     if box is not None:
         drop |= ~np.all((vertices >= box[0]) & (vertices <= box[1]), axis=1)
     vertices, faces = _keep_vertices(vertices, faces, ~drop)
@@ -563,6 +566,33 @@ def poisson_mesh(cloud: PointCloud, config: MeshConfig = DEFAULT_CONFIG, aoi=Non
         dec.remove_unreferenced_vertices()
         vertices, faces = np.asarray(dec.vertices) + centre, np.asarray(dec.triangles).astype(np.int64)
     return vertices, faces
+
+
+def enclosed_holes(vertices: np.ndarray, faces: np.ndarray, drop: np.ndarray, max_area: float) -> np.ndarray:
+    """(n,) bool: the vertices of ``drop`` that form small holes in the kept surface.
+
+    vertices (n, 3), faces (m, 3), drop (n,) bool (vertices to trim).  The
+    dropped vertices fall into connected pieces (edges between two dropped
+    vertices); a piece whose area (a third of each adjacent face's) is at most
+    ``max_area`` is a hole — a patch without depth inside the surface — and is
+    kept (True); the large pieces (the closed Poisson surface's far side, the
+    unseen surroundings) are not.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(vertices)
+    if not drop.any() or len(faces) == 0:
+        return np.zeros(n, dtype=bool)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    both = drop[edges[:, 0]] & drop[edges[:, 1]]
+    graph = coo_matrix((np.ones(int(both.sum())), (edges[both, 0], edges[both, 1])), shape=(n, n))
+    count, piece = connected_components(graph, directed=False)
+    tri = vertices[faces]
+    face_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    vertex_area = np.bincount(faces.reshape(-1), np.repeat(face_area / 3.0, 3), minlength=n)
+    piece_area = np.bincount(piece[drop], vertex_area[drop], minlength=count)
+    return drop & (piece_area[piece] <= max_area)
 
 
 def _keep_vertices(vertices: np.ndarray, faces: np.ndarray, keep: np.ndarray):

@@ -219,6 +219,9 @@ properties:
           crop_margin:
             type: number
             default: 5.0
+          max_hole_area:
+            type: number
+            default: 4.0
           target_faces:
             type: integer
             default: 200000
@@ -434,6 +437,12 @@ properties:
           min_height_above_ground:
             type: number
             default: 2.0
+          isolated_max_area_fraction:
+            type: number
+            default: 0.1
+          min_carrier_contact:
+            type: number
+            default: 0.25
           join_angle_deg:
             type: number
             default: 4.0
