@@ -17,7 +17,10 @@ How the tiles are found (all on a raster of ``TileConfig.cell_size``):
    *raised*; their footprint (each face sampled at the cell size) is
    dilated by half of ``gap``, its holes filled (courtyards, roofs of
    buildings wider than the window), and cut into 8-connected components;
-3. components covering ``min_footprint_area`` or more are buildings, ordered
+3. components covering ``min_footprint_area`` or more, with walls (steep
+   faces on or beside the footprint of at least ``min_wall_height`` times
+   its outline's length: raised terrain — a slope, an embankment — has
+   none), are buildings, ordered
    west to east (then south to north) and named ``b000``, ``b001``, ...;
 4. every face whose vertices or centroid come within ``margin`` of a
    building's footprint goes to the tile of the nearest building: the
@@ -74,6 +77,10 @@ SOURCE_FACE = "source_face"
 MULTIPLE = "multiple"
 #: decimals of the WGS84 longitudes and latitudes (1e-8 degrees: about 1 mm)
 LONLAT_DECIMALS = 8
+
+
+#: faces steeper than this (degrees from horizontal) count as walls
+WALL_MIN_TILT_DEG = 60.0
 
 
 class TileError(ValueError):
@@ -238,9 +245,19 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     footprint = (ndimage.binary_erosion(grown, disk, border_value=1) if radius > 0 else grown) | mask
     comp = np.where(footprint, comp, 0)
     area = np.bincount(comp.reshape(-1), minlength=n_comp + 1) * grid.cell**2
-    big = np.flatnonzero(area >= config.min_footprint_area)
+    # walls: steep faces on or next to each footprint, per metre of its outline
+    outline = footprint & ~ndimage.binary_erosion(footprint, np.ones((3, 3), bool), border_value=0)
+    perimeter = np.bincount(comp[outline], minlength=n_comp + 1) * grid.cell
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_area = 0.5 * np.linalg.norm(normal, axis=1)
+    steep = np.abs(normal[:, 2]) < np.cos(np.radians(WALL_MIN_TILT_DEG)) * 2.0 * np.maximum(face_area, 1e-300)
+    near = ndimage.grey_dilation(comp, footprint=np.ones((3, 3), bool))  # walls stand on the footprint's edge
+    wall_area = np.bincount(near.reshape(-1)[grid.index(centroid[steep, :2])], face_area[steep], minlength=n_comp + 1)
+    walled = wall_area >= config.min_wall_height * perimeter
+    big = np.flatnonzero((area >= config.min_footprint_area) & walled)
     big = big[big > 0]
-    stats.update(components=int(n_comp), small_components=int(n_comp - len(big)))
+    stats.update(components=int(n_comp), small_components=int(((area < config.min_footprint_area) & (np.arange(n_comp + 1) > 0)).sum()),
+                 wall_less_components=int(((area >= config.min_footprint_area) & ~walled & (np.arange(n_comp + 1) > 0)).sum()))
     if len(big) == 0:
         return Tiling(np.full(m, -1, dtype=np.int64), [], ground, grid, dict(stats, unassigned_faces=m))
 

@@ -299,3 +299,12 @@ def test_bad_input(tmp_path, capsys):
     index = json.loads((tiles / "tiles.json").read_text())
     (tiles / "tiles.json").write_text(json.dumps(dict(index, format_version=99)))
     fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o")], "run 'rooftops tiles' again")
+
+
+def test_raised_terrain_without_walls_is_no_building():
+    """A gentle 4 m hill (no steep faces) rises above the ground model but is no building."""
+    v, f = _ground(n=161, size=80.0)
+    r2 = (v[:, 0] - 40.0) ** 2 + (v[:, 1] - 40.0) ** 2
+    v[:, 2] = 4.0 * np.exp(-r2 / (2 * 8.0**2))
+    assert building_tiles(v, f).tiles == []
+    assert len(building_tiles(v, f, TileConfig(min_wall_height=0.0)).tiles) == 1

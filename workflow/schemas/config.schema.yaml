@@ -247,6 +247,9 @@ properties:
       min_footprint_area:
         type: number
         default: 30.0
+      min_wall_height:
+        type: number
+        default: 0.2
       margin:
         type: number
         default: 4.0
