@@ -233,11 +233,12 @@ class TileConfig:
     #: components whose footprint covers at least this are buildings (m²); the
     #: raised faces of smaller ones (trees, cars, sheds) are in no tile
     min_footprint_area: float = 30.0
-    #: and walls: steep faces (over 60° from horizontal) on or beside the
-    #: footprint of at least this area per metre of its raster outline (m; the
-    #: default suite's reconstructed houses have 0.4-1.8, the raised terrain of
-    #: the Brighton park 0.07-0.1; 0 disables the check)
-    min_wall_height: float = 0.2
+    #: and, when this is above 0, walls: steep faces (over 60° from horizontal)
+    #: on or beside the footprint of at least this area per metre of its raster
+    #: outline (m).  Off by default: reconstructed houses have 0-1.8 (the tiny
+    #: preset's walls are trimmed away entirely), the raised terrain of the
+    #: Brighton park 0.07-0.1; 0.2 keeps such terrain out where walls are seen
+    min_wall_height: float = 0.0
     #: every face within this of a building's footprint joins the tile of the
     #: nearest building (m): a ring of ground for the segmentation to find the ground
     margin: float = 4.0

@@ -17,10 +17,10 @@ How the tiles are found (all on a raster of ``TileConfig.cell_size``):
    *raised*; their footprint (each face sampled at the cell size) is
    dilated by half of ``gap``, its holes filled (courtyards, roofs of
    buildings wider than the window), and cut into 8-connected components;
-3. components covering ``min_footprint_area`` or more, with walls (steep
-   faces on or beside the footprint of at least ``min_wall_height`` times
-   its outline's length: raised terrain — a slope, an embankment — has
-   none), are buildings, ordered
+3. components covering ``min_footprint_area`` or more (and, when
+   ``min_wall_height`` is set, with walls: steep faces on or beside the
+   footprint of at least that times its outline's length — raised terrain,
+   a slope or an embankment, has none) are buildings, ordered
    west to east (then south to north) and named ``b000``, ``b001``, ...;
 4. every face whose vertices or centroid come within ``margin`` of a
    building's footprint goes to the tile of the nearest building: the
@@ -253,7 +253,7 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     steep = np.abs(normal[:, 2]) < np.cos(np.radians(WALL_MIN_TILT_DEG)) * 2.0 * np.maximum(face_area, 1e-300)
     near = ndimage.grey_dilation(comp, footprint=np.ones((3, 3), bool))  # walls stand on the footprint's edge
     wall_area = np.bincount(near.reshape(-1)[grid.index(centroid[steep, :2])], face_area[steep], minlength=n_comp + 1)
-    walled = wall_area >= config.min_wall_height * perimeter
+    walled = (wall_area >= config.min_wall_height * perimeter) if config.min_wall_height > 0 else np.ones(n_comp + 1, dtype=bool)
     big = np.flatnonzero((area >= config.min_footprint_area) & walled)
     big = big[big > 0]
     stats.update(components=int(n_comp), small_components=int(((area < config.min_footprint_area) & (np.arange(n_comp + 1) > 0)).sum()),
@@ -790,11 +790,12 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
             local["rooftops_frame"] = {"frame": "ENU", "units": "m", "origin": {"latitude": origin[0], "longitude": origin[1], "altitude": origin[2]}}
             (tmp / "roofs_local.geojson").write_text(json.dumps(local))
             (tmp / "roofs.geojson").write_text(json.dumps(wgs84_features(local, plane_by_id, origin)))
-        if render.get("enabled", True) and (building >= 0).any():
+        if render.get("enabled", True) and len(mesh_f):
             from .render import render_png
 
             cfg = from_dict(RenderConfig, render) if render else RenderConfig()
-            on = building >= 0
+            # the tiles coloured; without any tile the whole mesh, grey (no roof planes)
+            on = building >= 0 if (building >= 0).any() else np.ones(len(mesh_f), dtype=bool)
             for fname, lab in (("segments.png", segment[on]), ("roofs.png", roof_plane[on])):
                 render_png(tmp / fname, mesh_v, mesh_f[on], segment_colours(lab), cfg, outline_labels=lab)
         written = sorted(p.name for p in tmp.iterdir())

@@ -232,6 +232,7 @@ def test_no_buildings(tmp_path):
     jsonschema.validate(roofs, roofs_schema())
     assert roofs["building"]["roof_plane_count"] == 0 and roofs["building"]["roof_type"] == "none"
     assert (read_face_property(tmp_path / "out" / "segments.ply", "building") == -1).all()
+    assert (tmp_path / "out" / "roofs.png").exists()  # the workflow's join declares it
     assert check_cityjson(tmp_path / "out" / "roofs.city.json")[0] == []
 
 
@@ -302,9 +303,15 @@ def test_bad_input(tmp_path, capsys):
 
 
 def test_raised_terrain_without_walls_is_no_building():
-    """A gentle 4 m hill (no steep faces) rises above the ground model but is no building."""
+    """A gentle 4 m hill (no steep faces) rises above the ground model; with the wall
+    check on it is no building, while a house with walls still is."""
     v, f = _ground(n=161, size=80.0)
     r2 = (v[:, 0] - 40.0) ** 2 + (v[:, 1] - 40.0) ** 2
     v[:, 2] = 4.0 * np.exp(-r2 / (2 * 8.0**2))
-    assert building_tiles(v, f).tiles == []
-    assert len(building_tiles(v, f, TileConfig(min_wall_height=0.0)).tiles) == 1
+    walls = TileConfig(min_wall_height=0.2)
+    assert building_tiles(v, f, walls).tiles == []
+    assert len(building_tiles(v, f).tiles) == 1  # the check is off by default
+    from rooftops.synth.buildings import building_mesh
+
+    b = building_mesh("gable", target_faces=15_000, seed=1)
+    assert len(building_tiles(b.vertices, b.faces, walls).tiles) == 1

@@ -249,7 +249,7 @@ properties:
         default: 30.0
       min_wall_height:
         type: number
-        default: 0.2
+        default: 0.0
       margin:
         type: number
         default: 4.0
