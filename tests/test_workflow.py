@@ -108,6 +108,16 @@ def test_rerun_does_nothing_and_a_deleted_mesh_reruns_only_its_dataset(run):
     again = snakemake(["--cores", "2", "--configfile", str(ok), "--dry-run"], work)
     assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr
 
+    # a changed parameter section re-runs the rules that read it
+    cfg = yaml.safe_load(ok.read_text())
+    cfg["evaluate"]["overlap"] = 0.6
+    changed = work / "config_changed.yaml"
+    changed.write_text(yaml.safe_dump(cfg))
+    plan = snakemake(["--cores", "2", "--configfile", str(changed), "--dry-run"], work)
+    stats = (plan.stdout + plan.stderr).split("Job stats:")[1]
+    planned = {line.split()[0] for line in stats.splitlines()[3:] if line.strip() and line.split()[-1].isdigit()}
+    assert {"evaluate", "summary"} <= planned and not planned & {"reconstruct", "tiles", "segment", "join"}, stats
+
     (work / "results" / "tiny" / "reconstruct" / "mesh" / "mesh.ply").unlink()
     plan = snakemake(["--cores", "2", "--configfile", str(ok), "--dry-run"], work)
     text = plan.stdout + plan.stderr

@@ -16,6 +16,7 @@ rule evaluate:
         rooftops=ROOFTOPS,
         labels=labels_path,
         config_file=section_config_file("evaluate"),
+        settings=config["evaluate"],  # a changed section re-runs the rule (params trigger)
     log:
         "logs/evaluate/{dataset}.log",
     benchmark:

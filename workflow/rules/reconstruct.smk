@@ -13,6 +13,7 @@ rule reconstruct:
         rooftops=ROOFTOPS,
         args=reconstruct_args,
         config_file=section_config_file("reconstruct"),
+        settings=config["reconstruct"],  # a changed section re-runs the rule (params trigger)
     log:
         "logs/reconstruct/{dataset}.log",
     benchmark:

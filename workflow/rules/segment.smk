@@ -10,6 +10,7 @@ checkpoint tiles:
     params:
         rooftops=ROOFTOPS,
         config_file=section_config_file("tiles"),
+        settings=config["tiles"],  # a changed section re-runs the rule (params trigger)
     log:
         "logs/tiles/{dataset}.log",
     benchmark:
@@ -36,6 +37,7 @@ rule segment:
     params:
         rooftops=ROOFTOPS,
         config_file=section_config_file("segment"),
+        settings=config["segment"],  # a changed section re-runs the rule (params trigger)
     log:
         "logs/segment/{dataset}/{tile}.log",
     benchmark:
