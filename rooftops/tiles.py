@@ -411,17 +411,22 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
     return record
 
 
+def _read_json(path: Path, missing: str):
+    """The JSON content of ``path``; a TileError naming it when it is absent (``missing``) or invalid."""
+    if not path.is_file():
+        raise TileError(f"{path}: {missing}")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise TileError(f"{path}: not valid JSON ({exc})") from None
+
+
 def read_tiles(tiles_dir) -> dict:
     """``tiles.json`` of a tiles folder, checked for this version's format."""
     path = Path(tiles_dir) / "tiles.json"
     if not Path(tiles_dir).is_dir():
         raise TileError(f"{tiles_dir}: not a folder (expected the TILES_DIR of 'rooftops tiles')")
-    if not path.exists():
-        raise TileError(f"{path}: missing (expected the TILES_DIR of 'rooftops tiles')")
-    try:
-        rec = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise TileError(f"{path}: not valid JSON ({exc})") from None
+    rec = _read_json(path, "missing (expected the TILES_DIR of 'rooftops tiles')")
     if rec.get("format") != TILES_FORMAT or rec.get("format_version") != TILES_FORMAT_VERSION:
         raise TileError(f"{path}: format {rec.get('format')!r} version {rec.get('format_version')!r}, "
                         f"expected {TILES_FORMAT!r} version {TILES_FORMAT_VERSION}; run 'rooftops tiles' again")
@@ -453,12 +458,7 @@ def read_origin(path) -> tuple | None:
     """(lat_deg, lon_deg, alt_m) of the local ENU frame from a ``reconstruction.json``
     (``sparse.origin``; None when the run had no GPS) or a synthetic ``dataset.json`` (``origin``)."""
     path = Path(path)
-    if not path.is_file():
-        raise TileError(f"{path}: reconstruction file not found")
-    try:
-        rec = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise TileError(f"{path}: not valid JSON ({exc})") from None
+    rec = _read_json(path, "reconstruction file not found")
     if isinstance(rec.get("sparse"), dict):
         o = rec["sparse"].get("origin")
         if o is None:
