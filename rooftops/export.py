@@ -81,12 +81,19 @@ def write_labelled_ply(path, vertices: np.ndarray, faces: np.ndarray, face_prope
         fh.write(rec.tobytes())
 
 
-def read_face_property(path, name: str) -> np.ndarray:
-    """An integer face property of a PLY file (through trimesh's PLY reader)."""
+def ply_face_data(path):
+    """(mesh, face records) of a PLY file read by trimesh: the records are the
+    structured array of the face element (``vertex_indices`` and every face
+    property), None when trimesh kept none."""
     import trimesh
 
     mesh = trimesh.load(str(path), process=False)
-    raw = mesh.metadata.get("_ply_raw", {}).get("face", {}).get("data")
+    return mesh, mesh.metadata.get("_ply_raw", {}).get("face", {}).get("data")
+
+
+def read_face_property(path, name: str) -> np.ndarray:
+    """An integer face property of a PLY file (through trimesh's PLY reader)."""
+    _, raw = ply_face_data(path)
     names = () if raw is None else (raw.dtype.names or tuple(raw))
     if name not in names:
         have = ", ".join(k for k in names if k != "vertex_indices") or "none"

@@ -58,6 +58,7 @@ import numpy as np
 
 from . import __version__
 from .config import TileConfig
+from .export import ply_face_data
 
 #: ``tiles.json`` identifies itself with these
 TILES_FORMAT = "rooftops.tiles"
@@ -351,9 +352,7 @@ def _ply_face_properties(path: Path, m: int) -> dict:
     """The integer face properties (m,) of a PLY file (none for other formats)."""
     if Path(path).suffix.lower() != ".ply":
         return {}
-    import trimesh
-
-    raw = trimesh.load(str(path), process=False).metadata.get("_ply_raw", {}).get("face", {}).get("data")
+    _, raw = ply_face_data(path)
     if raw is None or raw.dtype.names is None:
         return {}
     out = {}
@@ -437,16 +436,19 @@ def read_tiles(tiles_dir) -> dict:
 
 
 def _load_ply(path: Path, names: tuple) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Vertices (n, 3), faces (m, 3) and the integer face properties ``names`` of a PLY."""
+    """Vertices (n, 3), faces (m, 3) and the integer face properties ``names`` of a PLY
+    written by rooftops (a tile or a ``segments.ply``), read once."""
     import trimesh
 
-    from .mesh import MeshError, read_mesh
-
+    if not Path(path).is_file():
+        raise TileError(f"{path}: no such file")
     try:
-        vertices, faces = read_mesh(path)
-    except MeshError as exc:
-        raise TileError(str(exc)) from None
-    raw = trimesh.load(str(path), process=False).metadata.get("_ply_raw", {}).get("face", {}).get("data")
+        mesh, raw = ply_face_data(path)
+    except Exception as exc:  # trimesh raises many types for broken files
+        raise TileError(f"{path}: cannot be read as a mesh ({type(exc).__name__}: {exc})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise TileError(f"{path}: holds no triangle faces")
+    vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
     have = () if raw is None or raw.dtype.names is None else raw.dtype.names
     missing = [n for n in names if n not in have]
     if missing:
@@ -508,13 +510,7 @@ def _read_tile(tiles_dir: Path, buildings_dir: Path, rec: dict, mesh_v: np.ndarr
         roofs = read_outdir_roofs(folder)
     except EvaluationError as exc:
         raise TileError(str(exc)) from None
-    seg_json = folder / "segments.json"
-    try:
-        segments = json.loads(seg_json.read_text())
-    except FileNotFoundError:
-        raise TileError(f"{seg_json}: missing") from None
-    except json.JSONDecodeError as exc:
-        raise TileError(f"{seg_json}: not valid JSON ({exc})") from None
+    segments = _read_json(folder / "segments.json", "missing")
     _, sf, labels = _load_ply(folder / "segments.ply", ("segment", "roof_plane"))
     if len(sf) != len(src):
         raise TileError(f"{folder / 'segments.ply'}: {len(sf)} faces, but tile {ply} has {len(src)}")
