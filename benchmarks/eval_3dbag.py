@@ -4,7 +4,7 @@ Every building is meshed densely (about --faces triangles) with per-face roof-pl
 labels (RoofSurface polygons that are coplanar and adjacent form one plane), given
 Gaussian vertex noise of --noise metres (default 3 cm), segmented with the default
 configuration, and scored with the ISPRS-style per-plane measures of
-``rooftops.metrics.plane_scores`` against the labels (areas of the clean geometry).
+``rooftops.evaluate.metrics.plane_scores`` against the labels (areas of the clean geometry).
 
 Prints one line per building, then the totals over all buildings: completeness,
 correctness and quality for all planes and for planes over 10 m², the exact-count
@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from rooftops.config import EvaluateConfig, load_config
-from rooftops.evaluate import plane_normals
-from rooftops.metrics import plane_scores
-from rooftops.segment import segment_mesh
+from rooftops.core.topology import face_normals
+from rooftops.evaluate.labels import plane_normals
+from rooftops.evaluate.metrics import plane_scores
+from rooftops.segment.pipeline import segment_mesh
 from rooftops.synth.cityjson import cityjson_building_meshes
-from rooftops.topology import face_normals
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "3dbag"
 

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rooftops.core.camera import Camera, Pose
 from rooftops.synth.buildings import KINDS, building_mesh
-from rooftops.synth.camera import Camera, Pose
 from rooftops.synth.imaging import SceneRenderer
 from rooftops.synth.texture import MATERIALS
 

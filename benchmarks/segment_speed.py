@@ -17,7 +17,8 @@ import time
 
 
 def one(size: int, archetype: str, noise: float) -> dict:
-    from rooftops.segment import Progress, segment_mesh
+    from rooftops.core.progress import Progress
+    from rooftops.segment.pipeline import segment_mesh
     from rooftops.synth.buildings import building_mesh
 
     target, b = size, None

@@ -1,6 +1,7 @@
 # rooftops workflow configuration, checked at start-up by workflow/schemas/config.schema.yaml.
-# Generated from rooftops/config.py (python -m rooftops.config); copy it and pass
-# --configfile to change it.  Results: results/<dataset>/, results/summary/accuracy.{md,html}.
+# Generated from the declarations of rooftops/config/ (python scripts/make_config.py); copy it
+# and pass --configfile to change it.  Results: results/<dataset>/, results/summary/accuracy.{md,html}.
+# Each parameter's comment ends with its unit in [brackets]; its range is in the schema.
 
 # Synthetic UAV datasets (presets of synthetic/presets, or archetypes) rendered into
 # resources/datasets/<preset>/ and run through the whole workflow: images -> cameras ->
@@ -36,93 +37,93 @@ samples: null
 
 # Photogrammetry (`rooftops reconstruct`, rooftops.config.ReconstructConfig).
 reconstruct:
-  seed: 0
-  images:
-    min_size: 200  # images smaller than this (either side, px) are refused
+  seed: 0  # random seed
+  images:  # the images read
+    min_size: 200  # images smaller than this (either side) are refused [px]
     extensions: .jpg,.jpeg,.png,.tif,.tiff  # extensions read (case-insensitive), comma-separated
     rig: null  # COLMAP rig-config JSON of the camera rig (image_prefix, ref_sensor, cam_from_rig_*; `--rig`); null: the rig of the synthetic dataset the images belong to, if any
     folder_rig: false  # without a rig file: the camera folders are one rig with unknown sensor poses (estimated after mapping)
-  features:
-    max_image_size: 1600  # SIFT runs on images downscaled to at most this size (px, longest side)
-    max_num_features: 4096
+  features:  # SIFT features
+    max_image_size: 1600  # SIFT runs on images downscaled to at most this size (longest side) [px]
+    max_num_features: 4096  # SIFT features per image at most
     num_threads: 0  # threads for extraction and matching (0: all cores)
-  matching:
+  matching:  # feature matching
     mode: auto  # "auto": spatial with GPS priors, else exhaustive up to ``exhaustive_max_images``, else sequential
-    spatial_max_neighbors: 20  # spatial matching: this many nearest neighbours by GPS, within this distance (m)
-    spatial_max_distance: 100.0
-    sequential_overlap: 10  # sequential matching overlap (images)
-    exhaustive_max_images: 60
-  mapping:
+    spatial_max_neighbors: 20  # spatial matching: this many nearest neighbours by GPS [images]
+    spatial_max_distance: 100.0  # spatial matching: neighbours within this distance
+    sequential_overlap: 10  # sequential matching overlap [images]
+    exhaustive_max_images: 60  # "auto" matches exhaustively up to this many images
+  mapping:  # structure from motion
     mapper: incremental  # "incremental" or "global"
     min_registered_fraction: 0.5  # fewer registered images than this share stops the run (the report names the others)
     use_rig: true  # use the rig of the images stage (one pose per exposure, the cameras rigid in it)
     refine_rig: false  # bundle adjustment refines the given sensor poses of the rig (false: kept as given)
-  dense:
-    max_image_size: 800  # images are undistorted and downscaled to at most this size (px) for stereo
-    num_sources: 4  # source views per reference image
-    block_size: 3  # SGBM block size (odd) and disparity search range (px, a multiple of 16)
-    num_disparities: 128
-    min_consistent_views: 1  # a depth survives when at least this many other views agree within ``consistency`` (relative)
-    consistency: 0.01
+  dense:  # depth maps
+    max_image_size: 800  # images are undistorted and downscaled to at most this size for stereo [px]
+    num_sources: 4  # source views per reference image [images]
+    block_size: 3  # SGBM block size (odd) [px]
+    num_disparities: 128  # SGBM disparity search range (a multiple of 16) [px]
+    min_consistent_views: 1  # a depth survives when at least this many other views agree within ``consistency`` [images]
+    consistency: 0.01  # relative depth agreement of the consistency check
     use_patch_match: true  # use COLMAP PatchMatch where pycolmap has CUDA
-  mesh:
-    voxel_size: 0.05  # point-cloud voxel size before meshing (m)
+  mesh:  # fusion and meshing
+    voxel_size: 0.05  # point-cloud voxel size before meshing
     poisson_depth: 9  # screened Poisson octree depth
     density_quantile: 0.05  # vertices of the lowest-density quantile are trimmed
-    crop_margin: 5.0  # crop to the sparse points' extent plus this margin (m); 0 disables
-    max_hole_area: 4.0  # holes the trimming cuts into the surface (no depth there: shadowed or grazing parts) up to this area (m²) keep the Poisson surface; 0 disables
+    crop_margin: 5.0  # crop to the sparse points' extent plus this margin; 0 disables
+    max_hole_area: 4.0  # holes the trimming cuts into the surface (no depth there: shadowed or grazing parts) up to this area keep the Poisson surface; 0 disables [m²]
     target_faces: 200000  # decimate to at most this many faces (0: no decimation)
 
 # Per-building tiles of a mesh (`rooftops tiles`, rooftops.config.TileConfig): each tile is segmented as its own job.
 tiles:
   enabled: true  # split the mesh into per-building tiles (false: one tile holding every face)
-  cell_size: 0.5  # edge of the raster cells of the ground model and the footprints (m); it grows by itself where the mesh would need more than 25 million cells
-  ground_window: 60.0  # the ground is a grey opening of the lowest heights with a window this wide (m): it must be wider than the widest building (courtyards aside)
-  min_height: 2.0  # faces whose centroid is at least this high above the ground are raised (m; cars and garden walls stay below it)
-  gap: 1.0  # raised parts closer than this are one component (m)
-  min_footprint_area: 30.0  # components whose footprint covers at least this are buildings (m²); the raised faces of smaller ones (trees, cars, sheds) are in no tile
-  min_wall_height: 0.0  # and, when this is above 0, walls: steep faces (over 60° from horizontal) on or beside the footprint of at least this area per metre of its raster outline (m).  Off by default: reconstructed houses have 0-1.8 (the tiny preset's walls are trimmed away entirely), the raised terrain of the Brighton park 0.07-0.1; 0.2 keeps such terrain out where walls are seen
-  margin: 4.0  # every face within this of a building's footprint joins the tile of the nearest building (m): a ring of ground for the segmentation to find the ground
+  cell_size: 0.5  # edge of the raster cells of the ground model and the footprints; it grows by itself where the mesh would need more than 25 million cells
+  ground_window: 60.0  # the ground is a grey opening of the lowest heights with a window this wide: it must be wider than the widest building (courtyards aside)
+  min_height: 2.0  # faces whose centroid is at least this high above the ground are raised (cars and garden walls stay below it) [m]
+  gap: 1.0  # raised parts closer than this are one component
+  min_footprint_area: 30.0  # components whose footprint covers at least this are buildings; the raised faces of smaller ones (trees, cars, sheds) are in no tile [m²]
+  min_wall_height: 0.0  # and, when this is above 0, walls: steep faces (over 60° from horizontal) on or beside the footprint of at least this area per metre of its raster outline.  Off by default: reconstructed houses have 0-1.8 (the tiny preset's walls are trimmed away entirely), the raised terrain of the Brighton park 0.07-0.1; 0.2 keeps such terrain out where walls are seen
+  margin: 4.0  # every face within this of a building's footprint joins the tile of the nearest building: a ring of ground for the segmentation to find the ground
   render: true  # write tiles.png, the mesh coloured by tile
 
 # Segmentation (`rooftops segment`, rooftops.config.SegmentConfig; lengths are factors of the median edge length).
 segment:
-  seed: 0
-  up: z
-  intake:
+  seed: 0  # random seed (K-means)
+  up: z  # up axis of the input mesh
+  intake:  # mesh clean-up
     merge_tolerance: 1.0e-06  # vertices closer than this factor times the median edge length are merged
     min_face_area: 1.0e-10  # faces whose area is below this factor times the median face area are dropped
-  denoise:
+  denoise:  # normal filtering of noisy meshes
     mode: auto  # "auto": filter only meshes whose median dihedral angle exceeds ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off" force it.
-    auto_threshold_deg: 6.0
+    auto_threshold_deg: 6.0  # median dihedral angle above which "auto" filters the normals [deg]
     patch_radius_factor: 4.0  # radius of the plane patches of the robust normals, x median edge length
     normal_iterations: 5  # bilateral normal filtering iterations after the patch normals
     sigma_spatial: 2.0  # spatial Gaussian width, as a factor of the median edge length
     sigma_normal: 0.2  # range Gaussian width on normal differences (|n_i - n_j|, 0..2)
-  sharp:
-    angle_deg: 25.0  # an edge is sharp when the angle between its two face normals exceeds this
+  sharp:  # sharp edges
+    angle_deg: 25.0  # an edge is sharp when the angle between its two face normals exceeds this [deg]
     enrich: true  # subdivide triangles whose three vertices are all sharp (ALGORITHM.md §1)
-  curvature:
+  curvature:  # curvature tensors
     neighbourhood: geodesic  # "geodesic" (faces reached within ``radius``) or "ring" (n-ring)
     radius_factor: 2.5  # geodesic radius as a factor of the median edge length
     rings: 2  # n for the ring neighbourhood
     include_sharp_edges: false  # include sharp edges in the tensor of the vertex classification.  Off by default: sharp edges bound regions by themselves, and leaving them out keeps planes next to a crease at curvature 0 instead of a band of "bent" vertices along every ridge.  The boundary curvature c_ij used in merging always includes them.
-  classify:
+  classify:  # vertex classification (K-means)
     clusters: 5  # K of the K-means on (|K_min|, |K_max|)
     merge_tolerance: 0.04  # cluster regularisation: centres closer than this (in curvature x radius, dimensionless) are merged
     n_init: 1  # K-means restarts (k-means++ seeding makes one enough on 2-D features)
-    max_iter: 100
-  grow:
-    max_normal_angle_deg: 15.0  # a triangle joins a region only if its normal is within this angle of the seed triangle's normal (0 = the thesis's rule alone; see README)
-    leftover_max_iterations: 1000  # how unlabelled leftovers are assigned: to the neighbour region whose normal agrees best (they join across non-sharp edges first)
-  merge:
+    max_iter: 100  # K-means iterations at most
+  grow:  # region growing
+    max_normal_angle_deg: 15.0  # a triangle joins a region only if its normal is within this angle of the seed triangle's normal (0 = the thesis's rule alone; see README) [deg]
+    leftover_max_iterations: 1000  # how unlabelled leftovers are assigned: to the neighbour region whose normal agrees best (they join across non-sharp edges first); at most this many passes
+  merge:  # region merging
     threshold: 0.25  # stop when the smallest D_ij exceeds this (dimensionless, see README)
     target_regions: 0  # or when this many regions remain (0 = no target)
     small_area_fraction: 0.01  # S_ij reference area, as a fraction of the total mesh area
     guard: true  # planarity guard: refuse merges of two regions whose plane normals differ by more than ``guard_angle_deg``, or whose merged plane's RMS distance exceeds sqrt((guard_rms_factor x median edge)^2 + (guard_rms_ratio x the two regions' own area-weighted RMS)^2) — the second term lets noisy meshes merge pieces of one plane
-    guard_angle_deg: 12.0
-    guard_rms_factor: 0.35
-    guard_rms_ratio: 1.5
+    guard_angle_deg: 12.0  # planarity guard: largest angle between the plane normals of two merged regions [deg]
+    guard_rms_factor: 0.35  # planarity guard: RMS distance allowed on a clean mesh, x median edge length
+    guard_rms_ratio: 1.5  # planarity guard: RMS distance allowed, x the two regions' own area-weighted RMS
     guard_min_faces: 30  # regions smaller than this many faces skip the guard's angle and RMS tests (too small for a trustworthy plane) but must lie on the plane of the region they join
     min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance
     min_width_factor: 2.0  # regions whose mean width (2 x area / perimeter) is below this factor x median edge length are slivers along creases and are merged the same way
@@ -132,36 +133,36 @@ segment:
     smoothness: 1.0  # rectification cost per neighbour with another label
     rectify_sigma_factor: 0.1  # floor of the rectification's distance unit, x median edge length
     rectify_normal_weight: 0.02  # weight of normal disagreement against distance in rectification
-  roof:
-    max_tilt_deg: 80.0  # segments whose normal is within this of vertical (and that face up) are roof candidates
+  roof:  # roof planes
+    max_tilt_deg: 80.0  # segments whose normal is within this of vertical (and that face up) are roof candidates [deg]
     min_area_fraction: 0.005  # minimum roof-plane area as a fraction of the largest candidate's area
-    min_area_edge_factor: 20.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit: 20 is about 46 triangles)
+    min_area_edge_factor: 20.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit: 20 is about 46 triangles) [x median edge length²]
     ground_height_fraction: 0.05  # ground: near-horizontal segments whose mean height is within this of the mesh's lowest point, as a fraction of the mesh height
-    ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal
+    ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
-    max_normal_spread_deg: 30.0  # and their (filtered) face normals agree: the arccos of the length of the area-weighted mean normal is at most this (0 on a plane, 45 for two perpendicular walls; noisy synthetic roofs reach about 20)
+    max_normal_spread_deg: 30.0  # and their (filtered) face normals agree: the arccos of the length of the area-weighted mean normal is at most this (0 on a plane, 45 for two perpendicular walls; noisy synthetic roofs reach about 20) [deg]
     min_height_above_ground: 2.0  # and their mean height is at least this above the ground (mesh units: metres; the roofs of cars in a reconstructed scene stay below it)
     isolated_max_area_fraction: 0.1  # a roof candidate smaller than this fraction of the largest one must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown)
-    min_carrier_contact: 0.25
-    join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this
+    min_carrier_contact: 0.25  # share of the border of a small roof candidate on walls or other roof candidates
+    join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this [deg]
     join_rms_factor: 0.5  # ... and the joined plane's RMS distance is at most this factor x median edge length
     object_max_area_fraction: 0.1  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes whose total area is at most this fraction of the roof area
     outline_tolerance_factor: 1.5  # roof-plane outlines are simplified (Douglas-Peucker) with this factor x median edge length
-    flat_slope_deg: 5.0  # planes within this of horizontal count as flat (slope 0) for the roof type
-    type_angle_tolerance_deg: 15.0  # aspects / slopes within this count as the same direction / pitch for the roof type
-    north_deg: 0.0  # clockwise angle from the +y axis of the input to north (0: +y is north)
-  render:
+    flat_slope_deg: 5.0  # planes within this of horizontal count as flat (slope 0) for the roof type [deg]
+    type_angle_tolerance_deg: 15.0  # aspects / slopes within this count as the same direction / pitch for the roof type [deg]
+    north_deg: 0.0  # clockwise angle from the +y axis of the input to north (0: +y is north) [deg]
+  render:  # images of the result
     enabled: true  # write segments.png and roofs.png
-    width: 1200
-    height: 900
-    azimuth_deg: 210.0  # viewing direction: azimuth clockwise from north, elevation above the horizon
-    elevation_deg: 35.0
-    fov_deg: 30.0  # vertical field of view of the pinhole camera
+    width: 1200  # image width [px]
+    height: 900  # image height [px]
+    azimuth_deg: 210.0  # viewing direction: azimuth clockwise from north [deg]
+    elevation_deg: 35.0  # viewing direction: elevation above the horizon [deg]
+    fov_deg: 30.0  # vertical field of view of the pinhole camera [deg]
 
 # Thresholds of `rooftops evaluate` (rooftops.config.EvaluateConfig).
 evaluate:
   overlap: 0.5  # a true and a predicted plane match when their overlap is at least this share of the area of each (ISPRS benchmark: 0.5)
   relation: 0.1  # overlaps of at least this share of either plane's area relate two planes (for the 1:M, N:1, N:M counts)
-  large_plane_area: 10.0  # planes above this area (m^2) are also scored separately
+  large_plane_area: 10.0  # planes above this area are also scored separately [m²]
   transfer_max_distance: 0.5  # labels of a different mesh transfer to faces at most this far (mesh units) from it; farther faces count as not roof
   label_property: gt_plane  # name of the integer face property of a labelled PLY

@@ -6,16 +6,17 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import __version__
+from rooftops import __version__
 
 EXIT_BAD_INPUT = 2
 
 
 def _segment(args) -> int:
-    from .config import load_config
-    from .export import write_segmentation
-    from .mesh import read_mesh
-    from .segment import Progress, segment_mesh
+    from rooftops.config import load_config
+    from rooftops.core.mesh import read_mesh
+    from rooftops.core.progress import Progress
+    from rooftops.export.segmentation import write_segmentation
+    from rooftops.segment.pipeline import segment_mesh
 
     config = load_config(args.config, args.set, up=args.up, seed=args.seed)
     vertices, faces = read_mesh(args.mesh)
@@ -33,8 +34,13 @@ def _segment(args) -> int:
 
 
 def _evaluate(args) -> int:
-    from .config import EvaluateConfig, RenderConfig, SegmentConfig, load_config
-    from .evaluate import EvaluationError, evaluate_counts, evaluate_labels, write_report
+    from rooftops.config import EvaluateConfig, RenderConfig, SegmentConfig, load_config
+    from rooftops.evaluate.labels import (
+        EvaluationError,
+        evaluate_counts,
+        evaluate_labels,
+        write_report,
+    )
 
     if (args.labels is None) == (args.counts is None):
         raise EvaluationError("give exactly one of --labels GT.ply|GT.npy and --counts manual_counts.csv")
@@ -58,7 +64,7 @@ def _evaluate(args) -> int:
 
 
 def _summary(args) -> int:
-    from .summary import summarise, write_summary
+    from rooftops.evaluate.summary import summarise, write_summary
 
     summary = summarise(args.manifest)
     paths = write_summary(summary, args.output)
@@ -71,8 +77,8 @@ def _summary(args) -> int:
 
 
 def _tiles(args) -> int:
-    from .config import TileConfig, load_config
-    from .tiles import write_tiles
+    from rooftops.config import TileConfig, load_config
+    from rooftops.tiles.split import write_tiles
 
     config = load_config(args.config, args.set, cls=TileConfig, section="tiles")
     rec = write_tiles(args.mesh, args.output, config)
@@ -86,7 +92,7 @@ def _tiles(args) -> int:
 def _join(args) -> int:
     import json
 
-    from .tiles import join_tiles
+    from rooftops.tiles.join import join_tiles
 
     paths = join_tiles(args.tiles, args.buildings, args.output, reconstruction=args.reconstruction, mesh=args.mesh)
     if not args.quiet:
@@ -99,8 +105,8 @@ def _join(args) -> int:
 
 
 def _reconstruct(args) -> int:
-    from .config import ReconstructConfig, load_config
-    from .recon.pipeline import reconstruct
+    from rooftops.config import ReconstructConfig, load_config
+    from rooftops.recon.pipeline import reconstruct
 
     config = load_config(args.config, args.set, cls=ReconstructConfig, section="reconstruct")
     if args.rig is not None:
@@ -117,8 +123,8 @@ def _reconstruct(args) -> int:
 
 
 def _synth(args) -> int:
-    from .synth.dataset import generate
-    from .synth.presets import resolve
+    from rooftops.synth.dataset import generate
+    from rooftops.synth.presets import resolve
 
     name, scene, config = resolve(args.scene, seed=args.seed, images=args.images, size=args.size, gsd=args.gsd, overrides=args.set)
     generate(args.output, scene, config, name=args.name or name, progress=not args.quiet)
@@ -126,8 +132,9 @@ def _synth(args) -> int:
 
 
 def _synth_building(args) -> int:
-    from .export import segment_colours, write_labelled_ply
-    from .synth.buildings import KINDS, building_mesh
+    from rooftops.core.plyio import write_labelled_ply
+    from rooftops.core.render import segment_colours
+    from rooftops.synth.buildings import KINDS, building_mesh
 
     b = building_mesh(args.archetype, target_faces=args.faces, seed=args.seed, noise=args.noise)
     out = Path(args.output)
@@ -141,7 +148,7 @@ def _synth_building(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .synth.buildings import ARCHETYPES
+    from rooftops.synth.buildings import ARCHETYPES
 
     parser = argparse.ArgumentParser(prog="rooftops", description=__doc__)
     parser.add_argument("--version", action="version", version=f"rooftops {__version__}")
@@ -226,12 +233,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from .config import ConfigError
-    from .evaluate import EvaluationError
-    from .mesh import MeshError
-    from .recon.errors import ReconstructError
-    from .summary import SummaryError
-    from .tiles import TileError
+    from rooftops.config import ConfigError
+    from rooftops.core.mesh import MeshError
+    from rooftops.evaluate.labels import EvaluationError
+    from rooftops.evaluate.summary import SummaryError
+    from rooftops.recon.errors import ReconstructError
+    from rooftops.tiles.split import TileError
 
     parser = build_parser()
     args = parser.parse_args(argv)

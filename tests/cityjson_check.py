@@ -10,7 +10,8 @@ types allowed on buildings; warnings for duplicate and unused vertices.
 
 ``errors, warnings = check(path)``; a file is valid when ``errors == []``.
 """
-import json, re
+import json
+import re
 from collections import Counter
 
 CO_TYPES_1ST = {"Bridge","Building","CityFurniture","CityObjectGroup","GenericCityObject","LandUse",

@@ -25,7 +25,7 @@ def building(archetype: str, noise: float = 0.0, seed: int = 1):
 
 @functools.lru_cache(maxsize=None)
 def segmented(archetype: str, noise: float = 0.0, seed: int = 1):
-    from rooftops.segment import segment_mesh
+    from rooftops.segment.pipeline import segment_mesh
 
     b = building(archetype, noise, seed)
     return segment_mesh(b.vertices, b.faces)
@@ -37,7 +37,7 @@ def plane_scores(b, segment: np.ndarray, clean_vertices=None):
 
     Areas are those of the clean geometry (noise inflates triangle areas).
     """
-    from rooftops.topology import face_normals
+    from rooftops.core.topology import face_normals
 
     _, area = face_normals(b.vertices if clean_vertices is None else clean_vertices, b.faces)
     k = int(segment.max()) + 1

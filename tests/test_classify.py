@@ -1,7 +1,7 @@
 import numpy as np
 
-from rooftops.classify import classify_vertices
 from rooftops.config import ClassifyConfig
+from rooftops.segment.s5_classify import classify_vertices
 
 
 def blobs(seed=0):

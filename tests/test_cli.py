@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 from rooftops.cli import main
-from rooftops.export import read_face_property
+from rooftops.core.plyio import read_face_property
 
 from .conftest import building
 

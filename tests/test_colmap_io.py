@@ -13,10 +13,15 @@ import numpy as np
 import pycolmap
 import pytest
 
-from rooftops.synth.camera import Camera, Pose
-from rooftops.synth.colmap_model import RigModel, read_model, reconstruction, write_model
-from rooftops.synth.exif import read_gps, write_jpeg
-from rooftops.synth.geo import ecef_to_wgs84, enu_to_wgs84, wgs84_to_ecef, wgs84_to_enu
+from rooftops.core.camera import Camera, Pose
+from rooftops.core.colmap_model import RigModel, read_model, reconstruction, write_model
+from rooftops.core.exif import read_gps, write_jpeg
+from rooftops.core.geodesy import (
+    ecef_to_wgs84,
+    enu_to_wgs84,
+    wgs84_to_ecef,
+    wgs84_to_enu,
+)
 
 ORIGIN = (52.0116, 4.3571, 43.2)  # Delft, ellipsoidal altitude
 SMALL = (240, 320)  # image (h, w) of the EXIF tests

@@ -1,15 +1,28 @@
+import importlib.util
 from pathlib import Path
 
 import pytest
 import yaml
 
-from rooftops.config import ConfigError, SegmentConfig, load_config, to_dict, workflow_config_yaml, workflow_schema
+from rooftops.config import ConfigError, SegmentConfig, load_config, to_dict
 
 REPO = Path(__file__).resolve().parents[1]
 
 
+def _make_config():
+    """scripts/make_config.py, the generator of the workflow's config files."""
+    spec = importlib.util.spec_from_file_location("make_config", REPO / "scripts" / "make_config.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+make_config = _make_config()
+workflow_config_yaml, workflow_schema = make_config.workflow_config_yaml, make_config.workflow_schema
+
+
 def test_workflow_config_files_mirror_the_config_classes():
-    """config/config.yaml and its schema are generated (python -m rooftops.config)."""
+    """config/config.yaml and its schema are generated (python scripts/make_config.py)."""
     assert (REPO / "config" / "config.yaml").read_text() == workflow_config_yaml()
     assert yaml.safe_load((REPO / "workflow" / "schemas" / "config.schema.yaml").read_text()) == workflow_schema()
     cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())

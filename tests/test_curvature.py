@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from rooftops.config import CurvatureConfig, SharpConfig
-from rooftops.curvature import curvature_tensor
-from rooftops.sharp import sharp_features
-from rooftops.topology import face_normals, topology
+from rooftops.core.topology import face_normals, topology
+from rooftops.segment.s3_sharp import sharp_features
+from rooftops.segment.s4_curvature import curvature_tensor
 
 
 def run(v, f, config=CurvatureConfig()):

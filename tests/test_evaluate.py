@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 
 from rooftops.cli import main
-from rooftops.evaluate import MATCHED, MISSED, NOT_ROOF, WRONG, face_states, transfer_labels
-from rooftops.export import write_labelled_ply
+from rooftops.core.plyio import write_labelled_ply
+from rooftops.evaluate.labels import (
+    MATCHED,
+    MISSED,
+    NOT_ROOF,
+    WRONG,
+    face_states,
+    transfer_labels,
+)
 from rooftops.synth.buildings import building_mesh
 
 

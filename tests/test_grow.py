@@ -4,8 +4,8 @@ from collections import deque
 
 import numpy as np
 
-from rooftops.grow import grow_regions, opposite_vertices, seed_values
-from rooftops.topology import face_normals, topology
+from rooftops.core.topology import face_normals, topology
+from rooftops.segment.s6_grow import grow_regions, opposite_vertices, seed_values
 
 
 def test_seed_cases():

@@ -7,16 +7,9 @@ import cv2  # isort: skip
 import numpy as np
 import pytest
 
+from rooftops.core.camera import Camera, Pose, camera_rays, undistort
 from rooftops.synth import texture
-from rooftops.synth.camera import Camera, Pose
-from rooftops.synth.imaging import (
-    GAMMA,
-    SKY_HORIZON,
-    SceneRenderer,
-    camera_rays,
-    subpixel_offsets,
-    undistort,
-)
+from rooftops.synth.imaging import GAMMA, SKY_HORIZON, SceneRenderer, subpixel_offsets
 from rooftops.synth.texture import MATERIALS, MIN_LOCAL_STD, albedo, luminance
 
 W, H = 160, 120

@@ -1,8 +1,9 @@
 import numpy as np
 
 from rooftops.config import MergeConfig
-from rooftops.merge import Moments, merge_regions, plane_fit, region_boundaries
-from rooftops.topology import face_normals, topology
+from rooftops.core.planes import Moments, plane_fit
+from rooftops.core.topology import face_normals, region_boundaries, topology
+from rooftops.segment.s7_merge import merge_regions
 
 from .test_grow import grid
 

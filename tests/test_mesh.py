@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from rooftops.mesh import MeshError, intake, unique_rows
-from rooftops.segment import segment_mesh
+from rooftops.core.mesh import MeshError, unique_rows
+from rooftops.segment.pipeline import segment_mesh
+from rooftops.segment.s1_intake import intake
 
 from .conftest import building
 

@@ -4,7 +4,12 @@ import numpy as np
 import pytest
 
 from rooftops.config import EvaluateConfig
-from rooftops.metrics import count_scores, overlap_table, plane_scores, rand_index
+from rooftops.evaluate.metrics import (
+    count_scores,
+    overlap_table,
+    plane_scores,
+    rand_index,
+)
 
 CFG = EvaluateConfig()
 NONE = {"1:1": 0, "1:M": 0, "N:1": 0, "N:M": 0, "1:0": 0, "0:1": 0}

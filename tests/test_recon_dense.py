@@ -1,20 +1,19 @@
 """Dense depth maps (rooftops.recon.dense) on the tiny synthetic dataset with its true cameras."""
 
-import cv2  # noqa: F401  (before pycolmap)
-
 import json
 from dataclasses import replace
 
+import cv2  # noqa: F401  (before pycolmap)
 import numpy as np
 import pytest
 
 from rooftops.cli import main
 from rooftops.config import DenseConfig
-from rooftops.export import read_face_property
-from rooftops.mesh import read_mesh
+from rooftops.core.camera import Camera, Pose
+from rooftops.core.colmap_model import read_model
+from rooftops.core.mesh import read_mesh
+from rooftops.core.plyio import read_face_property
 from rooftops.recon import dense
-from rooftops.synth.camera import Camera, Pose
-from rooftops.synth.colmap_model import read_model
 
 #: stand-in for the sparse model: points sampled on the true scene within this
 #: distance (m) of the buildings, this many, with this seed
@@ -119,7 +118,7 @@ def test_views_are_pinhole_and_scaled(tiny):
 
 def test_undistortion(tmp_path):
     """A distorted image of a texture comes back as the pinhole image."""
-    from rooftops.synth.imaging import undistort
+    from rooftops.core.camera import undistort
 
     w, h = 320, 240
     pin = Camera(w, h, 300.0, 300.0, 160.0, 120.0)

@@ -1,5 +1,5 @@
 """Depth-map fusion and meshing (rooftops.recon.fusion) and surface scores
-(rooftops.recon.accuracy) on the tiny synthetic scene, with perfect depth maps
+(rooftops.evaluate.surface) on the tiny synthetic scene, with perfect depth maps
 rendered from its 20 true cameras (and with depth noise)."""
 
 import tracemalloc
@@ -10,15 +10,16 @@ import pytest
 import trimesh
 
 from rooftops.config import MeshConfig
-from rooftops.recon import fusion
-from rooftops.recon.accuracy import (
+from rooftops.core.camera import camera_rays
+from rooftops.evaluate.surface import (
     point_to_surface,
     sample_surface,
     surface_scores,
     tau_key,
 )
+from rooftops.recon import fusion
 from rooftops.synth.flight import CAMERAS, flight_plan, rig_cameras
-from rooftops.synth.imaging import SceneRenderer, camera_rays
+from rooftops.synth.imaging import SceneRenderer
 from rooftops.synth.presets import resolve
 from rooftops.synth.scene import SCENE_KINDS, build_scene
 

@@ -1,17 +1,16 @@
 """`rooftops reconstruct` end to end on the tiny synthetic dataset (with its
 rig), resuming, and bad input (a bad rig file among it)."""
 
-import cv2  # noqa: F401  (before pycolmap)
-
 import json
 import shutil
 
+import cv2  # noqa: F401  (before pycolmap)
 import numpy as np
 import pycolmap
 import pytest
 
 from rooftops.cli import main
-from rooftops.synth.colmap_model import read_model
+from rooftops.core.colmap_model import read_model
 
 #: settings that keep the end-to-end test short (the defaults are for real work)
 FAST = ["mesh.poisson_depth=9", "mesh.target_faces=60000", "features.max_num_features=2048"]

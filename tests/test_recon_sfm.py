@@ -30,9 +30,17 @@ from rooftops.config import (
     MappingConfig,
     ReconstructConfig,
 )
+from rooftops.core.colmap_model import read_model
+from rooftops.core.exif import write_jpeg
+from rooftops.core.geodesy import enu_to_wgs84, wgs84_to_enu
 from rooftops.recon import sfm
 from rooftops.recon.images import ImageSet, ReconstructError, camera_group, scan_images
-from rooftops.recon.rig import resolve_rig, rig_from_dataset, rig_from_file, rig_from_folders
+from rooftops.recon.rig import (
+    resolve_rig,
+    rig_from_dataset,
+    rig_from_file,
+    rig_from_folders,
+)
 from rooftops.recon.sfm import (
     FRAME_ARBITRARY_UP,
     FRAME_ENU,
@@ -44,9 +52,6 @@ from rooftops.recon.sfm import (
     run_sfm,
     umeyama,
 )
-from rooftops.synth.colmap_model import read_model
-from rooftops.synth.exif import write_jpeg
-from rooftops.synth.geo import enu_to_wgs84, wgs84_to_enu
 
 from .conftest import SHARED
 

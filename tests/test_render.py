@@ -1,4 +1,4 @@
-"""Headless ray-cast renders of per-face coloured meshes (rooftops.render)."""
+"""Headless ray-cast renders of per-face coloured meshes (rooftops.core.render)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rooftops.config import RenderConfig
-from rooftops.render import render_faces, render_png, write_png
+from rooftops.core.render import render_faces, render_png, write_png
 
 SMALL = RenderConfig(width=160, height=120)
 

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from rooftops.config import RoofConfig
-from rooftops.metrics import plane_scores
-from rooftops.roofs import CLASSES, find_roof_planes, roof_type
+from rooftops.core.topology import face_normals, topology
+from rooftops.evaluate.metrics import plane_scores
+from rooftops.roofs.planes import CLASSES, find_roof_planes
+from rooftops.roofs.rooftype import roof_type
 from rooftops.synth.buildings import ARCHETYPES
-from rooftops.topology import face_normals, topology
 
 from .cityjson_check import check as check_cityjson
 from .conftest import NOISE, building, segmented
@@ -168,7 +169,7 @@ def test_roof_type_rules(slope, aspect, adjacent, expected):
 @pytest.fixture(scope="module")
 def chimney_outdir(tmp_path_factory):
     from rooftops.cli import main
-    from rooftops.export import write_labelled_ply
+    from rooftops.core.plyio import write_labelled_ply
     from rooftops.synth.buildings import building_mesh
 
     d = tmp_path_factory.mktemp("chimney")
@@ -179,7 +180,7 @@ def chimney_outdir(tmp_path_factory):
 
 
 def test_roofs_json_matches_its_schema(chimney_outdir):
-    from rooftops.export import roofs_schema
+    from rooftops.export.segmentation import roofs_schema
 
     doc = json.loads((chimney_outdir / "roofs.json").read_text())
     jsonschema.validate(doc, roofs_schema())
@@ -250,7 +251,13 @@ def test_renders(chimney_outdir):
 def test_small_candidates_must_border_walls_or_roofs():
     """A 3 m² up-facing patch bordered by a tree crown's other bits is no roof; the same
     patch on a main roof (a dormer plane) is one."""
-    from rooftops.roofs import OTHER, ROOF, Adjacency, SegmentPlanes, classify_segments
+    from rooftops.roofs.planes import (
+        OTHER,
+        ROOF,
+        Adjacency,
+        SegmentPlanes,
+        classify_segments,
+    )
 
     up, down, side = [0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]
     # 0 ground, 1 main roof, 2 wall, 3 patch in a crown, 4 crown bit (faces down),

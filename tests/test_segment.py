@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rooftops.config import SegmentConfig
-from rooftops.segment import segment_mesh
+from rooftops.segment.pipeline import segment_mesh
 from rooftops.synth.buildings import ARCHETYPES
 
 from .conftest import NOISE, building, plane_scores, segmented

@@ -1,8 +1,13 @@
 import numpy as np
 
 from rooftops.config import SharpConfig
-from rooftops.sharp import enrich, enriched_mesh, sharp_features, undo_enrichment
-from rooftops.topology import face_normals, topology
+from rooftops.core.topology import face_normals, topology
+from rooftops.segment.s3_sharp import (
+    enrich,
+    enriched_mesh,
+    sharp_features,
+    undo_enrichment,
+)
 
 
 def box():

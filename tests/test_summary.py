@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from rooftops.cli import main
-from rooftops.summary import log_error, read_benchmark
+from rooftops.evaluate.summary import log_error, read_benchmark
 
 HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
 ERROR_LINE = "rooftops: error: resources/broken.ply: no such file"

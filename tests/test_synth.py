@@ -1,19 +1,24 @@
 """Synthetic oblique datasets: scenes, rig and flight, and the tiny preset end to end."""
 
-import cv2  # noqa: F401  (before pycolmap)
-
 import hashlib
 import json
 
+import cv2  # noqa: F401  (before pycolmap)
 import numpy as np
 import pytest
 
 from rooftops.cli import main
 from rooftops.config import ConfigError, FlightConfig, RigConfig
-from rooftops.export import read_face_property
+from rooftops.core.plyio import read_face_property
 from rooftops.synth.flight import CAMERAS, flight_plan, rig_cameras, sensor_from_rig
 from rooftops.synth.presets import preset_names, resolve
-from rooftops.synth.scene import SCENE_KINDS, BuildingSpec, Clutter, SceneSpec, build_scene
+from rooftops.synth.scene import (
+    SCENE_KINDS,
+    BuildingSpec,
+    Clutter,
+    SceneSpec,
+    build_scene,
+)
 
 
 def test_flight_plan_geometry():
@@ -125,8 +130,8 @@ def _roof_corners(mesh_path):
     """3D corners (k, 3) of the roof planes' outlines in a labelled scene mesh."""
     import trimesh
 
-    from rooftops.outline import boundary_loops
-    from rooftops.topology import topology
+    from rooftops.core.topology import topology
+    from rooftops.roofs.outline import boundary_loops
 
     mesh = trimesh.load(mesh_path, process=False)
     v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
@@ -158,8 +163,8 @@ def _corner_hits(depth, uv, z, window=1, beyond=2, tol=0.3, jump=0.5):
 def test_roof_corners_project_onto_rendered_corners(tiny):
     """Roof corners projected with the written COLMAP cameras land within 1 px of the
     rendered roof's corners: the depth map shows the roof there and its edge just beyond."""
-    from rooftops.synth.camera import Camera
-    from rooftops.synth.colmap_model import read_model
+    from rooftops.core.camera import Camera
+    from rooftops.core.colmap_model import read_model
 
     d = tiny / "a"
     record = json.loads((d / "dataset.json").read_text())

@@ -8,15 +8,11 @@ import pytest
 
 from rooftops.cli import main
 from rooftops.config import ConfigError, TileConfig, load_config
-from rooftops.export import read_face_property, roofs_schema, write_labelled_ply
+from rooftops.core.plyio import read_face_property, write_labelled_ply
+from rooftops.export.segmentation import roofs_schema
 from rooftops.synth.scene import SCENE_KINDS, build_scene, random_scene
-from rooftops.tiles import (
-    SOURCE_FACE,
-    TileError,
-    building_tiles,
-    join_tiles,
-    write_tiles,
-)
+from rooftops.tiles.join import join_tiles
+from rooftops.tiles.split import SOURCE_FACE, TileError, building_tiles, write_tiles
 
 from .cityjson_check import check as check_cityjson
 
@@ -129,7 +125,7 @@ def test_street_join_and_evaluate(street):
 def test_street_geo_outputs(street):
     from cityjson_lib import CityModel
 
-    from rooftops.synth.geo import wgs84_to_enu
+    from rooftops.core.geodesy import wgs84_to_enu
 
     *_, out = street
     roofs = json.loads((out / "roofs.json").read_text())
@@ -160,7 +156,7 @@ def test_street_geo_outputs(street):
 
 def test_clean_street_scores_one(tmp_path):
     """A street without the dormer house: every roof plane found, no other."""
-    from rooftops.evaluate import evaluate_labels
+    from rooftops.evaluate.labels import evaluate_labels
 
     scene = build_scene(random_scene(["gable", "hip", "flat", "cross_gable", "mansard", "complex"], seed=1, trees=6, cars=3))
     index, out = _run_all(tmp_path, scene)

@@ -1,6 +1,6 @@
 import numpy as np
 
-from rooftops.topology import cross3, dihedral_angles, face_normals, topology
+from rooftops.core.topology import cross3, dihedral_angles, face_normals, topology
 
 
 def roof():

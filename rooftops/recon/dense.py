@@ -47,7 +47,7 @@ Where ``pycolmap.has_cuda`` and ``use_patch_match``, :func:`depth_maps` runs
 COLMAP PatchMatch stereo (with geometric consistency) in a temporary workspace
 instead and returns its geometric depth and normal maps behind the same API.
 
-Conventions (see :mod:`rooftops.synth.camera`): pixel (row i, column j) has
+Conventions (see :mod:`rooftops.core.camera`): pixel (row i, column j) has
 its centre at (j + 0.5, i + 0.5) in :class:`Camera` coordinates; OpenCV image
 functions put it at (j, i), so their camera matrices have the principal point
 shifted by half a pixel (:func:`_cv_matrix`).  ``x_cam = R x_world + t``, the
@@ -71,8 +71,8 @@ from pathlib import Path
 import numpy as np
 import pycolmap
 
-from ..config import DenseConfig
-from ..synth.camera import Camera, Pose
+from rooftops.config import DenseConfig
+from rooftops.core.camera import Camera, Pose
 
 #: Camera coordinate of the centre of pixel 0 (OpenCV image functions put it at 0)
 PIXEL_CENTRE = 0.5
@@ -971,7 +971,7 @@ def write_patch_match_workspace(folder, views: Sequence[View], sources: dict[int
     """A COLMAP dense workspace for ``patch_match_stereo``: images/ (the views,
     already undistorted), sparse/ (pinhole cameras, poses), stereo/ with
     patch-match.cfg (each image and its sources) and the output folders."""
-    from ..synth.colmap_model import write_model
+    from rooftops.core.colmap_model import write_model
 
     folder = Path(folder)
     for sub in ("images", "sparse", "stereo/depth_maps", "stereo/normal_maps", "stereo/consistency_graphs"):

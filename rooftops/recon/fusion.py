@@ -18,7 +18,7 @@
 - :func:`write_mesh`, :func:`write_point_cloud`: binary PLY (and OBJ) files
   written atomically (a temporary file beside the target, then a rename).
 
-Conventions (see :mod:`rooftops.synth.camera`): depth maps hold camera z
+Conventions (see :mod:`rooftops.core.camera`): depth maps hold camera z
 (0 = invalid); pixel (row i, column j) has its centre at (j + 0.5, i + 0.5);
 ``x_cam = R @ x_world + t``; world metric ENU, z up.  A depth map whose size
 differs from its camera's is read with the camera scaled to its size.
@@ -40,10 +40,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..config import MeshConfig
-from ..synth.camera import Camera, Pose
-from ..synth.imaging import camera_rays
-from .accuracy import face_areas
+from rooftops.config import MeshConfig
+from rooftops.core.camera import Camera, Pose, camera_rays
+from rooftops.core.mesh import face_areas
 
 #: relative depth agreement |d_j - z_j| / z_j for a view j to confirm a point: twice
 #: the dense stage's filter (``DenseConfig.consistency``), since the agreeing

@@ -39,10 +39,10 @@ import cv2  # isort: skip
 import numpy as np
 from PIL import ExifTags, Image, UnidentifiedImageError
 
-from ..synth.exif import read_gps
+from rooftops.core.exif import read_gps
 
 try:  # the package's shared error class (the CLI turns it into exit code 2)
-    from .errors import ReconstructError
+    from rooftops.recon.errors import ReconstructError
 except ImportError:  # pragma: no cover - errors.py absent
 
     class ReconstructError(ValueError):

@@ -15,17 +15,15 @@ Stages (one module each, outputs under RUN_DIR, resumable — see
 from __future__ import annotations
 
 # cv2 before pycolmap (project rule)
-import cv2  # isort: skip
-
 import json
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..config import ReconstructConfig, RenderConfig, to_dict
-from .errors import ReconstructError
-from .stages import StageRunner
+from rooftops import __version__
+from rooftops.config import ReconstructConfig, RenderConfig, to_dict
+from rooftops.recon.errors import ReconstructError
+from rooftops.recon.stages import StageRunner
 
 
 def _key(image_dir: Path, config: ReconstructConfig, *sections) -> dict:
@@ -37,12 +35,23 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     """Run every stage (reusing finished ones) and write the report; returns reconstruction.json's content."""
     import pycolmap
 
-    from ..synth.colmap_model import read_model
-    from .dense import depth_maps, load_views, read_depth_maps, select_sources, write_depth_maps
-    from .fusion import fuse_depth_maps, poisson_mesh, write_mesh, write_point_cloud
-    from .images import scan_images
-    from .rig import RIG_CONFIG_NAME, resolve_rig, write_rig_config
-    from .sfm import run_sfm
+    from rooftops.core.colmap_model import read_model
+    from rooftops.recon.dense import (
+        depth_maps,
+        load_views,
+        read_depth_maps,
+        select_sources,
+        write_depth_maps,
+    )
+    from rooftops.recon.fusion import (
+        fuse_depth_maps,
+        poisson_mesh,
+        write_mesh,
+        write_point_cloud,
+    )
+    from rooftops.recon.images import scan_images
+    from rooftops.recon.rig import RIG_CONFIG_NAME, resolve_rig, write_rig_config
+    from rooftops.recon.sfm import run_sfm
 
     image_dir, run_dir = Path(image_dir), Path(run_dir)
     runner = StageRunner(run_dir, quiet)
@@ -60,7 +69,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     key["rig"] = rig.configs if rig is not None else None
     if runner.done("sparse", key) is None:
         with runner.stage("sparse", key) as (tmp, stats):
-            from ..segment import Progress
+            from rooftops.core.progress import Progress
 
             sparse = run_sfm(image_set, image_dir, tmp, config, progress=Progress(quiet), rig=rig)
             stats.update(sparse.stats)
@@ -147,7 +156,8 @@ def find_truth(image_dir: Path) -> Path | None:
 
 def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_record: dict, images, config) -> dict:
     """``reconstruction.json`` and ``reconstruction.md`` (with a picture of the mesh)."""
-    from .report import report_markdown, truth_comparison
+    from rooftops.evaluate.reconstruction import truth_comparison
+    from rooftops.recon.report import report_markdown
 
     stages = {s: json.loads((run_dir / s / "stage.json").read_text()) for s in ("sparse", "dense", "mesh") if (run_dir / s / "stage.json").exists()}
     report = {
@@ -174,7 +184,7 @@ def _pictures(run_dir: Path) -> list[str]:
     """An oblique render of the mesh (mesh.png)."""
     import trimesh
 
-    from ..render import render_png
+    from rooftops.core.render import render_png
 
     path = run_dir / "mesh" / "mesh.ply"
     if not path.exists():

@@ -57,8 +57,8 @@ from pathlib import Path
 # cv2 before pycolmap (project rule)
 import cv2  # noqa: F401  # isort: skip
 
-from .errors import ReconstructError
-from .images import ImageSet
+from rooftops.recon.errors import ReconstructError
+from rooftops.recon.images import ImageSet
 
 #: the rig configuration written into RUN_DIR by the images stage
 RIG_CONFIG_NAME = "rig_config.json"

@@ -66,9 +66,9 @@ import cv2  # noqa: F401  # isort: skip
 import numpy as np
 import pycolmap
 
-from ..synth.geo import wgs84_to_enu
-from .images import ImageSet, ReconstructError, format_names
-from .rig import RIG_CONFIG_NAME, Rig
+from rooftops.core.geodesy import wgs84_to_enu
+from rooftops.recon.images import ImageSet, ReconstructError, format_names
+from rooftops.recon.rig import RIG_CONFIG_NAME, Rig
 
 #: frame of a model aligned to GPS: local ENU about ``Sparse.origin`` (m)
 FRAME_ENU = "enu"

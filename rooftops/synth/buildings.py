@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polymesh import Polygon, mesh_polygons, polygon_area
+from rooftops.synth.polymesh import Polygon, mesh_polygons, polygon_area
 
 KINDS = ("ground", "wall", "roof", "object")
 ARCHETYPES = ("flat", "gable", "hip", "mansard", "cross_gable", "dormer", "chimney", "complex")

@@ -16,8 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .buildings import KINDS, BuildingMesh
-from .polymesh import Polygon, clean_ring, mesh_polygons, newell_normal, polygon_area
+from rooftops.synth.buildings import KINDS, BuildingMesh
+from rooftops.synth.polymesh import (
+    Polygon,
+    clean_ring,
+    mesh_polygons,
+    newell_normal,
+    polygon_area,
+)
 
 #: polygons smaller than this (m²) are dropped: reconstruction slivers
 MIN_POLYGON_AREA = 1e-3
@@ -125,7 +131,7 @@ def _roof_planes(polys: list[Polygon], angle_deg: float = 2.0, distance: float =
 def cityjson_building_meshes(path, target_faces: int = 60_000, seed: int = 0, lod: str = "2.2"):
     """Yield one :class:`BuildingMesh` (local coordinates) per building with LoD ``lod``,
     meshed with about ``target_faces`` faces."""
-    from .buildings import edge_length_for
+    from rooftops.synth.buildings import edge_length_for
 
     for ident, objects, vertices in read_cityjson(path):
         polys, n_planes, _ = building_polygons(objects, vertices, lod)

@@ -25,7 +25,6 @@ import cv2  # isort: skip
 
 import csv
 import json
-import shutil
 import sys
 import time
 from dataclasses import asdict
@@ -33,11 +32,24 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
-from ..config import SynthConfig, to_dict
-from ..export import atomic_outdir, segment_colours, write_labelled_ply
-from .flight import CAMERAS, FlightPlan, flight_plan, rig_cameras, sensor_from_rig
-from .scene import SCENE_KINDS, Scene, SceneSpec, build_scene, random_scene
+from rooftops import __version__
+from rooftops.config import SynthConfig, to_dict
+from rooftops.core.outputs import atomic_outdir
+from rooftops.core.plyio import write_labelled_ply
+from rooftops.core.render import segment_colours
+from rooftops.synth.flight import (
+    CAMERAS,
+    FlightPlan,
+    flight_plan,
+    rig_cameras,
+    sensor_from_rig,
+)
+from rooftops.synth.scene import (
+    SCENE_KINDS,
+    Scene,
+    SceneSpec,
+    build_scene,
+)
 
 #: the fixed capture time written to EXIF (deterministic output)
 CAPTURE_DATETIME = "2026:06:21 12:00:00"
@@ -60,10 +72,10 @@ def image_name(camera: str, exposure: int) -> str:
 
 def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), name: str = "dataset", progress=True) -> dict:
     """Render the dataset into ``out`` (atomically: a failed run leaves nothing); returns dataset.json's content."""
-    from .colmap_model import RigModel, write_model
-    from .exif import write_jpeg
-    from .geo import enu_to_wgs84
-    from .imaging import SceneRenderer
+    from rooftops.core.colmap_model import RigModel, write_model
+    from rooftops.core.exif import write_jpeg
+    from rooftops.core.geodesy import enu_to_wgs84
+    from rooftops.synth.imaging import SceneRenderer
 
     log = (lambda msg: print(f"[rooftops synth] {msg}", file=sys.stderr, flush=True)) if progress else (lambda msg: None)
     t0 = time.perf_counter()
@@ -210,7 +222,7 @@ def _jsonable(x):
 
 def render_contact_sheet(path, scene_spec: SceneSpec, config: SynthConfig = SynthConfig()) -> Path:
     """Only the contact sheet of a dataset (the five views of :func:`contact_views`), for documentation."""
-    from .imaging import SceneRenderer
+    from rooftops.synth.imaging import SceneRenderer
 
     scene = build_scene(scene_spec, config.scene.edge_length)
     fp = np.concatenate(scene.footprints)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import FlightConfig, RigConfig
-from .camera import Camera, Pose
+from rooftops.config import FlightConfig, RigConfig
+from rooftops.core.camera import Camera, Pose
 
 #: the rig's cameras, in order; the first is the rig's reference sensor
 CAMERAS = ("nadir", "forward", "backward", "left", "right")

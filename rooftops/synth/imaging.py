@@ -2,7 +2,7 @@
 
 :class:`SceneRenderer` holds one scene (an Open3D ``RaycastingScene`` of
 the triangles, recentred before the float32 cast) and renders views of it
-through the cameras of :mod:`rooftops.synth.camera`:
+through the cameras of :mod:`rooftops.core.camera`:
 
 - one ray per (sub-)pixel through the distorted pinhole model: pixel
   positions are undistorted (``cv2.undistortPoints`` refined by Newton
@@ -31,13 +31,12 @@ from __future__ import annotations
 # cv2 before anything that could import pycolmap (project rule)
 import cv2  # isort: skip
 
-import functools
 import time
 
 import numpy as np
 
-from .camera import Camera, Pose
-from .texture import MATERIALS, albedo_planar
+from rooftops.core.camera import Camera, Pose, _directions, camera_rays
+from rooftops.synth.texture import MATERIALS, albedo_planar
 
 #: default sun: azimuth clockwise from north and elevation above the horizon
 SUN_AZIMUTH_DEG = 145.0
@@ -60,14 +59,6 @@ EDGE_NORMAL_COS = 0.995
 EDGE_DEPTH_REL = 0.01
 #: grazing views: the footprint grows as 1 / sqrt(cos incidence), cos floored here
 MIN_FOOTPRINT_COS = 0.1
-#: at most this many Newton steps refine cv2.undistortPoints (each squares the
-#: error); they stop at this reprojection error (px)
-NEWTON_STEPS = 3
-UNDISTORT_TOLERANCE_PX = 1e-7
-#: pixels per undistortion work unit (keeps the float64 temporaries in cache)
-UNDISTORT_CHUNK = 1 << 15
-#: per-camera ray grids kept in memory (h * w * 12 bytes each)
-RAY_CACHE_SIZE = 8
 #: rays per cast (bounds the memory of a render)
 RAY_BATCH = 1 << 19
 #: Open3D's primitive id of a ray that hits nothing
@@ -99,72 +90,6 @@ def subpixel_offsets(samples: int) -> np.ndarray:
     x = (a + (b + 0.5) / s) / s - 0.5
     y = (b + (a + 0.5) / s) / s - 0.5
     return np.stack([x.ravel(), y.ravel()], axis=1)
-
-
-def undistort(camera: Camera, pixels: np.ndarray) -> np.ndarray:
-    """Normalised image coordinates (n, 2) float64 of pixel positions (n, 2).
-
-    The inverse of the projection: ``camera.distort(undistort(camera, uv))``
-    scaled by the focal lengths and shifted by the principal point gives back
-    ``uv`` to :data:`UNDISTORT_TOLERANCE_PX` (where the model is invertible).
-    ``cv2.undistortPoints`` gives the start, Newton steps on the OpenCV model
-    (the one of :meth:`Camera.distort`) refine it.
-    """
-    uv = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
-    out = np.empty_like(uv)
-    for start in range(0, len(uv), UNDISTORT_CHUNK):
-        sl = slice(start, start + UNDISTORT_CHUNK)
-        out[sl] = _undistort_chunk(camera, uv[sl])
-    return out
-
-
-def _undistort_chunk(camera: Camera, uv: np.ndarray) -> np.ndarray:
-    tx = (uv[:, 0] - camera.cx) / camera.fx
-    ty = (uv[:, 1] - camera.cy) / camera.fy
-    if camera.model == "PINHOLE":
-        return np.stack([tx, ty], axis=1)
-    K = np.array([[camera.fx, 0.0, camera.cx], [0.0, camera.fy, camera.cy], [0.0, 0.0, 1.0]])
-    dist = np.array([camera.k1, camera.k2, camera.p1, camera.p2])
-    start = cv2.undistortPoints(np.ascontiguousarray(uv).reshape(-1, 1, 2), K, dist).reshape(-1, 2)
-    x, y = start[:, 0].copy(), start[:, 1].copy()
-    k1, k2, p1, p2 = camera.k1, camera.k2, camera.p1, camera.p2
-    tolerance = UNDISTORT_TOLERANCE_PX / max(camera.fx, camera.fy)
-    for _ in range(NEWTON_STEPS + 1):
-        xx, yy, xy = x * x, y * y, x * y
-        r2 = xx + yy
-        radial = 1.0 + r2 * (k1 + k2 * r2)
-        ex = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * xx) - tx
-        ey = y * radial + p1 * (r2 + 2.0 * yy) + 2.0 * p2 * xy - ty
-        if max(np.abs(ex).max(), np.abs(ey).max()) < tolerance:
-            break
-        dradial = 2.0 * (k1 + 2.0 * k2 * r2)  # d radial / dx = dradial * x
-        a = radial + dradial * xx + 2.0 * p1 * y + 6.0 * p2 * x
-        b = dradial * xy + 2.0 * p1 * x + 2.0 * p2 * y  # d ex / dy = d ey / dx
-        d = radial + dradial * yy + 6.0 * p1 * y + 2.0 * p2 * x
-        det = a * d - b * b
-        x -= (d * ex - b * ey) / det
-        y -= (a * ey - b * ex) / det
-    return np.stack([x, y], axis=1)
-
-
-@functools.lru_cache(maxsize=RAY_CACHE_SIZE)
-def camera_rays(camera: Camera) -> np.ndarray:
-    """(3, height * width) float32 camera-frame ray directions (x, y, 1) of the
-    pixel centres, row by row (channel-first); read-only, cached per camera.
-
-    With z = 1 a ray's parameter at a hit is the depth along the optical axis.
-    """
-    j, i = np.meshgrid(np.arange(camera.width) + 0.5, np.arange(camera.height) + 0.5)
-    return _directions(camera, np.stack([j.ravel(), i.ravel()], axis=1))
-
-
-def _directions(camera: Camera, pixels: np.ndarray) -> np.ndarray:
-    """(3, n) float32 camera-frame directions (x, y, 1) through pixel positions (n, 2)."""
-    xy = undistort(camera, pixels)
-    rays = np.ones((3, len(xy)), dtype=np.float32)
-    rays[:2] = xy.T
-    rays.setflags(write=False)
-    return rays
 
 
 def _edge_mask(prim: np.ndarray, lit: np.ndarray, depth: np.ndarray, face_normal: np.ndarray, face_material: np.ndarray) -> np.ndarray:

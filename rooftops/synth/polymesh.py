@@ -168,7 +168,7 @@ def mesh_polygons(
         offset += len(v3)
     vertices = np.concatenate(all_v)
     faces = np.concatenate(all_f)
-    from ..mesh import unique_rows
+    from rooftops.core.mesh import unique_rows
 
     first, inv = unique_rows(np.round(vertices / max(anchor_tolerance, 1e-7)).astype(np.int64))
     return vertices[first], inv[faces], np.concatenate(all_p)

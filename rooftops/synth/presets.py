@@ -13,9 +13,9 @@ from pathlib import Path
 
 import yaml
 
-from ..config import ConfigError, SynthConfig, apply_overrides, from_dict
-from .buildings import ARCHETYPES
-from .scene import SceneSpec, scene_from_dict
+from rooftops.config import ConfigError, SynthConfig, apply_overrides, from_dict
+from rooftops.synth.buildings import ARCHETYPES
+from rooftops.synth.scene import SceneSpec, scene_from_dict
 
 PRESETS = Path(__file__).resolve().parents[2] / "synthetic" / "presets"
 
@@ -44,6 +44,8 @@ def resolve(scene: str, seed=None, images=None, size=None, gsd=None, overrides=(
         synth["seed"] = seed
     extra = list(overrides)
     if images is not None:
+        if isinstance(images, bool) or not isinstance(images, int) or images < 1:
+            raise ConfigError(f"--images {images!r}: out of range: it must be an integer >= 1 (flight.images)")
         extra.append(f"flight.images={images}")
     if gsd is not None:
         extra.append(f"flight.gsd={gsd}")

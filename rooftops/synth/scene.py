@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from .buildings import ARCHETYPES, building_polygons
-from .polymesh import Polygon, mesh_polygons, newell_normal
-from .texture import MATERIALS
+from rooftops.synth.buildings import ARCHETYPES, building_polygons
+from rooftops.synth.polymesh import Polygon, mesh_polygons, newell_normal
+from rooftops.synth.texture import MATERIALS
 
 #: per-face surface kinds of a scene (indices stored in the PLY); the first four are those of buildings.py
 SCENE_KINDS = ("ground", "wall", "roof", "object", "tree", "car")

@@ -155,7 +155,7 @@ def dataset_outputs(name):
 
 
 def manifest():
-    """The summary's view of every dataset (see rooftops.summary): paths of its results,
+    """The summary's view of every dataset (see rooftops.evaluate.summary): paths of its results,
     logs and benchmark files, and where its manual / true roof-plane count comes from."""
     rows = []
     for name, d in DATASETS.items():

@@ -1,8 +1,26 @@
-# JSON Schema of config/config.yaml (generated: python -m rooftops.config).
+# JSON Schema of config/config.yaml (generated: python scripts/make_config.py).
 $schema: https://json-schema.org/draft/2020-12/schema
 description: rooftops workflow configuration
 type: object
 additionalProperties: false
+$defs:
+  finite:
+    $comment: 'finite: not inf, -inf or nan (only nan lies in the empty range minimum
+      1, maximum 0)'
+    not:
+      anyOf:
+      - enum:
+        - .inf
+        - -.inf
+      - type: number
+        minimum: 1
+        maximum: 0
+  not_nan:
+    $comment: not nan (the only number in the empty range minimum 1, maximum 0)
+    not:
+      type: number
+      minimum: 1
+      maximum: 0
 required:
 - synthetic
 - buildings
@@ -54,6 +72,7 @@ properties:
         - number
         - 'null'
         exclusiveMinimum: 0
+        $ref: '#/$defs/finite'
       seed:
         type: integer
         minimum: 0
@@ -88,6 +107,8 @@ properties:
       noise:
         type: number
         minimum: 0
+        maximum: 1
+        $ref: '#/$defs/finite'
   image_folders:
     type: array
     items:
@@ -103,39 +124,61 @@ properties:
     properties:
       seed:
         type: integer
+        minimum: 0
+        description: random seed
         default: 0
       images:
+        description: the images read
         type: object
         additionalProperties: false
         properties:
           min_size:
             type: integer
+            minimum: 1
+            maximum: 65536
+            description: images smaller than this (either side) are refused [px]
             default: 200
           extensions:
             type: string
+            description: extensions read (case-insensitive), comma-separated
             default: .jpg,.jpeg,.png,.tif,.tiff
           rig:
             type:
             - string
             - 'null'
+            description: 'COLMAP rig-config JSON of the camera rig (image_prefix,
+              ref_sensor, cam_from_rig_*; `--rig`); null: the rig of the synthetic
+              dataset the images belong to, if any'
             default: null
           folder_rig:
             type: boolean
+            description: 'without a rig file: the camera folders are one rig with
+              unknown sensor poses (estimated after mapping)'
             default: false
       features:
+        description: SIFT features
         type: object
         additionalProperties: false
         properties:
           max_image_size:
             type: integer
+            minimum: 16
+            maximum: 32768
+            description: SIFT runs on images downscaled to at most this size (longest
+              side) [px]
             default: 1600
           max_num_features:
             type: integer
+            minimum: 1
+            description: SIFT features per image at most
             default: 4096
           num_threads:
             type: integer
+            minimum: 0
+            description: 'threads for extraction and matching (0: all cores)'
             default: 0
       matching:
+        description: feature matching
         type: object
         additionalProperties: false
         properties:
@@ -146,20 +189,32 @@ properties:
             - spatial
             - sequential
             - exhaustive
+            description: '"auto": spatial with GPS priors, else exhaustive up to ``exhaustive_max_images``,
+              else sequential'
             default: auto
           spatial_max_neighbors:
             type: integer
+            minimum: 1
+            description: 'spatial matching: this many nearest neighbours by GPS [images]'
             default: 20
           spatial_max_distance:
             type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: 'spatial matching: neighbours within this distance'
             default: 100.0
           sequential_overlap:
             type: integer
+            minimum: 1
+            description: sequential matching overlap [images]
             default: 10
           exhaustive_max_images:
             type: integer
+            minimum: 0
+            description: '"auto" matches exhaustively up to this many images'
             default: 60
       mapping:
+        description: structure from motion
         type: object
         additionalProperties: false
         properties:
@@ -168,62 +223,114 @@ properties:
             enum:
             - incremental
             - global
+            description: '"incremental" or "global"'
             default: incremental
           min_registered_fraction:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: fewer registered images than this share stops the run (the
+              report names the others)
             default: 0.5
           use_rig:
             type: boolean
+            description: use the rig of the images stage (one pose per exposure, the
+              cameras rigid in it)
             default: true
           refine_rig:
             type: boolean
+            description: 'bundle adjustment refines the given sensor poses of the
+              rig (false: kept as given)'
             default: false
       dense:
+        description: depth maps
         type: object
         additionalProperties: false
         properties:
           max_image_size:
             type: integer
+            minimum: 16
+            maximum: 32768
+            description: images are undistorted and downscaled to at most this size
+              for stereo [px]
             default: 800
           num_sources:
             type: integer
+            minimum: 1
+            description: source views per reference image [images]
             default: 4
           block_size:
             type: integer
+            minimum: 1
+            maximum: 255
+            description: SGBM block size (odd) [px]
             default: 3
           num_disparities:
             type: integer
+            minimum: 16
+            maximum: 4096
+            description: SGBM disparity search range (a multiple of 16) [px]
             default: 128
           min_consistent_views:
             type: integer
+            minimum: 0
+            description: a depth survives when at least this many other views agree
+              within ``consistency`` [images]
             default: 1
           consistency:
             type: number
+            exclusiveMinimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: relative depth agreement of the consistency check
             default: 0.01
           use_patch_match:
             type: boolean
+            description: use COLMAP PatchMatch where pycolmap has CUDA
             default: true
       mesh:
+        description: fusion and meshing
         type: object
         additionalProperties: false
         properties:
           voxel_size:
             type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: point-cloud voxel size before meshing
             default: 0.05
           poisson_depth:
             type: integer
+            minimum: 1
+            maximum: 16
+            description: screened Poisson octree depth
             default: 9
           density_quantile:
             type: number
+            minimum: 0
+            exclusiveMaximum: 1
+            $ref: '#/$defs/finite'
+            description: vertices of the lowest-density quantile are trimmed
             default: 0.05
           crop_margin:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: crop to the sparse points' extent plus this margin; 0 disables
             default: 5.0
           max_hole_area:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'holes the trimming cuts into the surface (no depth there:
+              shadowed or grazing parts) up to this area keep the Poisson surface;
+              0 disables [m²]'
             default: 4.0
           target_faces:
             type: integer
+            minimum: 0
+            description: 'decimate to at most this many faces (0: no decimation)'
             default: 200000
   tiles:
     type: object
@@ -231,30 +338,64 @@ properties:
     properties:
       enabled:
         type: boolean
+        description: 'split the mesh into per-building tiles (false: one tile holding
+          every face)'
         default: true
       cell_size:
         type: number
+        exclusiveMinimum: 0
+        $ref: '#/$defs/finite'
+        description: edge of the raster cells of the ground model and the footprints;
+          it grows by itself where the mesh would need more than 25 million cells
         default: 0.5
       ground_window:
         type: number
+        exclusiveMinimum: 0
+        $ref: '#/$defs/finite'
+        description: 'the ground is a grey opening of the lowest heights with a window
+          this wide: it must be wider than the widest building (courtyards aside)'
         default: 60.0
       min_height:
         type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: faces whose centroid is at least this high above the ground are
+          raised (cars and garden walls stay below it) [m]
         default: 2.0
       gap:
         type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: raised parts closer than this are one component
         default: 1.0
       min_footprint_area:
         type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: components whose footprint covers at least this are buildings;
+          the raised faces of smaller ones (trees, cars, sheds) are in no tile [m²]
         default: 30.0
       min_wall_height:
         type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: 'and, when this is above 0, walls: steep faces (over 60° from
+          horizontal) on or beside the footprint of at least this area per metre of
+          its raster outline.  Off by default: reconstructed houses have 0-1.8 (the
+          tiny preset''s walls are trimmed away entirely), the raised terrain of the
+          Brighton park 0.07-0.1; 0.2 keeps such terrain out where walls are seen'
         default: 0.0
       margin:
         type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: 'every face within this of a building''s footprint joins the
+          tile of the nearest building: a ring of ground for the segmentation to find
+          the ground'
         default: 4.0
       render:
         type: boolean
+        description: write tiles.png, the mesh coloured by tile
         default: true
   segment:
     type: object
@@ -262,24 +403,39 @@ properties:
     properties:
       seed:
         type: integer
+        minimum: 0
+        description: random seed (K-means)
         default: 0
       up:
         type: string
         enum:
         - z
         - y
+        description: up axis of the input mesh
         default: z
       intake:
+        description: mesh clean-up
         type: object
         additionalProperties: false
         properties:
           merge_tolerance:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: vertices closer than this factor times the median edge length
+              are merged
             default: 1.0e-06
           min_face_area:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: faces whose area is below this factor times the median face
+              area are dropped
             default: 1.0e-10
       denoise:
+        description: normal filtering of noisy meshes
         type: object
         additionalProperties: false
         properties:
@@ -289,33 +445,63 @@ properties:
             - auto
             - 'on'
             - 'off'
+            description: '"auto": filter only meshes whose median dihedral angle exceeds
+              ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off"
+              force it.'
             default: auto
           auto_threshold_deg:
             type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: median dihedral angle above which "auto" filters the normals
+              [deg]
             default: 6.0
           patch_radius_factor:
             type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: radius of the plane patches of the robust normals, x median
+              edge length
             default: 4.0
           normal_iterations:
             type: integer
+            minimum: 0
+            description: bilateral normal filtering iterations after the patch normals
             default: 5
           sigma_spatial:
             type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: spatial Gaussian width, as a factor of the median edge length
             default: 2.0
           sigma_normal:
             type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: range Gaussian width on normal differences (|n_i - n_j|,
+              0..2)
             default: 0.2
       sharp:
+        description: sharp edges
         type: object
         additionalProperties: false
         properties:
           angle_deg:
             type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: an edge is sharp when the angle between its two face normals
+              exceeds this [deg]
             default: 25.0
           enrich:
             type: boolean
+            description: subdivide triangles whose three vertices are all sharp (ALGORITHM.md
+              §1)
             default: true
       curvature:
+        description: curvature tensors
         type: object
         additionalProperties: false
         properties:
@@ -324,170 +510,374 @@ properties:
             enum:
             - geodesic
             - ring
+            description: '"geodesic" (faces reached within ``radius``) or "ring" (n-ring)'
             default: geodesic
           radius_factor:
             type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: geodesic radius as a factor of the median edge length
             default: 2.5
           rings:
             type: integer
+            minimum: 1
+            description: n for the ring neighbourhood
             default: 2
           include_sharp_edges:
             type: boolean
+            description: 'include sharp edges in the tensor of the vertex classification.  Off
+              by default: sharp edges bound regions by themselves, and leaving them
+              out keeps planes next to a crease at curvature 0 instead of a band of
+              "bent" vertices along every ridge.  The boundary curvature c_ij used
+              in merging always includes them.'
             default: false
       classify:
+        description: vertex classification (K-means)
         type: object
         additionalProperties: false
         properties:
           clusters:
             type: integer
+            minimum: 1
+            description: K of the K-means on (|K_min|, |K_max|)
             default: 5
           merge_tolerance:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'cluster regularisation: centres closer than this (in curvature
+              x radius, dimensionless) are merged'
             default: 0.04
           n_init:
             type: integer
+            minimum: 1
+            description: K-means restarts (k-means++ seeding makes one enough on 2-D
+              features)
             default: 1
           max_iter:
             type: integer
+            minimum: 1
+            description: K-means iterations at most
             default: 100
       grow:
+        description: region growing
         type: object
         additionalProperties: false
         properties:
           max_normal_angle_deg:
             type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: a triangle joins a region only if its normal is within this
+              angle of the seed triangle's normal (0 = the thesis's rule alone; see
+              README) [deg]
             default: 15.0
           leftover_max_iterations:
             type: integer
+            minimum: 0
+            description: 'how unlabelled leftovers are assigned: to the neighbour
+              region whose normal agrees best (they join across non-sharp edges first);
+              at most this many passes'
             default: 1000
       merge:
+        description: region merging
         type: object
         additionalProperties: false
         properties:
           threshold:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: stop when the smallest D_ij exceeds this (dimensionless,
+              see README)
             default: 0.25
           target_regions:
             type: integer
+            minimum: 0
+            description: or when this many regions remain (0 = no target)
             default: 0
           small_area_fraction:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: S_ij reference area, as a fraction of the total mesh area
             default: 0.01
           guard:
             type: boolean
+            description: 'planarity guard: refuse merges of two regions whose plane
+              normals differ by more than ``guard_angle_deg``, or whose merged plane''s
+              RMS distance exceeds sqrt((guard_rms_factor x median edge)^2 + (guard_rms_ratio
+              x the two regions'' own area-weighted RMS)^2) — the second term lets
+              noisy meshes merge pieces of one plane'
             default: true
           guard_angle_deg:
             type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: 'planarity guard: largest angle between the plane normals
+              of two merged regions [deg]'
             default: 12.0
           guard_rms_factor:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'planarity guard: RMS distance allowed on a clean mesh, x
+              median edge length'
             default: 0.35
           guard_rms_ratio:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'planarity guard: RMS distance allowed, x the two regions''
+              own area-weighted RMS'
             default: 1.5
           guard_min_faces:
             type: integer
+            minimum: 0
+            description: regions smaller than this many faces skip the guard's angle
+              and RMS tests (too small for a trustworthy plane) but must lie on the
+              plane of the region they join
             default: 30
           min_region_faces:
             type: integer
+            minimum: 0
+            description: regions with fewer faces than this are merged into their
+              best neighbour after the main merging, whatever their distance
             default: 30
           min_width_factor:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: regions whose mean width (2 x area / perimeter) is below
+              this factor x median edge length are slivers along creases and are merged
+              the same way
             default: 2.0
           rectify_iterations:
             type: integer
+            minimum: 0
+            description: 'boundary rectification passes: boundary faces move to the
+              adjacent planar region whose plane fits them better (0 disables)'
             default: 24
           planar_fraction:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: a region is planar for rectification when this share of its
+              area has normals within ``guard_angle_deg`` of its plane
             default: 0.8
           outlier_cost:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: rectification cost of keeping a face in a non-planar region
             default: 9.0
           smoothness:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: rectification cost per neighbour with another label
             default: 1.0
           rectify_sigma_factor:
             type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: floor of the rectification's distance unit, x median edge
+              length
             default: 0.1
           rectify_normal_weight:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: weight of normal disagreement against distance in rectification
             default: 0.02
       roof:
+        description: roof planes
         type: object
         additionalProperties: false
         properties:
           max_tilt_deg:
             type: number
+            minimum: 0
+            maximum: 90
+            $ref: '#/$defs/finite'
+            description: segments whose normal is within this of vertical (and that
+              face up) are roof candidates [deg]
             default: 80.0
           min_area_fraction:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: minimum roof-plane area as a fraction of the largest candidate's
+              area
             default: 0.005
           min_area_edge_factor:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'and at least this factor times the squared median edge length
+              (about 2.3 triangles of median size per unit: 20 is about 46 triangles)
+              [x median edge length²]'
             default: 20.0
           ground_height_fraction:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: 'ground: near-horizontal segments whose mean height is within
+              this of the mesh''s lowest point, as a fraction of the mesh height'
             default: 0.05
           ground_max_tilt_deg:
             type: number
+            minimum: 0
+            maximum: 90
+            $ref: '#/$defs/finite'
+            description: ground segments are at most this far from horizontal [deg]
             default: 10.0
           min_width:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'roof planes are at least this wide on average (2 x area
+              / perimeter, in mesh units: metres), which keeps parapet caps and wall
+              tops out'
             default: 0.5
           max_normal_spread_deg:
             type: number
+            minimum: 0
+            maximum: 90
+            $ref: '#/$defs/finite'
+            description: 'and their (filtered) face normals agree: the arccos of the
+              length of the area-weighted mean normal is at most this (0 on a plane,
+              45 for two perpendicular walls; noisy synthetic roofs reach about 20)
+              [deg]'
             default: 30.0
           min_height_above_ground:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'and their mean height is at least this above the ground
+              (mesh units: metres; the roofs of cars in a reconstructed scene stay
+              below it)'
             default: 2.0
           isolated_max_area_fraction:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: a roof candidate smaller than this fraction of the largest
+              one must share at least ``min_carrier_contact`` of its border with walls
+              or other roof candidates (the planar bits of a tree crown are bordered
+              by the crown)
             default: 0.1
           min_carrier_contact:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: share of the border of a small roof candidate on walls or
+              other roof candidates
             default: 0.25
           join_angle_deg:
             type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: adjacent roof segments are one plane when their normals differ
+              by at most this [deg]
             default: 4.0
           join_rms_factor:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: '... and the joined plane''s RMS distance is at most this
+              factor x median edge length'
             default: 0.5
           object_max_area_fraction:
             type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: 'roof objects (chimneys, tanks, antennas): raised parts bounded
+              only by roof planes whose total area is at most this fraction of the
+              roof area'
             default: 0.1
           outline_tolerance_factor:
             type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: roof-plane outlines are simplified (Douglas-Peucker) with
+              this factor x median edge length
             default: 1.5
           flat_slope_deg:
             type: number
+            minimum: 0
+            maximum: 90
+            $ref: '#/$defs/finite'
+            description: planes within this of horizontal count as flat (slope 0)
+              for the roof type [deg]
             default: 5.0
           type_angle_tolerance_deg:
             type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: aspects / slopes within this count as the same direction
+              / pitch for the roof type [deg]
             default: 15.0
           north_deg:
             type: number
+            minimum: -360
+            maximum: 360
+            $ref: '#/$defs/finite'
+            description: 'clockwise angle from the +y axis of the input to north (0:
+              +y is north) [deg]'
             default: 0.0
       render:
+        description: images of the result
         type: object
         additionalProperties: false
         properties:
           enabled:
             type: boolean
+            description: write segments.png and roofs.png
             default: true
           width:
             type: integer
+            minimum: 1
+            maximum: 8192
+            description: image width [px]
             default: 1200
           height:
             type: integer
+            minimum: 1
+            maximum: 8192
+            description: image height [px]
             default: 900
           azimuth_deg:
             type: number
+            minimum: -360
+            maximum: 360
+            $ref: '#/$defs/finite'
+            description: 'viewing direction: azimuth clockwise from north [deg]'
             default: 210.0
           elevation_deg:
             type: number
+            minimum: -90
+            maximum: 90
+            $ref: '#/$defs/finite'
+            description: 'viewing direction: elevation above the horizon [deg]'
             default: 35.0
           fov_deg:
             type: number
+            exclusiveMinimum: 0
+            exclusiveMaximum: 180
+            $ref: '#/$defs/finite'
+            description: vertical field of view of the pinhole camera [deg]
             default: 30.0
   evaluate:
     type: object
@@ -495,16 +885,34 @@ properties:
     properties:
       overlap:
         type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        $ref: '#/$defs/finite'
+        description: 'a true and a predicted plane match when their overlap is at
+          least this share of the area of each (ISPRS benchmark: 0.5)'
         default: 0.5
       relation:
         type: number
+        minimum: 0
+        maximum: 1
+        $ref: '#/$defs/finite'
+        description: overlaps of at least this share of either plane's area relate
+          two planes (for the 1:M, N:1, N:M counts)
         default: 0.1
       large_plane_area:
         type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: planes above this area are also scored separately [m²]
         default: 10.0
       transfer_max_distance:
         type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: labels of a different mesh transfer to faces at most this far
+          (mesh units) from it; farther faces count as not roof
         default: 0.5
       label_property:
         type: string
+        description: name of the integer face property of a labelled PLY
         default: gt_plane

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from rooftops.cli import main as rooftops
-from rooftops.export import read_face_property
+from rooftops.core.plyio import read_face_property
 
 
 def manual_count(counts_from: dict | None) -> int | None:

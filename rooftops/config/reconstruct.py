@@ -1,0 +1,93 @@
+"""Parameters of the photogrammetry (``rooftops reconstruct``), one class per stage."""
+
+from __future__ import annotations
+
+from .base import config_class, param, register_section, section
+
+
+@config_class
+class ImagesConfig:
+    min_size: int = param(200, min=1, max=65536, unit="px", doc="images smaller than this (either side) are refused")
+    extensions: str = param(".jpg,.jpeg,.png,.tif,.tiff", doc="extensions read (case-insensitive), comma-separated")
+    rig: str | None = param(None,
+                            doc="COLMAP rig-config JSON of the camera rig (image_prefix, ref_sensor, cam_from_rig_*; "
+                                "`--rig`); null: the rig of the synthetic dataset the images belong to, if any")
+    folder_rig: bool = param(False,
+                             doc="without a rig file: the camera folders are one rig with unknown sensor poses "
+                                 "(estimated after mapping)")
+
+
+@config_class
+class FeaturesConfig:
+    max_image_size: int = param(1600, min=16, max=32768, unit="px",
+                                doc="SIFT runs on images downscaled to at most this size (longest side)")
+    max_num_features: int = param(4096, min=1, doc="SIFT features per image at most")
+    num_threads: int = param(0, min=0, doc="threads for extraction and matching (0: all cores)")
+
+
+@config_class
+class MatchingConfig:
+    mode: str = param("auto", choices=("auto", "spatial", "sequential", "exhaustive"),
+                      doc='"auto": spatial with GPS priors, else exhaustive up to ``exhaustive_max_images``, else sequential')
+    spatial_max_neighbors: int = param(20, min=1, unit="images",
+                                       doc="spatial matching: this many nearest neighbours by GPS")
+    spatial_max_distance: float = param(100.0, min=0, exclusive_min=True, unit="m",
+                                        doc="spatial matching: neighbours within this distance")
+    sequential_overlap: int = param(10, min=1, unit="images", doc="sequential matching overlap")
+    exhaustive_max_images: int = param(60, min=0, unit="images",
+                                       doc='"auto" matches exhaustively up to this many images')
+
+
+@config_class
+class MappingConfig:
+    mapper: str = param("incremental", choices=("incremental", "global"), doc='"incremental" or "global"')
+    min_registered_fraction: float = param(0.5, min=0, max=1,
+                                           doc="fewer registered images than this share stops the run (the report "
+                                               "names the others)")
+    use_rig: bool = param(True,
+                          doc="use the rig of the images stage (one pose per exposure, the cameras rigid in it)")
+    refine_rig: bool = param(False,
+                             doc="bundle adjustment refines the given sensor poses of the rig (false: kept as given)")
+
+
+@config_class
+class DenseConfig:
+    max_image_size: int = param(800, min=16, max=32768, unit="px",
+                                doc="images are undistorted and downscaled to at most this size for stereo")
+    num_sources: int = param(4, min=1, unit="images", doc="source views per reference image")
+    block_size: int = param(3, min=1, max=255, unit="px", doc="SGBM block size (odd)")
+    num_disparities: int = param(128, min=16, max=4096, unit="px",
+                                 doc="SGBM disparity search range (a multiple of 16)")
+    min_consistent_views: int = param(1, min=0, unit="images",
+                                      doc="a depth survives when at least this many other views agree within "
+                                          "``consistency``")
+    consistency: float = param(0.01, min=0, max=1, exclusive_min=True,
+                               doc="relative depth agreement of the consistency check")
+    use_patch_match: bool = param(True, doc="use COLMAP PatchMatch where pycolmap has CUDA")
+
+
+@config_class
+class MeshConfig:
+    voxel_size: float = param(0.05, min=0, exclusive_min=True, unit="m", doc="point-cloud voxel size before meshing")
+    poisson_depth: int = param(9, min=1, max=16, doc="screened Poisson octree depth")
+    density_quantile: float = param(0.05, min=0, max=1, exclusive_max=True,
+                                    doc="vertices of the lowest-density quantile are trimmed")
+    crop_margin: float = param(5.0, min=0, unit="m", doc="crop to the sparse points' extent plus this margin; 0 disables")
+    max_hole_area: float = param(4.0, min=0, unit="m²",
+                                 doc="holes the trimming cuts into the surface (no depth there: shadowed or grazing "
+                                     "parts) up to this area keep the Poisson surface; 0 disables")
+    target_faces: int = param(200000, min=0, unit="faces", doc="decimate to at most this many faces (0: no decimation)")
+
+
+@config_class
+class ReconstructConfig:
+    seed: int = param(0, min=0, doc="random seed")
+    images: ImagesConfig = section(ImagesConfig, doc="the images read")
+    features: FeaturesConfig = section(FeaturesConfig, doc="SIFT features")
+    matching: MatchingConfig = section(MatchingConfig, doc="feature matching")
+    mapping: MappingConfig = section(MappingConfig, doc="structure from motion")
+    dense: DenseConfig = section(DenseConfig, doc="depth maps")
+    mesh: MeshConfig = section(MeshConfig, doc="fusion and meshing")
+
+
+register_section("reconstruct", ReconstructConfig)

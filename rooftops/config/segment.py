@@ -1,0 +1,189 @@
+"""Parameters of the segmentation (``rooftops segment``), one class per stage.
+
+Every number the segmentation uses lives here.  Lengths that depend on the
+mesh resolution are given as *factors of the median edge length* so that one
+configuration works for meshes of every density; the resolved absolute values
+are reported in ``segments.json``.
+"""
+
+from __future__ import annotations
+
+from .base import config_class, param, register_section, section
+from .render import RenderConfig
+
+EDGE = "x median edge length"
+
+
+@config_class
+class IntakeConfig:
+    merge_tolerance: float = param(1e-6, min=0, max=1, unit=EDGE,
+                                   doc="vertices closer than this factor times the median edge length are merged")
+    min_face_area: float = param(1e-10, min=0, max=1, unit="x median face area",
+                                 doc="faces whose area is below this factor times the median face area are dropped")
+
+
+@config_class
+class DenoiseConfig:
+    mode: str = param("auto", choices=("auto", "on", "off"),
+                      doc='"auto": filter only meshes whose median dihedral angle exceeds ``auto_threshold_deg`` '
+                          '(noisy photogrammetric meshes); "on" / "off" force it.')
+    auto_threshold_deg: float = param(6.0, min=0, max=180, unit="deg",
+                                      doc='median dihedral angle above which "auto" filters the normals')
+    patch_radius_factor: float = param(4.0, min=0, exclusive_min=True, unit=EDGE,
+                                       doc="radius of the plane patches of the robust normals, x median edge length")
+    normal_iterations: int = param(5, min=0, doc="bilateral normal filtering iterations after the patch normals")
+    sigma_spatial: float = param(2.0, min=0, exclusive_min=True, unit=EDGE,
+                                 doc="spatial Gaussian width, as a factor of the median edge length")
+    sigma_normal: float = param(0.2, min=0, exclusive_min=True,
+                                doc="range Gaussian width on normal differences (|n_i - n_j|, 0..2)")
+
+
+@config_class
+class SharpConfig:
+    angle_deg: float = param(25.0, min=0, max=180, unit="deg",
+                             doc="an edge is sharp when the angle between its two face normals exceeds this")
+    enrich: bool = param(True, doc="subdivide triangles whose three vertices are all sharp (ALGORITHM.md §1)")
+
+
+@config_class
+class CurvatureConfig:
+    neighbourhood: str = param("geodesic", choices=("geodesic", "ring"),
+                               doc='"geodesic" (faces reached within ``radius``) or "ring" (n-ring)')
+    radius_factor: float = param(2.5, min=0, exclusive_min=True, unit=EDGE,
+                                 doc="geodesic radius as a factor of the median edge length")
+    rings: int = param(2, min=1, doc="n for the ring neighbourhood")
+    include_sharp_edges: bool = param(
+        False,
+        doc="include sharp edges in the tensor of the vertex classification.  Off by default: sharp edges bound "
+            "regions by themselves, and leaving them out keeps planes next to a crease at curvature 0 instead of a "
+            'band of "bent" vertices along every ridge.  The boundary curvature c_ij used in merging always '
+            "includes them.")
+
+
+@config_class
+class ClassifyConfig:
+    clusters: int = param(5, min=1, doc="K of the K-means on (|K_min|, |K_max|)")
+    merge_tolerance: float = param(0.04, min=0,
+                                   doc="cluster regularisation: centres closer than this (in curvature x radius, "
+                                       "dimensionless) are merged")
+    n_init: int = param(1, min=1, doc="K-means restarts (k-means++ seeding makes one enough on 2-D features)")
+    max_iter: int = param(100, min=1, doc="K-means iterations at most")
+
+
+@config_class
+class GrowConfig:
+    max_normal_angle_deg: float = param(15.0, min=0, max=180, unit="deg",
+                                        doc="a triangle joins a region only if its normal is within this angle of "
+                                            "the seed triangle's normal (0 = the thesis's rule alone; see README)")
+    leftover_max_iterations: int = param(1000, min=0,
+                                         doc="how unlabelled leftovers are assigned: to the neighbour region whose "
+                                             "normal agrees best (they join across non-sharp edges first); at most "
+                                             "this many passes")
+
+
+@config_class
+class MergeConfig:
+    threshold: float = param(0.25, min=0, doc="stop when the smallest D_ij exceeds this (dimensionless, see README)")
+    target_regions: int = param(0, min=0, doc="or when this many regions remain (0 = no target)")
+    small_area_fraction: float = param(0.01, min=0, max=1,
+                                       doc="S_ij reference area, as a fraction of the total mesh area")
+    guard: bool = param(True,
+                        doc="planarity guard: refuse merges of two regions whose plane normals differ by more than "
+                            "``guard_angle_deg``, or whose merged plane's RMS distance exceeds "
+                            "sqrt((guard_rms_factor x median edge)^2 + (guard_rms_ratio x the two regions' own "
+                            "area-weighted RMS)^2) — the second term lets noisy meshes merge pieces of one plane")
+    guard_angle_deg: float = param(12.0, min=0, max=180, unit="deg",
+                                   doc="planarity guard: largest angle between the plane normals of two merged regions")
+    guard_rms_factor: float = param(0.35, min=0, unit=EDGE,
+                                    doc="planarity guard: RMS distance allowed on a clean mesh, x median edge length")
+    guard_rms_ratio: float = param(1.5, min=0,
+                                   doc="planarity guard: RMS distance allowed, x the two regions' own area-weighted RMS")
+    guard_min_faces: int = param(30, min=0, unit="faces",
+                                 doc="regions smaller than this many faces skip the guard's angle and RMS tests (too "
+                                     "small for a trustworthy plane) but must lie on the plane of the region they join")
+    min_region_faces: int = param(30, min=0, unit="faces",
+                                  doc="regions with fewer faces than this are merged into their best neighbour after "
+                                      "the main merging, whatever their distance")
+    min_width_factor: float = param(2.0, min=0, unit=EDGE,
+                                    doc="regions whose mean width (2 x area / perimeter) is below this factor x median "
+                                        "edge length are slivers along creases and are merged the same way")
+    rectify_iterations: int = param(24, min=0,
+                                    doc="boundary rectification passes: boundary faces move to the adjacent planar "
+                                        "region whose plane fits them better (0 disables)")
+    planar_fraction: float = param(0.8, min=0, max=1,
+                                   doc="a region is planar for rectification when this share of its area has normals "
+                                       "within ``guard_angle_deg`` of its plane")
+    outlier_cost: float = param(9.0, min=0, doc="rectification cost of keeping a face in a non-planar region")
+    smoothness: float = param(1.0, min=0, doc="rectification cost per neighbour with another label")
+    rectify_sigma_factor: float = param(0.1, min=0, exclusive_min=True, unit=EDGE,
+                                        doc="floor of the rectification's distance unit, x median edge length")
+    rectify_normal_weight: float = param(0.02, min=0,
+                                         doc="weight of normal disagreement against distance in rectification")
+
+
+@config_class
+class RoofConfig:
+    max_tilt_deg: float = param(80.0, min=0, max=90, unit="deg",
+                                doc="segments whose normal is within this of vertical (and that face up) are roof candidates")
+    min_area_fraction: float = param(0.005, min=0, max=1,
+                                     doc="minimum roof-plane area as a fraction of the largest candidate's area")
+    min_area_edge_factor: float = param(20.0, min=0, unit="x median edge length²",
+                                        doc="and at least this factor times the squared median edge length (about "
+                                            "2.3 triangles of median size per unit: 20 is about 46 triangles)")
+    ground_height_fraction: float = param(0.05, min=0, max=1,
+                                          doc="ground: near-horizontal segments whose mean height is within this of "
+                                              "the mesh's lowest point, as a fraction of the mesh height")
+    ground_max_tilt_deg: float = param(10.0, min=0, max=90, unit="deg",
+                                       doc="ground segments are at most this far from horizontal")
+    min_width: float = param(0.5, min=0, unit="m",
+                             doc="roof planes are at least this wide on average (2 x area / perimeter, in mesh units: "
+                                 "metres), which keeps parapet caps and wall tops out")
+    max_normal_spread_deg: float = param(30.0, min=0, max=90, unit="deg",
+                                         doc="and their (filtered) face normals agree: the arccos of the length of the "
+                                             "area-weighted mean normal is at most this (0 on a plane, 45 for two "
+                                             "perpendicular walls; noisy synthetic roofs reach about 20)")
+    min_height_above_ground: float = param(2.0, min=0, unit="m",
+                                           doc="and their mean height is at least this above the ground (mesh units: "
+                                               "metres; the roofs of cars in a reconstructed scene stay below it)")
+    isolated_max_area_fraction: float = param(0.1, min=0, max=1,
+                                              doc="a roof candidate smaller than this fraction of the largest one must "
+                                                  "share at least ``min_carrier_contact`` of its border with walls or "
+                                                  "other roof candidates (the planar bits of a tree crown are bordered "
+                                                  "by the crown)")
+    min_carrier_contact: float = param(0.25, min=0, max=1,
+                                       doc="share of the border of a small roof candidate on walls or other roof candidates")
+    join_angle_deg: float = param(4.0, min=0, max=180, unit="deg",
+                                  doc="adjacent roof segments are one plane when their normals differ by at most this")
+    join_rms_factor: float = param(0.5, min=0, unit=EDGE,
+                                   doc="... and the joined plane's RMS distance is at most this factor x median edge length")
+    object_max_area_fraction: float = param(0.1, min=0, max=1,
+                                            doc="roof objects (chimneys, tanks, antennas): raised parts bounded only by "
+                                                "roof planes whose total area is at most this fraction of the roof area")
+    outline_tolerance_factor: float = param(1.5, min=0, unit=EDGE,
+                                            doc="roof-plane outlines are simplified (Douglas-Peucker) with this factor "
+                                                "x median edge length")
+    flat_slope_deg: float = param(5.0, min=0, max=90, unit="deg",
+                                  doc="planes within this of horizontal count as flat (slope 0) for the roof type")
+    type_angle_tolerance_deg: float = param(15.0, min=0, max=180, unit="deg",
+                                            doc="aspects / slopes within this count as the same direction / pitch for "
+                                                "the roof type")
+    north_deg: float = param(0.0, min=-360, max=360, unit="deg",
+                             doc="clockwise angle from the +y axis of the input to north (0: +y is north)")
+
+
+@config_class
+class SegmentConfig:
+    seed: int = param(0, min=0, doc="random seed (K-means)")
+    up: str = param("z", choices=("z", "y"), doc="up axis of the input mesh")
+    intake: IntakeConfig = section(IntakeConfig, doc="mesh clean-up")
+    denoise: DenoiseConfig = section(DenoiseConfig, doc="normal filtering of noisy meshes")
+    sharp: SharpConfig = section(SharpConfig, doc="sharp edges")
+    curvature: CurvatureConfig = section(CurvatureConfig, doc="curvature tensors")
+    classify: ClassifyConfig = section(ClassifyConfig, doc="vertex classification (K-means)")
+    grow: GrowConfig = section(GrowConfig, doc="region growing")
+    merge: MergeConfig = section(MergeConfig, doc="region merging")
+    roof: RoofConfig = section(RoofConfig, doc="roof planes")
+    render: RenderConfig = section(RenderConfig, doc="images of the result")
+
+
+register_section("segment", SegmentConfig)

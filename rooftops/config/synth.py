@@ -1,0 +1,78 @@
+"""Parameters of the synthetic datasets (``rooftops synth``): rig, flight, imaging, scene.
+
+The names of presets and archetypes are checked by :mod:`rooftops.synth.presets`
+(this package imports nothing from the rest of rooftops).
+"""
+
+from __future__ import annotations
+
+from .base import config_class, param, register_section, section
+
+
+@config_class
+class RigConfig:
+    width: int = param(1600, min=1, max=16384, unit="px", doc="image width of every camera")
+    height: int = param(1200, min=1, max=16384, unit="px", doc="image height of every camera")
+    sensor_width_mm: float = param(13.2, min=0, exclusive_min=True, unit="mm",
+                                   doc="sensor width of every camera; the focal lengths follow from it")
+    nadir_focal_mm: float = param(8.8, min=0, exclusive_min=True, unit="mm", doc="focal length of the nadir camera")
+    oblique_focal_mm: float = param(10.5, min=0, exclusive_min=True, unit="mm",
+                                    doc="focal length of the four oblique cameras")
+    oblique_tilt_deg: float = param(45.0, min=0, max=90, exclusive_max=True, unit="deg",
+                                    doc="tilt of the oblique cameras from the nadir (forward, back, left, right)")
+    k1: float = param(0.0, min=-1, max=1, doc="OpenCV radial distortion k1 of every camera (0: none)")
+    k2: float = param(0.0, min=-1, max=1, doc="OpenCV radial distortion k2 of every camera (0: none)")
+
+
+@config_class
+class FlightConfig:
+    gsd: float = param(0.03, min=0, exclusive_min=True, unit="m/px",
+                       doc="ground sample distance of the nadir camera on the ground; sets the altitude")
+    front_overlap: float = param(0.8, min=0, max=1, exclusive_max=True,
+                                 doc="overlap of consecutive nadir images along a line")
+    side_overlap: float = param(0.6, min=0, max=1, exclusive_max=True, doc="overlap of neighbouring flight lines")
+    margin: float = param(12.0, min=0, unit="m",
+                          doc="the flight lines cover the buildings' extent plus this margin, so that the obliques of "
+                              "the outer exposures see the facades")
+    heading_deg: float = param(0.0, min=-360, max=360, unit="deg",
+                               doc="direction of the flight lines, degrees clockwise from north")
+    position_noise_m: float = param(0.0, min=0, unit="m", doc="Gaussian noise of the exposure positions")
+    attitude_noise_deg: float = param(0.0, min=0, max=90, unit="deg", doc="Gaussian noise of the exposure attitudes")
+    images: int = param(0, min=0, unit="images",
+                        doc="images wanted (0: as the overlaps give); the spacings scale to come closest")
+
+
+@config_class
+class ImagingConfig:
+    samples: int = param(2, min=1, max=16, doc="anti-aliasing: samples x samples rays per pixel")
+    sun_azimuth_deg: float = param(150.0, min=-360, max=360, unit="deg", doc="sun direction: azimuth clockwise from north")
+    sun_elevation_deg: float = param(50.0, min=0, max=90, unit="deg", doc="sun direction: elevation above the horizon")
+    shadows: bool = param(True, doc="cast shadows")
+    jpeg_quality: int = param(92, min=1, max=100, doc="JPEG quality of the images")
+    depth_views: int = param(3, min=0, doc="depth maps are written for this many views (spread over the flight)")
+
+
+@config_class
+class SceneConfig:
+    trees: int = param(4, min=0, doc="trees around the buildings")
+    cars: int = param(2, min=0, doc="cars around the buildings")
+    clutter: bool = param(True, doc="chimneys, tanks and antennas on some roofs")
+    max_overhang: float = param(0.6, min=0, unit="m", doc="largest eave / verge overhang drawn")
+    spacing: float = param(8.0, min=0, unit="m", doc="gap between neighbouring buildings of a street")
+    edge_length: float = param(1.0, min=0, exclusive_min=True, unit="m", doc="edge length of the scene's triangles")
+    latitude: float = param(52.0116, min=-90, max=90, unit="deg", doc="geographic origin of the local frame: latitude")
+    longitude: float = param(4.3571, min=-180, max=180, unit="deg", doc="geographic origin of the local frame: longitude")
+    altitude: float = param(0.0, min=-1000, max=10000, unit="m",
+                            doc="geographic origin of the local frame: ellipsoidal height")
+
+
+@config_class
+class SynthConfig:
+    seed: int = param(0, min=0, doc="random seed (building parameters, clutter, textures)")
+    scene: SceneConfig = section(SceneConfig, doc="the scene around the buildings")
+    rig: RigConfig = section(RigConfig, doc="the camera rig (one nadir, four obliques)")
+    flight: FlightConfig = section(FlightConfig, doc="the flight plan")
+    imaging: ImagingConfig = section(ImagingConfig, doc="rendering")
+
+
+register_section("synth", SynthConfig)

@@ -1,0 +1,165 @@
+"""GIS outputs of the roof planes: CityJSON 2.0 and GeoJSON.
+
+- :func:`citymodel`: a CityJSON 2.0 city model with one ``Building`` whose
+  LoD 2.2 ``MultiSurface`` carries ``RoofSurface`` (the roof planes'
+  outlines, with their attributes), ``WallSurface`` (the wall segments'
+  outlines) and ``GroundSurface`` (the union of the roof planes'
+  footprints at ground level) semantics; each roof object is a
+  ``BuildingInstallation`` child.
+- :func:`roof_features`: a GeoJSON FeatureCollection of the roof-plane
+  outlines projected to 2D (x, y), one Feature per plane with its
+  attributes.
+
+Coordinates are those of the z-up world frame of :mod:`rooftops.roofs`;
+there is no CRS unless the caller gives one (CityJSON ``referenceSystem``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+
+from rooftops import __version__
+
+#: CityJSON vertices are integers times this scale (1 mm in metres)
+CITYJSON_SCALE = 0.001
+
+#: the attributes of a roof plane that travel with its CityJSON surface and GeoJSON feature
+PLANE_ATTRIBUTES = ("id", "faces", "area", "footprint_area", "slope_deg", "aspect_deg", "rms", "min_height", "max_height")
+
+
+class _Vertices:
+    """Quantised, de-duplicated CityJSON vertices."""
+
+    def __init__(self, scale: float, translate: np.ndarray):
+        self.scale, self.translate = scale, translate
+        self.index: dict[tuple, int] = {}
+
+    def ring(self, xyz: np.ndarray) -> list[int] | None:
+        """Vertex indices of a ring (k, 3); None when fewer than 3 distinct points remain."""
+        q = np.round((np.asarray(xyz) - self.translate) / self.scale).astype(np.int64)
+        keep = np.ones(len(q), dtype=bool)
+        keep[1:] = (q[1:] != q[:-1]).any(axis=1)
+        q = q[keep]
+        if len(q) > 1 and (q[0] == q[-1]).all():
+            q = q[:-1]
+        if len(np.unique(q, axis=0)) < 3:
+            return None
+        return [self.index.setdefault(tuple(int(c) for c in p), len(self.index)) for p in q]
+
+    def polygon(self, outer, holes) -> list[list[int]] | None:
+        o = self.ring(outer)
+        if o is None:
+            return None
+        return [o] + [r for r in (self.ring(h) for h in holes) if r is not None]
+
+    def array(self) -> list[list[int]]:
+        return [list(p) for p in self.index]
+
+
+def footprint(planes: list) -> MultiPolygon:
+    """Union of the roof planes' outlines projected to (x, y)."""
+    parts = [Polygon(np.asarray(o["outer"])[:, :2], [np.asarray(h)[:, :2] for h in o["holes"]]) for p in planes for o in p["outline"]]
+    if not parts:
+        return MultiPolygon()
+    merged = shapely.make_valid(shapely.union_all([shapely.make_valid(p) for p in parts]))
+    return MultiPolygon([g for g in getattr(merged, "geoms", [merged]) if isinstance(g, Polygon) and g.area > 0])
+
+
+def citymodel(roofs, name: str = "building", reference_system: str | None = None, gap: float = 0.0) -> dict:
+    """CityJSON 2.0 model (a dict) of a :class:`rooftops.roofs.RoofPlanes`.
+
+    ``gap``: outlines of neighbouring planes are closed up to this distance
+    when the ground footprint is formed (their simplification leaves slivers).
+    """
+    from rooftops.roofs.planes import WALL
+
+    pts = [np.asarray(o["outer"]) for p in roofs.planes for o in p["outline"]]
+    pts += [o for rings in roofs.segment_outlines.values() for o, _ in rings]
+    lo = np.min(np.concatenate(pts), axis=0) if pts else np.zeros(3)
+    verts = _Vertices(CITYJSON_SCALE, np.floor(lo))
+    boundaries, values, surfaces = [], [], []
+
+    def add(poly_rings, surface) -> None:
+        poly = verts.polygon(*poly_rings)
+        if poly is not None:
+            surfaces.append(surface)
+            values.append(len(surfaces) - 1)
+            boundaries.append(poly)
+
+    for p in roofs.planes:
+        attrs = {k: p[k] for k in PLANE_ATTRIBUTES if p[k] is not None}
+        for o in p["outline"]:
+            add((o["outer"], o["holes"]), {"type": "RoofSurface", **{f"rooftops_{k}": v for k, v in attrs.items()}})
+    for s, rings in sorted(roofs.segment_outlines.items()):
+        if roofs.segment_class[s] != WALL:
+            continue
+        for outer, holes in rings:
+            add((outer, holes), {"type": "WallSurface", "rooftops_segment": int(s)})
+    z0 = roofs.building["ground_height"]
+    foot = footprint(roofs.planes)
+    if gap > 0 and not foot.is_empty:
+        foot = shapely.make_valid(foot.buffer(gap).buffer(-gap))
+    for g in getattr(foot, "geoms", [foot]):
+        if isinstance(g, Polygon) and not g.is_empty:
+            g = shapely.geometry.polygon.orient(g, sign=-1.0)  # faces down: clockwise seen from above
+
+            def lift(ring):
+                xy = np.asarray(ring.coords)[:-1]
+                return np.c_[xy, np.full(len(xy), z0)]
+
+            add((lift(g.exterior), [lift(h) for h in g.interiors]), {"type": "GroundSurface"})
+
+    b = roofs.building
+    building_id = f"{name}"
+    objects = {
+        building_id: {
+            "type": "Building",
+            "attributes": {
+                "roofType": b["roof_type_code"],
+                "measuredHeight": round(b["ridge_height"] - b["ground_height"], 3),
+                "rooftops_roof_type": b["roof_type"],
+                "rooftops_roof_planes": b["roof_plane_count"],
+                "rooftops_roof_area": round(b["roof_area"], 3),
+            },
+            "geometry": [{
+                "type": "MultiSurface", "lod": "2.2", "boundaries": boundaries,
+                "semantics": {"surfaces": surfaces, "values": values},
+            }],
+        }
+    }
+    if b["roof_type_code"] is None:
+        del objects[building_id]["attributes"]["roofType"]
+    children = []
+    for o in roofs.objects:
+        polys = []
+        for s in o["segments"]:
+            for outer, holes in roofs.segment_outlines.get(s, []):
+                poly = verts.polygon(outer, holes)
+                if poly is not None:
+                    polys.append(poly)
+        if not polys:
+            continue
+        oid = f"{building_id}-object-{o['id']}"
+        children.append(oid)
+        objects[oid] = {
+            "type": "BuildingInstallation", "parents": [building_id],
+            "attributes": {"rooftops_area": round(o["area"], 3), "rooftops_max_height": round(o["max_height"], 3)},
+            "geometry": [{"type": "MultiSurface", "lod": "2.2", "boundaries": polys}],
+        }
+    if children:
+        objects[building_id]["children"] = children
+    model = {
+        "type": "CityJSON",
+        "version": "2.0",
+        "transform": {"scale": [CITYJSON_SCALE] * 3, "translate": [float(x) for x in verts.translate]},
+        "metadata": {"title": f"{name}: roof planes by rooftops {__version__}"},
+        "CityObjects": objects,
+        "vertices": verts.array(),
+    }
+    if reference_system:
+        model["metadata"]["referenceSystem"] = reference_system
+    return model
+
+

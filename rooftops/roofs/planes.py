@@ -1,0 +1,383 @@
+"""From segments to roof planes (ALGORITHM.md §6, made robust).
+
+Every final segment gets a plane fit and one class of :data:`CLASSES`:
+
+- ``ground``: near-horizontal, at the level of the mesh's lowest points, at
+  least the minimum plane area, and touching the mesh border (terrain) or
+  facing down (the floor of a closed model);
+- ``object``: a raised part on the roof — a connected group of segments
+  that are not ground, do not touch the mesh border, are bounded only by
+  roof planes which they rise above, and together are small (chimneys,
+  water tanks, antennas).  An up-facing segment belongs to such a group only
+  when it touches nothing but the group (a chimney's cap, a tank's lid);
+- ``roof``: faces up, tilted at most ``max_tilt_deg``, at least the minimum
+  plane area — ``max(min_area_fraction x largest candidate,
+  min_area_edge_factor x median edge²)`` — and ``min_width`` wide on
+  average, with face normals that agree (spread at most
+  ``max_normal_spread_deg``: two walls merged into one segment are no roof),
+  and at least ``min_height_above_ground`` above the ground (cars are not roofs);
+  a candidate smaller than ``isolated_max_area_fraction`` of the largest must
+  share ``min_carrier_contact`` of its border with walls or other candidates
+  (planar bits of a tree crown are bordered by the crown);
+- ``wall``: within ``90 - max_tilt_deg`` of vertical;
+- ``other``: the rest (small fragments, downward-facing overhangs).
+
+Adjacent roof segments that lie on one plane (normals within
+``join_angle_deg``, joint RMS at most ``join_rms_factor`` x median edge
+above the larger of the two) become one roof plane.  A segment that spans
+two true planes stays one plane: the evaluation must see that defect.
+
+Per roof plane the attributes of :func:`plane_records`; per building the
+count, areas and a roof-type guess from the planes' slopes, aspects and
+adjacency (:func:`roof_type`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from rooftops.config import RoofConfig
+from rooftops.core.planes import Moments, plane_fit
+from rooftops.core.topology import Topology, region_boundaries
+from rooftops.roofs.outline import boundary_loops, plane_outline
+from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
+
+CLASSES = ("roof", "wall", "ground", "object", "other")
+ROOF, WALL, GROUND, OBJECT, OTHER = range(len(CLASSES))
+
+
+@dataclass
+class SegmentPlanes:
+    """Area-weighted plane fit of every segment (local frame).
+
+    area (k,) 3D area, normal (k, 3) unit, facing the faces, centre (k, 3),
+    offset (k,) with normal . x = offset, rms (k,) RMS distance of the faces,
+    spread (k,) degrees: arccos of the length of the area-weighted mean face
+    normal (0 for a plane; two perpendicular walls in one segment give 45)
+    """
+
+    area: np.ndarray
+    normal: np.ndarray
+    centre: np.ndarray
+    offset: np.ndarray
+    rms: np.ndarray
+    spread: np.ndarray
+    moments: Moments
+
+
+def segment_planes(label: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, areas: np.ndarray) -> SegmentPlanes:
+    """Plane fit of each label 0..k-1 of faces (m, 3) with face normals (m, 3), areas (m,)."""
+    k = int(label.max()) + 1
+    mom = Moments.of_faces(vertices[faces], areas).reduce(label, k)
+    normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
+    facing = np.stack([np.bincount(label, weights=normals[:, d] * areas, minlength=k) for d in range(3)], axis=1)
+    normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
+    coherence = np.linalg.norm(facing, axis=1) / np.maximum(mom.area, 1e-300)
+    spread = np.degrees(np.arccos(np.clip(coherence, 0.0, 1.0)))
+    return SegmentPlanes(mom.area, normal, centre, np.einsum("ij,ij->i", normal, centre), rms, spread, mom)
+
+
+@dataclass
+class Adjacency:
+    """Segment adjacency over manifold edges: pairs i < j (p,), (p,), shared
+    boundary length (p,), mean height of the shared boundary (p,); and per
+    segment (k,) whether it touches the mesh border, and its perimeter."""
+
+    i: np.ndarray
+    j: np.ndarray
+    length: np.ndarray
+    height: np.ndarray
+    border: np.ndarray
+    perimeter: np.ndarray
+
+    def matrix(self, k: int, keep: np.ndarray | None = None) -> sp.csr_matrix:
+        """Symmetric (k, k) adjacency, optionally only pairs ``keep`` (p,) bool."""
+        i, j = (self.i, self.j) if keep is None else (self.i[keep], self.j[keep])
+        data = np.ones(2 * len(i), dtype=bool)
+        return sp.csr_matrix((data, (np.r_[i, j], np.r_[j, i])), shape=(k, k))
+
+
+def segment_adjacency(label: np.ndarray, vertices: np.ndarray, topo: Topology) -> Adjacency:
+    k = int(label.max()) + 1
+    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
+    i, j, length, zsum, zcount, perimeter = region_boundaries(label, topo, vertices[:, 2:3], lengths)
+    border_faces = np.flatnonzero((topo.edge_count[topo.face_edges] == 1).any(axis=1))
+    border = np.zeros(k, dtype=bool)
+    border[label[border_faces]] = True
+    return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter)
+
+
+def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig) -> np.ndarray:
+    """Class (k,) of every segment, indices into :data:`CLASSES`."""
+    k = len(planes.area)
+    nz = planes.normal[:, 2]
+    zmin, zmax = z_range
+    cls = np.full(k, OTHER, dtype=np.int64)
+    up = nz >= np.cos(np.radians(config.max_tilt_deg))
+    cls[np.abs(nz) < np.cos(np.radians(config.max_tilt_deg))] = WALL
+    min_area = config.min_area_edge_factor * scale**2
+    if up.any():
+        min_area = max(min_area, config.min_area_fraction * planes.area[up].max())
+    big = planes.area >= min_area
+    low = planes.centre[:, 2] - zmin <= config.ground_height_fraction * max(zmax - zmin, 1e-9)
+    level = np.abs(nz) >= np.cos(np.radians(config.ground_max_tilt_deg))
+    ground = level & low & big & (adj.border | (nz < 0))
+    cls[ground] = GROUND
+    wide = 2.0 * planes.area >= config.min_width * adj.perimeter
+    planar = planes.spread <= config.max_normal_spread_deg
+    ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
+    raised = planes.centre[:, 2] - ground_z >= config.min_height_above_ground
+    roof = up & big & wide & planar & raised & ~ground
+    # small candidates bordered mostly by neither walls nor other candidates (tree crowns) are no roofs
+    if roof.any():
+        carrier = roof | (cls == WALL)
+        contact = (np.bincount(adj.i, adj.length * carrier[adj.j], minlength=k)
+                   + np.bincount(adj.j, adj.length * carrier[adj.i], minlength=k))
+        inner = np.bincount(adj.i, adj.length, minlength=k) + np.bincount(adj.j, adj.length, minlength=k)
+        carried = contact >= config.min_carrier_contact * np.maximum(inner, 1e-12)
+        small = planes.area < config.isolated_max_area_fraction * planes.area[roof].max()
+        roof &= carried | ~small
+    cls[roof] = ROOF
+    objects = _roof_objects(cls, planes, adj, config)
+    cls[objects] = OBJECT
+    return cls
+
+
+def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config: RoofConfig) -> np.ndarray:
+    """(k,) bool: segments of raised parts bounded only by roof planes."""
+    k = len(cls)
+    roof = cls == ROOF
+    part = (cls != GROUND) & ~adj.border & ~roof
+    # up-facing "roof" segments join a part group when they touch only parts (caps, lids)
+    touches_non_part = np.zeros(k, dtype=bool)
+    for a, b in ((adj.i, adj.j), (adj.j, adj.i)):
+        touches_non_part[a[~part[b]]] = True
+    part |= roof & ~touches_non_part & ~adj.border
+    if not part.any():
+        return part
+    inner = part[adj.i] & part[adj.j]
+    _, comp = connected_components(adj.matrix(k, inner), directed=False)
+    comp = np.where(part, comp, -1)
+    n = int(comp.max()) + 1
+    area = np.bincount(comp[part], weights=planes.area[part], minlength=n)
+    # contacts of each group with segments outside it: only roof planes, and
+    # each below the centroid of the group's segment that makes it (a chimney
+    # stands on the roof; a dormer's walls carry roof planes on top)
+    ok = np.ones(n, dtype=bool)
+    base_len = np.zeros(n)
+    for a, b in ((adj.i, adj.j), (adj.j, adj.i)):
+        outside = (comp[a] >= 0) & (comp[b] != comp[a])
+        g = comp[a[outside]]
+        bad = ~roof[b[outside]] | (adj.height[outside] >= planes.centre[a[outside], 2])
+        ok[g[bad]] = False
+        np.add.at(base_len, g, adj.length[outside])
+    roof_area = planes.area[roof & ~part].sum()
+    ok &= (base_len > 0) & (area <= config.object_max_area_fraction * roof_area)
+    return part & ok[np.maximum(comp, 0)]
+
+
+def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: float, config: RoofConfig) -> np.ndarray:
+    """Roof-plane id (k,) per segment (-1 off roof planes), 0..p-1 by decreasing area.
+
+    Adjacent roof segments are joined greedily, most parallel pair first,
+    while the joined plane stays within the angle and RMS tolerances.
+    """
+    k = len(cls)
+    roof = cls == ROOF
+    parent = np.arange(k)
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    mom = planes.moments
+    area, first, second = mom.area.copy(), mom.first.copy(), mom.second.copy()
+    normal, rms = planes.normal.copy(), planes.rms.copy()
+    cand = roof[adj.i] & roof[adj.j]
+    pi, pj = adj.i[cand], adj.j[cand]
+    cos = np.abs(np.einsum("ij,ij->i", normal[pi], normal[pj]))
+    limit = np.cos(np.radians(config.join_angle_deg))
+    for t in np.argsort(-cos, kind="stable"):
+        a, b = find(pi[t]), find(pj[t])
+        if a == b or abs(normal[a] @ normal[b]) < limit:
+            continue
+        n_ab, _, rms_ab = plane_fit(area[a] + area[b], first[a] + first[b], second[a] + second[b])
+        if rms_ab > max(rms[a], rms[b]) + config.join_rms_factor * scale:
+            continue
+        parent[b] = a
+        area[a] += area[b]
+        first[a] += first[b]
+        second[a] += second[b]
+        normal[a] = n_ab if n_ab @ normal[a] >= 0 else -n_ab
+        rms[a] = rms_ab
+    root = np.array([find(a) for a in range(k)])
+    ids = np.full(k, -1, dtype=np.int64)
+    roots = np.unique(root[roof])
+    # number planes by decreasing area (ties by lowest segment id)
+    order = roots[np.lexsort((roots, -area[roots]))]
+    rank = np.full(k, -1, dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    ids[roof] = rank[root[roof]]
+    return ids
+
+
+@dataclass
+class RoofPlanes:
+    """Roof planes of a segmented mesh.
+
+    segment_class : (k,) index into :data:`CLASSES` per segment
+    segment_plane : (k,) roof-plane id per segment, -1 off roof planes
+    segment_object: (k,) roof-object id per segment, -1 elsewhere
+    planes        : per roof plane, the records of :func:`plane_records`
+    objects       : per roof object: id, segments, faces, area, height range
+    building      : roof-plane count, areas, heights, roof type
+    """
+
+    segment_class: np.ndarray
+    segment_plane: np.ndarray
+    segment_object: np.ndarray
+    planes: list
+    objects: list
+    building: dict
+    segment_outlines: dict
+
+
+def find_roof_planes(
+    label: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    topo: Topology,
+    scale: float,
+    config: RoofConfig = RoofConfig(),
+    offset: np.ndarray | None = None,
+) -> RoofPlanes:
+    """Classify segments ``label`` (m,) of a z-up mesh and describe its roof planes.
+
+    vertices (n, 3) local coordinates, faces (m, 3), normals (m, 3) and
+    areas (m,) of the faces, topo the faces' topology, scale the median edge
+    length.  ``offset`` (3,) is added to every output coordinate (the local
+    origin in the z-up world frame).
+    """
+    offset = np.zeros(3) if offset is None else np.asarray(offset, float)
+    k = int(label.max()) + 1
+    seg = segment_planes(label, vertices, faces, normals, areas)
+    adj = segment_adjacency(label, vertices, topo)
+    z = vertices[faces.reshape(-1), 2]
+    z_range = (float(z.min()), float(z.max()))
+    cls = classify_segments(seg, adj, z_range, scale, config)
+    plane_of_segment = join_planes(cls, seg, adj, scale, config)
+    face_plane = plane_of_segment[label]
+    p = int(plane_of_segment.max()) + 1
+
+    # roof objects: connected groups of object segments
+    obj = cls == OBJECT
+    _, comp = connected_components(adj.matrix(k, obj[adj.i] & obj[adj.j]), directed=False)
+    _, obj_id = np.unique(np.where(obj, comp, -1), return_inverse=True)
+    obj_id = np.where(obj, obj_id - (0 if obj.all() else 1), -1)
+
+    tolerance = config.outline_tolerance_factor * scale
+    min_part = config.min_area_edge_factor * scale**2  # outline parts smaller than the smallest plane are dropped
+    planes = plane_records(face_plane, p, vertices, faces, normals, areas, topo, tolerance, min_part, config, offset)
+    adjacent = np.zeros((p, p), dtype=bool)
+    pa, pb = plane_of_segment[adj.i], plane_of_segment[adj.j]
+    both = (pa >= 0) & (pb >= 0) & (pa != pb)
+    adjacent[pa[both], pb[both]] = adjacent[pb[both], pa[both]] = True
+    for rec in planes:
+        rec["adjacent"] = [int(x) for x in np.flatnonzero(adjacent[rec["id"]])]
+        rec["segments"] = [int(x) for x in np.flatnonzero(plane_of_segment == rec["id"])]
+    slope = np.array([r["slope_deg"] for r in planes])
+    aspect = np.array([r["aspect_deg"] if r["aspect_deg"] is not None else 0.0 for r in planes])
+    kind = roof_type(slope, aspect, adjacent, config)
+
+    objects = []
+    for o in range(int(obj_id.max()) + 1):
+        members = np.flatnonzero(obj_id == o)
+        in_obj = np.isin(label, members)
+        zo = vertices[faces[in_obj].reshape(-1), 2] + offset[2]
+        objects.append({
+            "id": o, "segments": [int(x) for x in members], "faces": int(in_obj.sum()),
+            "area": float(seg.area[members].sum()), "min_height": float(zo.min()), "max_height": float(zo.max()),
+        })
+
+    ground = cls == GROUND
+    ground_z = float(np.average(seg.centre[ground, 2], weights=seg.area[ground])) + offset[2] if ground.any() else z_range[0] + offset[2]
+    roof_area = float(sum(r["area"] for r in planes))
+    building = {
+        "roof_plane_count": p,
+        "roof_area": roof_area,
+        "roof_footprint_area": float(sum(r["footprint_area"] for r in planes)),
+        "roof_type": kind,
+        "roof_type_code": ROOF_TYPES[kind],
+        "roof_objects": len(objects),
+        "ground_height": ground_z,
+        "eave_height": float(min((r["min_height"] for r in planes), default=ground_z)),
+        "ridge_height": float(max((r["max_height"] for r in planes), default=ground_z)),
+        "segment_classes": {c: int((cls == i).sum()) for i, c in enumerate(CLASSES)},
+    }
+    # outlines of the other classified segments (walls, objects) for CityJSON
+    others = np.where(np.isin(cls, (WALL, OBJECT))[label], label, -1)
+    outlines = {}
+    loops = boundary_loops(faces, others, topo)
+    for s, rings in loops.items():
+        outlines[int(s)], _ = plane_outline([vertices[r] for r in rings], seg.normal[s], seg.centre[s], tolerance, min_part)
+        outlines[int(s)] = [(o + offset, [h + offset for h in hs]) for o, hs in outlines[int(s)]]
+    return RoofPlanes(cls, plane_of_segment, obj_id, planes, objects, building, outlines)
+
+
+def plane_records(face_plane, p, vertices, faces, normals, areas, topo, tolerance, min_part, config: RoofConfig, offset) -> list:
+    """Attributes of roof planes 0..p-1 of faces labelled ``face_plane`` (m,).
+
+    id, faces, area (3D: that of the outline polygons in the plane, which
+    noise does not inflate as it does the faces' areas), mesh_area (sum of
+    the faces' areas), footprint_area (horizontal projection),
+    slope_deg, aspect_deg (None for flat planes), normal, offset
+    (normal . x = offset, z-up world frame), rms, min/max height, centroid,
+    and the outline: polygons ``{"outer": [[x, y, z], ...], "holes": [...]}``.
+    """
+    if p == 0:
+        return []
+    on = face_plane >= 0
+    fp = face_plane[on]
+    fit = segment_planes(fp, vertices, faces[on], normals[on], areas[on])
+    normal, centre, rms, mesh_area = fit.normal, fit.centre, fit.rms, fit.area
+    count = np.bincount(fp, minlength=p)
+    zf = vertices[faces[on], 2]
+    zlo = np.full(p, np.inf)
+    zhi = np.full(p, -np.inf)
+    np.minimum.at(zlo, fp, zf.min(axis=1))
+    np.maximum.at(zhi, fp, zf.max(axis=1))
+    slope = np.degrees(np.arccos(np.clip(normal[:, 2], -1.0, 1.0)))
+    aspect = aspect_deg(normal, config.north_deg)
+    world_centre = centre + offset
+    loops = boundary_loops(faces, face_plane, topo)
+    out = []
+    for i in range(p):
+        rings = loops.get(i, [])
+        outline, area = plane_outline([vertices[r] for r in rings], normal[i], centre[i], tolerance, min_part)
+        out.append({
+            "id": i,
+            "faces": int(count[i]),
+            "area": area,
+            "mesh_area": float(mesh_area[i]),
+            "footprint_area": float(area * normal[i, 2]),
+            "slope_deg": float(slope[i]),
+            "aspect_deg": None if slope[i] <= config.flat_slope_deg else float(aspect[i]),
+            "normal": [float(x) for x in normal[i]],
+            "offset": float(normal[i] @ world_centre[i]),
+            "rms": float(rms[i]),
+            "min_height": float(zlo[i] + offset[2]),
+            "max_height": float(zhi[i] + offset[2]),
+            "centroid": [float(x) for x in world_centre[i]],
+            "outline": [
+                {"outer": (o + offset).tolist(), "holes": [(h + offset).tolist() for h in hs]} for o, hs in outline
+            ],
+        })
+    return out

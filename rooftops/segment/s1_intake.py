@@ -1,0 +1,145 @@
+"""Stage 1, intake: repair a mesh for segmentation while keeping the input face order.
+
+Merges duplicate vertices, drops zero-area and duplicate faces and moves the
+mesh to a local origin, remembering how every input face maps to a kept face
+so that outputs line up with the input file face by face.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rooftops.config import IntakeConfig
+from rooftops.core.mesh import Mesh, MeshError, unique_rows
+from rooftops.core.topology import cross3
+
+
+@dataclass(frozen=True)
+class Intake:
+    """Result of :func:`intake`.
+
+    mesh        : the repaired mesh
+    face_source : (m,) index of the input face each kept face comes from
+    input_to_kept : (m_in,) kept face that stands for each input face
+        (itself, its duplicate twin, or the neighbour of a dropped degenerate face)
+    input_vertices, input_faces : the input arrays as read (world coordinates)
+    """
+
+    mesh: Mesh
+    face_source: np.ndarray
+    input_to_kept: np.ndarray
+    input_vertices: np.ndarray
+    input_faces: np.ndarray
+    stats: dict
+
+
+_UP_ROTATIONS = {
+    "z": np.eye(3),
+    # y-up (glTF convention) to z-up: (x, y, z) -> (x, -z, y)
+    "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+}
+
+
+def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z", name: str = "mesh") -> Intake:
+    """Repair a mesh for segmentation without losing the input face order.
+
+    vertices : (n, 3) world coordinates (float64 kept throughout)
+    faces    : (m, 3) vertex indices
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise MeshError(f"{name}: vertices must be an (n, 3) array, got shape {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise MeshError(f"{name}: the mesh has no triangle faces")
+    faces = faces.astype(np.int64)
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise MeshError(f"{name}: face indices refer to vertices that do not exist")
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        raise MeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates (first: #{int(np.argmax(bad))})")
+
+    rotation = _UP_ROTATIONS[up]
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.reshape(-1)] = True
+    origin = vertices[used].min(axis=0)
+    local = vertices - origin
+    if up != "z":
+        local = local @ rotation.T
+
+    # scale for tolerances: median edge length of the input
+    lengths = np.linalg.norm(local[faces[:, [1, 2, 0]]] - local[faces], axis=2)
+    scale = float(np.median(lengths[lengths > 0])) if np.any(lengths > 0) else 0.0
+    if scale == 0.0:
+        raise MeshError(f"{name}: all faces are degenerate (zero size)")
+
+    # merge duplicate vertices on a quantised grid
+    tol = config.merge_tolerance * scale
+    keys = np.round(local / tol).astype(np.int64) if tol > 0 else local
+    first, vmap = unique_rows(keys)
+    new_vertices = local[first]
+    f = vmap[faces]
+
+    # drop degenerate faces (repeated vertex or zero area) and duplicates
+    v0 = new_vertices[f[:, 0]]
+    area2 = np.linalg.norm(cross3(new_vertices[f[:, 1]] - v0, new_vertices[f[:, 2]] - v0), axis=1)
+    repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
+    degenerate = repeated | (area2 <= 2 * config.min_face_area * scale**2)
+    sorted_f = np.sort(f, axis=1)
+    nv = len(new_vertices)
+    if nv < 2_000_000:  # one int64 key per vertex triple
+        key = (sorted_f[:, 0] * nv + sorted_f[:, 1]) * nv + sorted_f[:, 2]
+        order = np.lexsort((np.arange(len(f)), degenerate, key))
+    else:
+        order = np.lexsort((np.arange(len(f)), degenerate, sorted_f[:, 2], sorted_f[:, 1], sorted_f[:, 0]))
+    s = sorted_f[order]
+    new_group = np.ones(len(f), dtype=bool)
+    new_group[1:] = np.any(s[1:] != s[:-1], axis=1)
+    group = np.cumsum(new_group) - 1
+    group_first = order[new_group]  # representative of each distinct vertex triple
+    twin = np.empty(len(f), dtype=np.int64)
+    twin[order] = group_first[group]
+    keep = (~degenerate) & (twin == np.arange(len(f)))
+    if not keep.any():
+        raise MeshError(f"{name}: all faces are degenerate (zero area)")
+    kept_index = np.full(len(f), -1, dtype=np.int64)
+    kept_index[keep] = np.arange(int(keep.sum()))
+    input_to_kept = np.where(degenerate, -1, kept_index[twin])
+
+    # degenerate faces stand in for a kept face sharing one of their vertices
+    lost = np.flatnonzero(input_to_kept < 0)
+    if len(lost):
+        kept_faces = f[keep]
+        vertex_face = np.full(len(new_vertices), -1, dtype=np.int64)
+        vertex_face[kept_faces.reshape(-1)] = np.repeat(np.arange(len(kept_faces)), 3)
+        cand = vertex_face[f[lost]]
+        best = cand.max(axis=1)
+        best[best < 0] = 0  # isolated degenerate face: any valid label will do
+        input_to_kept[lost] = best
+
+    kept_faces = f[keep]
+    # drop vertices no kept face uses
+    used_v = np.zeros(len(new_vertices), dtype=bool)
+    used_v[kept_faces.reshape(-1)] = True
+    renumber = np.cumsum(used_v) - 1
+    mesh = Mesh(
+        vertices=new_vertices[used_v],
+        faces=renumber[kept_faces],
+        origin=origin,
+        rotation=rotation,
+    )
+    if len(mesh.faces) < 2:
+        raise MeshError(f"{name}: a mesh of {len(mesh.faces)} triangle cannot be segmented (need at least 2)")
+    stats = {
+        "input_vertices": int(len(vertices)),
+        "input_faces": int(len(faces)),
+        "merged_vertices": int(len(vertices) - len(new_vertices)),
+        "dropped_degenerate_faces": int(degenerate.sum()),
+        "dropped_duplicate_faces": int((~degenerate & ~keep).sum()),
+        "vertices": int(len(mesh.vertices)),
+        "faces": int(len(mesh.faces)),
+        "median_edge_length": scale,
+    }
+    return Intake(mesh, np.flatnonzero(keep), input_to_kept, vertices, faces, stats)

@@ -1,0 +1,120 @@
+"""Feature-preserving normal filtering for noisy (photogrammetric) meshes.
+
+Face normals from the most planar nearby patch (in the spirit of robust
+normal estimation by neighbourhood selection), refined by bilateral
+filtering (Zheng et al., "Bilateral normal filtering for mesh denoising",
+TVCG 2011) over the faces that share a vertex.  The filtered normals drive the sharp-edge test and the
+curvature tensor, while plane fits keep the measured vertex positions
+(moving vertices to match the normals, as Sun et al. 2007 do, folds
+triangles at this noise level).  It is not part of the thesis's method: on a noisy mesh
+every edge looks "sharp" to a dihedral-angle test, so the sharp-feature
+stage needs normals with the noise taken out.  In ``auto`` mode it runs only
+on meshes whose median dihedral angle shows such noise; clean meshes pass
+through unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from rooftops.config import DenoiseConfig
+from rooftops.core.topology import (
+    dihedral_angles,
+    face_normals,
+    topology,
+    vertex_face_matrix,
+)
+
+
+def _median_dihedral(normals, vertices, faces, topo) -> float:
+    """Median unsigned dihedral angle over manifold edges, in degrees."""
+    beta = np.abs(dihedral_angles(normals, vertices, faces, topo))[topo.manifold]
+    return float(np.degrees(np.median(beta))) if len(beta) else 0.0
+
+
+def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
+    """Robust face normals (m, 3) from the most planar nearby patch, and
+    vertices (n, 3) projected onto their best patch's plane.
+
+    Every vertex has a patch: the vertices reached within ``radius`` along the
+    mesh (:func:`rooftops.segment.s4_curvature.neighbourhoods`), with its least-squares
+    plane and residual (smallest covariance eigenvalue).  Each vertex adopts,
+    among its neighbours' patches, the one with the lowest residual plus
+    squared distance of the vertex to the patch plane, and each face the
+    best of its three vertices' — near a crease that is a patch lying wholly
+    on the face's own side, so the crease stays sharp while the noise is
+    averaged over the whole patch.  Projecting every vertex onto the plane of
+    its best patch removes the noise across the surface the same way.
+    """
+    from rooftops.config import CurvatureConfig
+    from rooftops.segment.s4_curvature import neighbourhoods
+
+    n = len(vertices)
+    geometric, areas = face_normals(vertices, faces)
+    vnormal = vertex_face_matrix(faces, n) @ (geometric * areas[:, None])
+    w = neighbourhoods(vertices, topo, CurvatureConfig(neighbourhood="geodesic"), radius, vnormal)
+    count = np.asarray(w.sum(axis=1)).reshape(-1)
+    x = vertices - vertices.mean(axis=0)
+    mu = (w @ x) / count[:, None]
+    pairs = np.einsum("ni,nj->nij", x, x).reshape(n, 9)
+    cov = (w @ pairs).reshape(n, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
+    values, vectors = np.linalg.eigh(cov)
+    normal, residual = vectors[:, :, 0], values[:, 0]
+    # orient each patch plane along the patch's summed face normals (single
+    # noisy faces may be folded over; the patch sum is not)
+    facing = w @ vnormal
+    normal *= np.where(np.einsum("ij,ij->i", normal, facing) < 0, -1.0, 1.0)[:, None]
+    # best patch among each vertex's neighbours (sparse row-wise argmin): the
+    # patch residual plus the squared distance of the vertex to that plane, so
+    # that a vertex keeps to patches on its own side of a crease
+    rows = np.repeat(np.arange(n), np.diff(w.indptr))
+    off = np.einsum("ij,ij->i", x[rows] - mu[w.indices], normal[w.indices])
+    order = np.lexsort((residual[w.indices] + off * off, rows))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = rows[order][1:] != rows[order][:-1]
+    best = np.empty(n, dtype=np.int64)
+    best[rows[order][first]] = w.indices[order][first]
+    cand = best[faces]
+    pick = cand[np.arange(len(faces)), np.argmin(residual[cand], axis=1)]
+    offset = np.einsum("ij,ij->i", x - mu[best], normal[best])
+    projected = vertices - offset[:, None] * normal[best]
+    return normal[pick], projected
+
+
+def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float, topo=None, normals=None):
+    """Geometry for the analysis: vertices (n, 3), face normals (m, 3), info dict.
+
+    The mesh as it is when it is clean (or ``mode`` is off); on a noisy mesh,
+    the vertices and normals of :func:`patch_normals`, the normals refined by
+    a few bilateral iterations.  ``topo`` and the geometric face ``normals``
+    may be passed in when the caller has them.
+    """
+    if normals is None:
+        normals = face_normals(vertices, faces)[0]
+    topo = topology(faces) if topo is None else topo
+    ef = topo.edge_faces[topo.manifold]
+    cos = np.einsum("ij,ij->i", normals[ef[:, 0]], normals[ef[:, 1]])
+    # median angle > threshold  <=>  more than half the edges bend more than it
+    noisy = np.mean(cos < np.cos(np.radians(config.auto_threshold_deg))) > 0.5 if len(cos) else False
+    med = float(np.degrees(np.arccos(np.clip(np.median(cos[:: max(1, len(cos) // 100_000)]), -1, 1)))) if len(cos) else 0.0
+    apply = config.mode == "on" or (config.mode == "auto" and noisy)
+    info = {"applied": bool(apply), "median_dihedral_deg": med}
+    if not apply:
+        return vertices, normals, info
+    areas = face_normals(vertices, faces)[1]  # of the measured faces
+    normals, vertices = patch_normals(vertices, faces, topo, config.patch_radius_factor * scale)
+    n, m = len(vertices), len(faces)
+    vf = vertex_face_matrix(faces, n)
+    ff = (vf.T @ vf).tocoo()  # faces sharing at least one vertex (incl. itself)
+    i, j = ff.row, ff.col
+    centre = vertices[faces].mean(axis=1)
+    ds2 = np.einsum("ij,ij->i", centre[i] - centre[j], centre[i] - centre[j])
+    ws = areas[j] * np.exp(-ds2 / (2.0 * (config.sigma_spatial * scale) ** 2))
+    for _ in range(config.normal_iterations):
+        dn2 = np.einsum("ij,ij->i", normals[i] - normals[j], normals[i] - normals[j])
+        w = ws * np.exp(-dn2 / (2.0 * config.sigma_normal**2))
+        normals = sp.csr_matrix((w, (i, j)), shape=(m, m)) @ normals
+        normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
+    info["filtered_median_dihedral_deg"] = _median_dihedral(normals, vertices, faces, topo)
+    return vertices, normals, info

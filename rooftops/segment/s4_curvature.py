@@ -1,0 +1,241 @@
+"""Normal-cycle curvature tensor (Cohen-Steiner & Morvan 2003), ALGORITHM.md §2.
+
+For every vertex v and neighbourhood B(v)::
+
+    T(v) = 1/area(B) * sum_{e in B} beta(e) * |e ∩ B| * ê êᵀ
+
+B(v) is either the geodesic disk of radius r — the vertices reached from v by
+walking mesh edges without leaving the ball of radius r — or the n-ring.  An
+edge counts with the share of its two endpoints that lie in B(v) (the whole
+length inside, half at the rim), and area(B) is the sum of the barycentric
+vertex areas in B(v), so both sums are one sparse product ``R @ star``
+of the neighbourhood matrix R with per-vertex "half-star" sums.  There is no
+per-vertex Python loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from rooftops.config import CurvatureConfig
+from rooftops.core.topology import (
+    Topology,
+    cross3,
+    dihedral_angles,
+    vertex_adjacency,
+    vertex_face_matrix,
+)
+
+
+@dataclass(frozen=True)
+class Curvature:
+    """Per-vertex principal curvatures and directions.
+
+    k_min, k_max : (n,) principal curvatures, |k_min| <= |k_max| (signed:
+        positive on convex parts for outward-facing normals)
+    d_min, d_max : (n, 3) unit principal directions of k_min and k_max
+    normal       : (n, 3) the vertex normal whose tangent plane holds the directions
+    boundary     : (n, 2) (|k_min|, |k_max|) of the tensor *with* sharp edges,
+        the curvature used for region boundaries in merging
+    radius       : the neighbourhood radius used (inf for ring neighbourhoods)
+    """
+
+    k_min: np.ndarray
+    k_max: np.ndarray
+    d_min: np.ndarray
+    d_max: np.ndarray
+    normal: np.ndarray
+    boundary: np.ndarray
+    radius: float
+
+    @property
+    def features(self) -> np.ndarray:
+        """(n, 2) (|k_min|, |k_max|), the classification feature."""
+        return np.stack([np.abs(self.k_min), np.abs(self.k_max)], axis=1)
+
+
+def _ball(vertices, topo, radius, vnormal):
+    """Pairs (k, 2) of vertices closer than ``radius`` (KD-tree), the rows
+    whose ball also catches another sheet of the surface (vertices with
+    opposite normals), and those rows recomputed by the mesh walk (COO)."""
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(vertices).query_pairs(radius, output_type="ndarray")
+    vn = vnormal.astype(np.float32)
+    other_sheet = np.einsum("ij,ij->i", vn[pairs[:, 0]], vn[pairs[:, 1]]) < 0
+    suspect = np.unique(pairs[other_sheet].reshape(-1))
+    walked = _walk(vertices, topo, suspect, 64, radius).tocoo() if len(suspect) else None
+    return pairs, suspect, walked
+
+
+def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig, radius: float, vnormal: np.ndarray) -> sp.csr_matrix:
+    """Boolean-valued (n, n) matrix: row v holds the vertices of B(v).
+
+    Geodesic: the vertices reached from v along mesh edges without leaving
+    the ball of ``radius``.  That set is the Euclidean ball (found with a
+    KD-tree) except where the ball also catches another sheet of the surface
+    (a thin parapet, the far side of a steep ridge); rows whose ball holds
+    vertices with opposite normals (``vnormal``, (n, 3)) are recomputed by
+    the mesh walk.
+    """
+    n = len(vertices)
+    if config.neighbourhood == "ring":
+        return _walk(vertices, topo, np.arange(n), config.rings, None)
+    pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
+    keep = np.ones(n, dtype=bool)
+    keep[suspect] = False
+    i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
+    ok = keep[i]
+    rows = [i[ok]] + ([suspect[walked.row]] if walked is not None else [])
+    cols = [j[ok]] + ([walked.col] if walked is not None else [])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    return sp.csr_matrix((np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(n, n))
+
+
+def neighbourhood_sums(vertices, topo, config: CurvatureConfig, radius: float, vnormal, values: np.ndarray) -> np.ndarray:
+    """Σ over u in B(v) of values[u], (n, k), for every vertex v.
+
+    The same neighbourhoods as :func:`neighbourhoods`, summed straight from
+    the KD-tree pairs (no n x n matrix is built on the fast path).
+    """
+    n = len(vertices)
+    if config.neighbourhood == "ring":
+        return neighbourhoods(vertices, topo, config, radius, vnormal) @ values
+    pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
+    # R = I + U + U^T with U the upper-triangle pairs: half the matrix to build
+    upper = sp.csr_matrix((np.ones(len(pairs), dtype=np.float32), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    out = values + upper @ values + upper.T @ values
+    if walked is not None:
+        out[suspect] = sp.csr_matrix((walked.data, (walked.row, walked.col)), shape=(len(suspect), n)) @ values
+    return out
+
+
+def _walk(vertices, topo, starts, steps, radius):
+    """Rows ``starts`` of the neighbourhood matrix by a breadth-first walk
+    along mesh edges, each step masked to the ball of ``radius`` (or
+    unmasked for n-rings, radius None).  Returns a (len(starts), n) matrix.
+    """
+    n = len(vertices)
+    k = len(starts)
+    adj = vertex_adjacency(topo.edges, n).astype(np.float32)
+    reached = sp.csr_matrix((np.ones(k, dtype=np.float32), (np.arange(k), starts)), shape=(k, n))
+    frontier = reached
+    for _ in range(steps):
+        cand = (frontier @ adj).tocsr()
+        cand.data[:] = 1.0
+        cand = (cand - cand.multiply(reached)).tocsr()
+        cand.eliminate_zeros()
+        if radius is not None and cand.nnz:
+            rows = starts[np.repeat(np.arange(k), np.diff(cand.indptr))]
+            d = vertices[cand.indices] - vertices[rows]
+            cand.data[np.einsum("ij,ij->i", d, d) > radius * radius] = 0.0
+            cand.eliminate_zeros()
+        if cand.nnz == 0:
+            break
+        reached = (reached + cand).tocsr()
+        frontier = cand
+    reached.data[:] = 1.0
+    return reached
+
+
+def _sym6(vectors: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """(e, 6) weight * ê êᵀ as (xx, xy, xz, yy, yz, zz)."""
+    x, y, z = vectors.T
+    return weight[:, None] * np.stack([x * x, x * y, x * z, y * y, y * z, z * z], axis=1)
+
+
+def _full(t6: np.ndarray) -> np.ndarray:
+    xx, xy, xz, yy, yz, zz = t6.T
+    return np.stack([xx, xy, xz, xy, yy, yz, xz, yz, zz], axis=1).reshape(-1, 3, 3)
+
+
+def curvature_tensor(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    topo: Topology,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    sharp_edge: np.ndarray,
+    config: CurvatureConfig = CurvatureConfig(),
+    scale: float = 1.0,
+) -> Curvature:
+    """Principal curvatures and directions of every vertex.
+
+    vertices (n, 3), faces (m, 3), normals/areas of the faces (m, 3)/(m,),
+    sharp_edge (e,) bool, scale: the median edge length (radius unit).
+    """
+    n = len(vertices)
+    radius = config.radius_factor * scale if config.neighbourhood == "geodesic" else np.inf
+    vf = vertex_face_matrix(faces, n)
+    vnormal = vf @ (normals * areas[:, None])
+    vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
+
+    beta = dihedral_angles(normals, vertices, faces, topo)
+    vec = vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]]
+    unit = vec / np.maximum(np.linalg.norm(vec, axis=1), 1e-300)[:, None]
+    length = np.linalg.norm(vec, axis=1)
+    smooth = np.where(sharp_edge, 0.0, beta) * length
+    parts = np.concatenate([_sym6(unit, smooth), _sym6(unit, beta * length - smooth)], axis=1)
+    e = len(topo.edges)
+    half = sp.csr_matrix(
+        (np.full(2 * e, 0.5), (topo.edges.reshape(-1), np.repeat(np.arange(e), 2))), shape=(n, e)
+    )
+    vertex_area = (vf @ areas) / 3.0
+    # one pass over the neighbourhoods: the 12 tensor sums and area(B)
+    summed = neighbourhood_sums(vertices, topo, config, radius, vnormal, np.c_[half @ parts, vertex_area])
+    area = np.maximum(summed[:, 12], 1e-300)
+    t_smooth = summed[:, :6] / area[:, None]
+    t_full = t_smooth + summed[:, 6:12] / area[:, None]
+
+    tensor = _full(t_full) if config.include_sharp_edges else _full(t_smooth)
+    k_min, k_max, d_min, d_max = principal(tensor, vnormal)
+    if config.include_sharp_edges:
+        boundary = np.stack([np.abs(k_min), np.abs(k_max)], axis=1)
+    else:
+        bmin, bmax, _, _ = principal(_full(t_full), vnormal)
+        boundary = np.stack([np.abs(bmin), np.abs(bmax)], axis=1)
+    return Curvature(k_min, k_max, d_min, d_max, vnormal, boundary, float(radius))
+
+
+def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (n, 3) spanning the plane normal to each ``normal``."""
+    helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = cross3(normal, helper)
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    return e1, cross3(normal, e1)
+
+
+def principal(tensor: np.ndarray, vnormal: np.ndarray):
+    """Principal curvatures and directions from (n, 3, 3) tensors.
+
+    The tensor is restricted to the tangent plane of the vertex normal and
+    the 2 x 2 problem solved in closed form.  (Picking "the eigenvector most
+    aligned with the normal" from the 3 x 3 problem, as ALGORITHM.md puts
+    it, is ill-posed where a principal curvature is 0 — a cylinder or a
+    plane — because the normal's eigenvalue is 0 too; this gives the same
+    answer where that choice is well-posed.)  Of the two tangent
+    eigenvectors, the one of the eigenvalue of larger magnitude is the
+    direction of *minimal* curvature and vice versa (directions swap).
+
+    Returns k_min, k_max (n,) with |k_min| <= |k_max|, d_min, d_max (n, 3).
+    """
+    e1, e2 = tangent_basis(vnormal)
+    a = np.einsum("ni,nij,nj->n", e1, tensor, e1)
+    b = np.einsum("ni,nij,nj->n", e1, tensor, e2)
+    c = np.einsum("ni,nij,nj->n", e2, tensor, e2)
+    mean, half = 0.5 * (a + c), np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    l1, l2 = mean + half, mean - half
+    # eigenvector of l1 at angle phi in the (e1, e2) basis
+    phi = 0.5 * np.arctan2(2.0 * b, a - c)
+    v1 = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+    v2 = cross3(vnormal, v1)
+    big1 = np.abs(l1) >= np.abs(l2)
+    k_max = np.where(big1, l1, l2)
+    k_min = np.where(big1, l2, l1)
+    d_min = np.where(big1[:, None], v1, v2)  # eigenvector of the larger |eigenvalue|
+    d_max = np.where(big1[:, None], v2, v1)
+    return k_min, k_max, d_min, d_max

@@ -1,0 +1,148 @@
+"""Triangle region growing (ALGORITHM.md §4).
+
+A triangle is a seed when (a) its three vertices share cluster c, (b) it has
+two sharp vertices (value: the third vertex's cluster), or (c) two vertices
+share c and the third is sharp.  A region grows from an unlabelled seed:
+across every non-sharp edge e of its triangles, the neighbour t' joins when
+its vertex opposite e is sharp or in the region's cluster (and, optionally,
+its normal is within an angle of the seed's: a noisy crease whose curvature
+band has a gap then does not let a region leak onto the next plane).  Seeds are
+taken flattest first (lowest curvature of their vertices), ties in face order,
+so regions start inside planes rather than on creases; triangles left unlabelled join the neighbouring region whose
+normal agrees best.
+
+The growth of one region is a breadth-first search whose frontier is
+expanded with array operations, so the cost per region is a few numpy calls
+per BFS level, not per triangle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rooftops.core.topology import Topology
+
+
+def seed_values(faces: np.ndarray, cluster: np.ndarray) -> np.ndarray:
+    """(m,) cluster value of each seed triangle, -1 for non-seeds."""
+    c = cluster[faces]
+    sharp = c < 0
+    ns = sharp.sum(axis=1)
+    value = np.full(len(faces), -1, dtype=np.int64)
+    a = (ns == 0) & (c[:, 0] == c[:, 1]) & (c[:, 1] == c[:, 2])
+    value[a] = c[a, 0]
+    b = ns == 2
+    value[b] = c[b].max(axis=1)  # the one non-sharp value
+    one = ns == 1
+    srt = np.sort(c, axis=1)  # the -1 comes first
+    cc = one & (srt[:, 1] == srt[:, 2])
+    value[cc] = srt[cc, 1]
+    return value
+
+
+def opposite_vertices(faces: np.ndarray, topo: Topology) -> np.ndarray:
+    """(m, 3) vertex of the neighbour across slot k opposite the shared edge (-1 if none)."""
+    nb = topo.neighbour
+    out = np.full(nb.shape, -1, dtype=np.int64)
+    f, k = np.nonzero(nb >= 0)
+    g = nb[f, k]
+    edge = topo.face_edges[f, k]
+    slot = np.argmax(topo.face_edges[g] == edge[:, None], axis=1)
+    out[f, k] = faces[g, slot]
+    return out
+
+
+def grow_regions(
+    faces: np.ndarray,
+    topo: Topology,
+    sharp_edge: np.ndarray,
+    cluster: np.ndarray,
+    normals: np.ndarray,
+    max_leftover_iterations: int = 1000,
+    max_normal_angle_deg: float = 0.0,
+    seed_score: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Region label per face (m,) and each region's cluster value (r,).
+
+    cluster : (n,) vertex cluster, -1 on sharp vertices
+    normals : (m, 3) face normals, to place leftovers
+    max_normal_angle_deg : if > 0, a triangle also needs its normal within
+        this angle of the seed triangle's normal to join (our addition; 0
+        gives the thesis's rule exactly)
+    seed_score : (m,) optional; seeds are taken in increasing score (e.g. the
+        curvature of their vertices: flattest first), ties in face order
+    """
+    m = len(faces)
+    nb = topo.neighbour
+    opp = opposite_vertices(faces, topo)
+    passable = (nb >= 0) & ~sharp_edge[topo.face_edges]
+    opp_cluster = np.where(opp >= 0, cluster[np.maximum(opp, 0)], -2)
+    opp_sharp = opp_cluster == -1
+    seeds = seed_values(faces, cluster)
+    label = np.full(m, -1, dtype=np.int64)
+    values = []
+    min_cos = np.cos(np.radians(max_normal_angle_deg)) if max_normal_angle_deg > 0 else -2.0
+    order = np.flatnonzero(seeds >= 0)
+    if seed_score is not None:
+        order = order[np.argsort(seed_score[order], kind="stable")]
+    for s in order:
+        if label[s] >= 0:
+            continue
+        c = seeds[s]
+        r = len(values)
+        values.append(c)
+        label[s] = r
+        frontier = np.array([s])
+        while len(frontier):
+            cand = nb[frontier]
+            ok = passable[frontier] & (opp_sharp[frontier] | (opp_cluster[frontier] == c))
+            cand = cand[ok]
+            cand = cand[label[cand] < 0]
+            if min_cos > -2.0:
+                cand = cand[normals[cand] @ normals[s] >= min_cos]
+            if len(cand) == 0:
+                break
+            cand = np.unique(cand)
+            label[cand] = r
+            frontier = cand
+    label, values = _assign_leftovers(label, values, nb, passable, normals, max_leftover_iterations)
+    return label, np.asarray(values, dtype=np.int64)
+
+
+def _assign_leftovers(label, values, nb, passable, normals, max_iterations):
+    """Unlabelled faces join the labelled neighbour whose normal agrees best.
+
+    Non-sharp neighbours are preferred; faces with no labelled neighbour at all
+    form new regions, one per connected component.
+    """
+    for across_sharp in (False, True):
+        allowed = passable if not across_sharp else nb >= 0
+        for _ in range(max_iterations):
+            todo = np.flatnonzero(label < 0)
+            if len(todo) == 0:
+                return label, values
+            cand = nb[todo]
+            ok = allowed[todo] & (cand >= 0)
+            cand_label = np.where(ok, label[np.maximum(cand, 0)], -1)
+            score = np.einsum("ij,ikj->ik", normals[todo], normals[np.maximum(cand, 0)])
+            score = np.where(cand_label >= 0, score, -np.inf)
+            best = np.argmax(score, axis=1)
+            has = np.isfinite(score[np.arange(len(todo)), best])
+            if not has.any():
+                break
+            label[todo[has]] = cand_label[np.arange(len(todo)), best][has]
+    todo = np.flatnonzero(label < 0)
+    if len(todo):
+        import scipy.sparse as sp
+        from scipy.sparse.csgraph import connected_components
+
+        f, k = np.nonzero(nb[todo] >= 0)
+        g = nb[todo][f, k]
+        inside = label[g] < 0
+        pos = np.full(len(label), -1)
+        pos[todo] = np.arange(len(todo))
+        graph = sp.coo_matrix((np.ones(int(inside.sum())), (f[inside], pos[g[inside]])), shape=(len(todo), len(todo)))
+        ncomp, comp = connected_components(graph, directed=False)
+        label[todo] = len(values) + comp
+        values = values + [-1] * ncomp
+    return label, values

@@ -1,0 +1,300 @@
+"""Region merging on the region adjacency graph (ALGORITHM.md §5).
+
+Edge weight between adjacent regions i and j::
+
+    D_ij  = DC_ij * N_ij * S_ij
+    DC_ij = |c_i - c_ij| + |c_j - c_ij|
+
+c_i, c_j  region curvature values, (|K_min|, |K_max|) x radius (dimensionless),
+          area-weighted as regions merge; c_ij the mean boundary curvature of
+          the vertices on the edges the two regions share (the real boundary),
+          from the full tensor including sharp edges.
+N_ij      nesting: 1 - L_ij / (2 min(P_i, P_j)), where L_ij is the length of
+          the common border and P the perimeters.  From 1 (touching at a
+          point) down to 0.5 (one region enclosed by the other): a long
+          common border makes a merge cheaper.
+S_ij      size: min(1, min(A_i, A_j) / A_ref), A_ref a fraction of the mesh
+          area (``small_area_fraction``): merges that absorb a small region
+          are cheaper, so small patches go first.
+
+The pair with the smallest D_ij is merged until the smallest exceeds
+``threshold`` or ``target_regions`` remain.  The optional planarity guard
+refuses a merge of two regions (each with at least ``guard_min_faces``
+faces) whose planes differ by more than ``guard_angle_deg`` or whose merged
+plane has an RMS above a limit (an absolute part, scale-relative, and a part
+relative to the two regions' own RMS, for noisy meshes).  Afterwards regions below
+``min_region_faces`` join their cheapest neighbour, and boundary
+rectification moves boundary faces to the adjacent region whose plane fits
+them better.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from rooftops.config import MergeConfig
+from rooftops.core.planes import Moments, plane_fit
+from rooftops.core.topology import Topology, region_boundaries
+
+
+@dataclass(frozen=True)
+class MergeResult:
+    label: np.ndarray  # (m,) final region per face, 0..r-1
+    value: np.ndarray  # (r, 2) region curvature values
+    merges: int
+    refused_by_guard: int
+
+
+def merge_regions(
+    label: np.ndarray,
+    value: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    topo: Topology,
+    normals: np.ndarray,
+    areas: np.ndarray,
+    boundary_value: np.ndarray,
+    scale: float,
+    config: MergeConfig = MergeConfig(),
+    measured: np.ndarray | None = None,
+) -> MergeResult:
+    """Greedy RAG merging, small-region clean-up and boundary rectification.
+
+    label    : (m,) region per face from growing, 0..r-1
+    value    : (r, 2) region curvature values (dimensionless)
+    vertices (n, 3), faces (m, 3), normals (m, 3) (filtered on noisy meshes), areas (m,)
+    boundary_value : (n, 2) per-vertex boundary curvature (dimensionless)
+    scale    : median edge length (unit of the guard's RMS limit)
+    measured : (n, 3) the measured vertex positions when ``vertices`` are
+        denoised ones; rectification judges faces by them (unbiased at creases)
+
+    With rectification on, the merging runs twice: rectification dissolves
+    the bands of bent faces that dense or noisy meshes leave along creases
+    (they fit neither plane, so the guard keeps them apart), after which the
+    pieces of one plane that the band separated can meet and merge.
+    """
+    label = np.asarray(label, dtype=np.int64)
+    face_moments = Moments.of_faces(vertices[faces], areas)
+    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
+    args = (lengths, topo, areas, boundary_value, scale, config, face_moments)
+    label, value, merges, refused = _greedy(label, np.asarray(value, float), *args)
+    if config.rectify_iterations:
+        judged = vertices if measured is None else measured
+        label = rectify(label, judged, faces, topo, normals, face_moments, scale, config)
+        label, value, m2, r2 = _greedy(*_compact(label, value), *args)
+        merges, refused = merges + m2, refused + r2
+        label = rectify(label, judged, faces, topo, normals, face_moments, scale, config)
+    label, value = _compact(label, value)
+    area = np.bincount(label, weights=areas)
+    order = np.argsort(-area, kind="stable")
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    return MergeResult(rank[label], value[order], merges, refused)
+
+
+def _compact(label, value):
+    """Renumber labels to 0..k-1 (keeping their values)."""
+    uniq, label = np.unique(label, return_inverse=True)
+    return label.reshape(-1), value[uniq]
+
+
+def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, face_moments):
+    """One pass of greedy merging plus the small-region clean-up.
+
+    Returns face labels (indices into the returned values), region values,
+    and the numbers of merges and guard refusals.
+    """
+    r = int(label.max()) + 1
+    value = np.asarray(value, float).copy()
+    mom = face_moments.reduce(label, r)
+    count = np.bincount(label, minlength=r)
+    ri, rj, length, vsum, vcount, perimeter = region_boundaries(label, topo, boundary_value, lengths)
+
+    adj: list[dict] = [dict() for _ in range(r)]
+    for a, b, L, s, c in zip(ri.tolist(), rj.tolist(), length.tolist(), vsum.tolist(), vcount.tolist()):
+        rec = [L, np.array(s), c]
+        adj[a][b] = rec
+        adj[b][a] = rec
+
+    a_ref = config.small_area_fraction * float(areas.sum())
+    max_cos = np.cos(np.radians(config.guard_angle_deg))
+    rms_limit = config.guard_rms_factor * scale
+    alive = np.ones(r, dtype=bool)
+    version = np.zeros(r, dtype=np.int64)
+    normal, _, rms = plane_fit(mom.area, mom.first, mom.second)
+
+    def weight(i, j, rec):
+        L, s, c = rec
+        cij = s / max(c, 1.0)
+        dc = np.linalg.norm(value[i] - cij) + np.linalg.norm(value[j] - cij)
+        n_ij = 1.0 - L / (2.0 * max(min(perimeter[i], perimeter[j]), 1e-300))
+        s_ij = min(1.0, min(mom.area[i], mom.area[j]) / a_ref) if a_ref > 0 else 1.0
+        return dc * n_ij * s_ij
+
+    def off_plane(j, i):
+        """Mean squared distance of region j's surface to region i's plane."""
+        n = normal[i]
+        d = float(n @ mom.first[i]) / max(mom.area[i], 1e-300)
+        return float(n @ mom.second[j] @ n - 2.0 * d * (n @ mom.first[j]) + d * d * mom.area[j]) / max(mom.area[j], 1e-300)
+
+    def guarded(i, j):
+        if not config.guard:
+            return False
+        big, small = (i, j) if count[i] >= count[j] else (j, i)
+        if count[big] < config.guard_min_faces:
+            return False
+        tol = lambda k: rms_limit**2 + config.guard_rms_ratio**2 * rms[k] ** 2  # noqa: E731
+        # a small region (too small for a trustworthy normal) must lie on the big one's plane
+        if off_plane(small, big) > tol(big):
+            return True
+        if count[small] < config.guard_min_faces:
+            return False
+        # (not the reverse: a smaller plane's extrapolation over the big one is unreliable)
+        if abs(float(normal[i] @ normal[j])) < max_cos:
+            return True
+        a_i, a_j = mom.area[i], mom.area[j]
+        _, _, merged_rms = plane_fit(a_i + a_j, mom.first[i] + mom.first[j], mom.second[i] + mom.second[j])
+        own = (a_i * rms[i] ** 2 + a_j * rms[j] ** 2) / max(a_i + a_j, 1e-300)
+        return float(merged_rms) ** 2 > rms_limit**2 + config.guard_rms_ratio**2 * own
+
+    heap = []
+    for i in range(r):
+        for j, rec in adj[i].items():
+            if i < j:
+                heap.append((weight(i, j, rec), i, j, 0, 0))
+    heapq.heapify(heap)
+    parent = np.arange(r)
+    regions, merges, refused = r, 0, 0
+    target = max(config.target_regions, 1)
+
+    def absorb(i, j):
+        """Merge region j into i."""
+        a_i, a_j = mom.area[i], mom.area[j]
+        value[i] = (value[i] * a_i + value[j] * a_j) / max(a_i + a_j, 1e-300)
+        L_ij = adj[i][j][0]
+        perimeter[i] = perimeter[i] + perimeter[j] - 2.0 * L_ij
+        mom.area[i] += a_j
+        mom.first[i] += mom.first[j]
+        mom.second[i] += mom.second[j]
+        count[i] += count[j]
+        del adj[i][j]
+        del adj[j][i]
+        for k, rec in adj[j].items():
+            del adj[k][j]
+            if k in adj[i]:
+                old = adj[i][k]
+                merged = [old[0] + rec[0], old[1] + rec[1], old[2] + rec[2]]
+            else:
+                merged = rec
+            adj[i][k] = merged
+            adj[k][i] = merged
+        adj[j] = {}
+        alive[j] = False
+        parent[j] = i
+        n_i, _, rms_i = plane_fit(mom.area[i], mom.first[i], mom.second[i])
+        normal[i], rms[i] = n_i, rms_i
+        version[i] += 1
+        version[j] += 1
+
+    def push_all(i):
+        for k, rec in adj[i].items():
+            a, b = (i, k) if i < k else (k, i)
+            heapq.heappush(heap, (weight(a, b, rec), a, b, version[a], version[b]))
+
+    while heap and regions > target:
+        d, i, j, vi, vj = heapq.heappop(heap)
+        if not (alive[i] and alive[j]) or vi != version[i] or vj != version[j]:
+            continue
+        if d > config.threshold:
+            break
+        if guarded(i, j):
+            refused += 1
+            continue
+        absorb(i, j)
+        regions -= 1
+        merges += 1
+        push_all(i)
+
+    # small regions, and slivers narrower than min_width (mean width 2 A / P),
+    # join their cheapest neighbour whatever the distance
+    min_width = config.min_width_factor * scale
+
+    def too_small(i):
+        return count[i] < config.min_region_faces or 2.0 * mom.area[i] < min_width * perimeter[i]
+
+    for i in np.argsort(count, kind="stable"):
+        if not alive[i] or not too_small(i) or not adj[i]:
+            continue
+        j = min(adj[i], key=lambda k: (weight(min(i, k), max(i, k), adj[i][k]), k))
+        absorb(j, i)
+        merges += 1
+
+    # resolve the union-find and renumber by decreasing area
+    root = parent.copy()
+    while True:
+        nxt = root[root]
+        if np.array_equal(nxt, root):
+            break
+        root = nxt
+    return root[label], value, merges, refused
+
+
+def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale, config: MergeConfig):
+    """Boundary rectification by iterated conditional modes on plane models.
+
+    The thesis dropped the boundary rectification of Lavoué et al. (2005);
+    this is a planar version of it.  Every *planar* region (at least
+    ``guard_min_faces`` faces, ``planar_fraction`` of its area with normals
+    within ``guard_angle_deg`` of its plane) is a plane model.  Each face on
+    a region border takes, among its own and its neighbours' labels, the one
+    with the lowest cost::
+
+        (d / sigma)^2 + w_n (1 - |n_f . n_L|) / (1 - cos guard_angle)
+            + smoothness * (number of its 3 neighbours with another label)
+
+    d is the distance of the face centroid to the plane, sigma a small
+    scale-relative floor (``rectify_sigma_factor``) combined with the planes'
+    median RMS (the noise level).  A non-planar label costs ``outlier_cost`` instead of the data
+    term, so the bent bands that noisy or rounded creases leave dissolve
+    into the planes beside them, and borders settle where the planes meet.
+    Plane fits are refreshed every few passes.
+    """
+    label = label.copy()
+    nb = topo.neighbour
+    centre = vertices[faces].mean(axis=1)
+    max_cos = np.cos(np.radians(config.guard_angle_deg))
+    for it in range(config.rectify_iterations):
+        if it % 4 == 0:
+            r = int(label.max()) + 1
+            mom = face_moments.reduce(label, r)
+            normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
+            agree = np.abs(np.einsum("ij,ij->i", normals, normal[label])) >= max_cos
+            share = np.bincount(label, weights=face_moments.area * agree, minlength=r) / np.maximum(mom.area, 1e-300)
+            count = np.bincount(label, minlength=r)
+            planar = (share >= config.planar_fraction) & (count >= config.guard_min_faces)
+            offset = np.einsum("ij,ij->i", normal, mu)
+            noise = float(np.median(rms[planar])) if planar.any() else 0.0
+            sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
+        nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
+        border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
+        if len(border) == 0:
+            break
+        cands = np.concatenate([label[border, None], nbl[border]], axis=1)  # (b, 4): own, then neighbours
+        c = np.maximum(cands, 0)
+        dist = np.einsum("bj,bcj->bc", centre[border], normal[c]) - offset[c]
+        facing = np.abs(np.einsum("bj,bcj->bc", normals[border], normal[c]))
+        data = (dist / sigma) ** 2 + config.rectify_normal_weight * (1.0 - facing) / (1.0 - max_cos)
+        data = np.where(planar[c], data, config.outlier_cost)
+        same = (nbl[border][:, None, :] == cands[:, :, None]).sum(axis=2)
+        cost = data + config.smoothness * (3 - same)
+        cost = np.where(cands >= 0, cost, np.inf)
+        best = np.argmin(cost, axis=1)
+        move = best > 0
+        move &= cost[np.arange(len(border)), best] < cost[:, 0]
+        if not move.any():
+            break
+        label[border[move]] = cands[np.arange(len(border)), best][move]
+    return label

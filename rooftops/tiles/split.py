@@ -1,0 +1,433 @@
+"""Per-building tiles of a scene mesh: ``rooftops tiles`` and ``rooftops join``.
+
+A reconstructed scene holds several buildings on a ground surface (with
+trees, cars, ...).  :func:`building_tiles` splits its faces into one tile per
+building, so that each building is segmented as an independent job, and
+:func:`join_tiles` puts the segmentations back together into one result
+for the whole scene.
+
+How the tiles are found (all on a raster of ``TileConfig.cell_size``):
+
+1. ground model: the lowest height of the mesh in every cell (vertices and
+   face centroids; empty cells take their nearest neighbour's), a 3 x 3 grey
+   closing (isolated pits), then a grey opening with a window of
+   ``ground_window`` metres, which removes everything narrower than the
+   window (buildings, trees) and keeps the terrain;
+2. faces whose centroid lies ``min_height`` or more above the ground are
+   *raised*; their footprint (each face sampled at the cell size) is
+   dilated by half of ``gap``, its holes filled (courtyards, roofs of
+   buildings wider than the window), and cut into 8-connected components;
+3. components covering ``min_footprint_area`` or more (and, when
+   ``min_wall_height`` is set, with walls: steep faces on or beside the
+   footprint of at least that times its outline's length — raised terrain,
+   a slope or an embankment, has none) are buildings, ordered
+   west to east (then south to north) and named ``b000``, ``b001``, ...;
+4. every face whose vertices or centroid come within ``margin`` of a
+   building's footprint goes to the tile of the nearest building: the
+   building, whatever stands on it, and a ring of ground (the segmentation
+   tells roofs from ground by the ground's height).  A roof lies on its own
+   building's footprint (distance 0), so neighbours' roofs never share a
+   tile.  Farther faces belong to no tile (-1), and so do the raised faces of
+   the small components (trees, cars, sheds below ``min_footprint_area``):
+   they are not the building, and the planar bits of a reconstructed tree
+   crown would pass for small roof planes.
+
+Files: :func:`write_tiles` writes TILES_DIR/``tiles.json`` (format
+``rooftops.tiles`` version 1), one PLY per tile (the faces in input order,
+unused vertices dropped, the int face property ``source_face`` = the face's
+index in the input mesh, plus the input PLY's own integer face properties)
+and ``tiles.png``.  :func:`join_tiles` reads each tile's ``rooftops
+segment`` OUTDIR (BUILDINGS_DIR/<name>/) and writes the scene's
+``segments.ply`` (face properties ``segment``, ``roof_plane``, ``building``),
+``segments.json``, ``roofs.json`` (``rooftops.roofs`` version 1 with a
+``buildings`` list), ``buildings.json``, ``roofs.city.json`` (one
+``Building`` per tile with roof planes), ``roofs.geojson`` and the renders.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rooftops import __version__
+from rooftops.config import TileConfig
+from rooftops.core.plyio import ply_face_data
+
+#: ``tiles.json`` identifies itself with these
+TILES_FORMAT = "rooftops.tiles"
+TILES_FORMAT_VERSION = 1
+#: the raster never has more cells than this (the cell size grows instead)
+MAX_CELLS = 25_000_000
+#: faces are sampled at most this many steps along their longest edge
+MAX_SUBDIVISIONS = 64
+#: sample points handled at once when rasterising faces
+SAMPLE_CHUNK = 4_000_000
+#: face property of the tiles' PLYs holding the index of the face in the input mesh
+SOURCE_FACE = "source_face"
+#: roof type of ``roofs.json``'s aggregate building when several buildings have roof planes
+MULTIPLE = "multiple"
+
+
+#: faces steeper than this (degrees from horizontal) count as walls
+WALL_MIN_TILT_DEG = 60.0
+
+
+class TileError(ValueError):
+    """Tiles or their segmentations are missing or inconsistent; the message names the file."""
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A raster over the plan (x, y): cell (i, j) covers
+    ``origin + (i, j) * cell`` to ``origin + (i + 1, j + 1) * cell``; shape (nx, ny)."""
+
+    origin: np.ndarray
+    cell: float
+    shape: tuple
+
+    @classmethod
+    def around(cls, xy: np.ndarray, cell: float, pad: float) -> Grid:
+        """The grid over points (k, 2) plus ``pad`` metres; the cell grows to stay under :data:`MAX_CELLS`."""
+        lo, hi = xy.min(axis=0) - pad, xy.max(axis=0) + pad
+        span = hi - lo
+        cell = max(float(cell), float(np.sqrt(span[0] * span[1] / MAX_CELLS)))
+        shape = tuple(int(n) for n in np.ceil(span / cell).astype(np.int64) + 1)
+        return cls(lo, cell, shape)
+
+    def index(self, xy: np.ndarray) -> np.ndarray:
+        """Flat cell index (...,) of points (..., 2), clipped to the grid."""
+        ij = np.floor((xy - self.origin) / self.cell).astype(np.int64)
+        i = np.clip(ij[..., 0], 0, self.shape[0] - 1)
+        j = np.clip(ij[..., 1], 0, self.shape[1] - 1)
+        return i * self.shape[1] + j
+
+    def centres(self, flat: np.ndarray) -> np.ndarray:
+        """(k, 2) plan position of the centres of cells ``flat`` (k,)."""
+        i, j = np.divmod(np.asarray(flat, dtype=np.int64), self.shape[1])
+        return self.origin + (np.stack([i, j], axis=1) + 0.5) * self.cell
+
+
+@dataclass
+class Tiling:
+    """Result of :func:`building_tiles`.
+
+    label  : (m,) int64 tile of each face, -1 for faces in no tile
+    tiles  : per tile: id, name, faces, footprint_area (m²), footprint_bbox
+             [xmin, ymin, xmax, ymax], centroid [x, y], ground_height, height
+             (top of its faces above its ground)
+    ground : (nx, ny) ground heights of ``grid``
+    grid   : the raster of the ground model and the footprints
+    stats  : counts of the steps (raised faces, components, small components, ...)
+    """
+
+    label: np.ndarray
+    tiles: list
+    ground: np.ndarray
+    grid: Grid
+    stats: dict = field(default_factory=dict)
+
+
+def _disk(radius: int) -> np.ndarray:
+    """(2r+1, 2r+1) bool disk of ``radius`` cells."""
+    r = np.arange(-radius, radius + 1)
+    return (r[:, None] ** 2 + r[None, :] ** 2) <= radius**2 + 1e-9
+
+
+def _lattice(order: int) -> np.ndarray:
+    """(q, 3) barycentric coordinates of a triangle's points at 1/``order`` steps, q = (s+1)(s+2)/2."""
+    i, j = np.meshgrid(np.arange(order + 1), np.arange(order + 1), indexing="ij")
+    keep = i + j <= order
+    a, b = i[keep] / order, j[keep] / order
+    return np.stack([a, b, 1.0 - a - b], axis=1)
+
+
+def face_cells(grid: Grid, tri_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cells a set of triangles covers: sample points at most a cell apart.
+
+    tri_xy (k, 3, 2) plan corners.  Returns (flat cell, triangle) pairs,
+    both (p,) int64, unsorted and with repeats.
+    """
+    edge = np.linalg.norm(tri_xy[:, [1, 2, 0]] - tri_xy, axis=2).max(axis=1)
+    steps = np.clip(np.ceil(edge / grid.cell).astype(np.int64), 1, MAX_SUBDIVISIONS)
+    cells, owner = [], []
+    for s in np.unique(steps):
+        bary = np.concatenate([_lattice(int(s)), [[1 / 3, 1 / 3, 1 / 3]]])  # with the centroid
+        sel = np.flatnonzero(steps == s)
+        for chunk in np.array_split(sel, max(1, len(sel) * len(bary) // SAMPLE_CHUNK + 1)):
+            pts = np.einsum("qv,kvd->kqd", bary, tri_xy[chunk])  # (k, q, 2)
+            cells.append(grid.index(pts).reshape(-1))
+            owner.append(np.repeat(chunk, len(bary)))
+    if not cells:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(cells), np.concatenate(owner)
+
+
+def ground_model(grid: Grid, points: np.ndarray, window: float) -> np.ndarray:
+    """(nx, ny) ground heights from points (k, 3) (the mesh's vertices and face centroids).
+
+    Lowest height per cell, empty cells filled from their nearest non-empty
+    cell, a 3 x 3 grey closing against isolated pits, then a grey opening
+    of ``window`` metres that removes whatever is narrower (buildings, trees).
+    """
+    from scipy import ndimage
+
+    flat = grid.index(points[:, :2])
+    zmin = np.full(grid.shape[0] * grid.shape[1], np.inf)
+    order = np.argsort(flat, kind="stable")
+    cells, start = np.unique(flat[order], return_index=True)
+    zmin[cells] = np.minimum.reduceat(points[order, 2], start)
+    zmin = zmin.reshape(grid.shape)
+    empty = ~np.isfinite(zmin)
+    if empty.any():
+        _, (ii, jj) = ndimage.distance_transform_edt(empty, return_indices=True)
+        zmin = zmin[ii, jj]
+    zmin = ndimage.grey_closing(zmin, size=(3, 3), mode="nearest")
+    w = max(3, int(np.ceil(window / grid.cell)) | 1)
+    return ndimage.grey_opening(zmin, size=(w, w), mode="nearest")
+
+
+def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str = "mesh") -> Tiling:
+    """Split a z-up metric mesh into per-building tiles (see the module docstring).
+
+    vertices (n, 3), faces (m, 3).  Returns a :class:`Tiling` whose
+    ``label`` (m,) gives each face's tile (0..t-1) or -1.  Deterministic.
+    With ``config.enabled`` false every face is in tile 0.
+    """
+    from scipy import ndimage
+
+    from rooftops.core.mesh import MeshError
+
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise MeshError(f"{name}: expected vertices (n, 3) and at least one triangle face (m, 3)")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise MeshError(f"{name}: face indices refer to vertices that do not exist")
+    used = np.unique(faces)
+    if not np.isfinite(vertices[used]).all():
+        raise MeshError(f"{name}: vertices with NaN or infinite coordinates")
+    m = len(faces)
+    tri = vertices[faces]  # (m, 3, 3)
+    centroid = tri.mean(axis=1)
+    grid = Grid.around(vertices[used, :2], config.cell_size, config.margin + 2 * config.cell_size)
+    ground = ground_model(grid, np.concatenate([vertices[used], centroid]), config.ground_window)
+    gflat = ground.reshape(-1)
+    height = centroid[:, 2] - gflat[grid.index(centroid[:, :2])]
+    raised = height >= config.min_height
+    stats = {"cell_size": grid.cell, "raster": list(grid.shape), "raised_faces": int(raised.sum())}
+
+    if not config.enabled:
+        label = np.zeros(m, dtype=np.int64)
+        foot = np.unique(grid.index(centroid[:, :2]))
+        return Tiling(label, [_tile_record(0, foot, label, grid, ground, tri)], ground, grid, dict(stats, components=None))
+
+    # footprint of the raised faces, its components
+    mask = np.zeros(grid.shape[0] * grid.shape[1], dtype=bool)
+    cells, _ = face_cells(grid, tri[raised][:, :, :2])
+    mask[cells] = True
+    mask = mask.reshape(grid.shape)
+    radius = round(0.5 * config.gap / grid.cell)
+    disk = _disk(radius) if radius > 0 else np.ones((1, 1), bool)
+    grown = ndimage.binary_fill_holes(ndimage.binary_dilation(mask, disk) if radius > 0 else mask)
+    comp, n_comp = ndimage.label(grown, structure=np.ones((3, 3), bool))
+    # footprints: the raised cells and the holes filled (undo the dilation only)
+    footprint = (ndimage.binary_erosion(grown, disk, border_value=1) if radius > 0 else grown) | mask
+    comp = np.where(footprint, comp, 0)
+    area = np.bincount(comp.reshape(-1), minlength=n_comp + 1) * grid.cell**2
+    # walls: steep faces on or next to each footprint, per metre of its outline
+    outline = footprint & ~ndimage.binary_erosion(footprint, np.ones((3, 3), bool), border_value=0)
+    perimeter = np.bincount(comp[outline], minlength=n_comp + 1) * grid.cell
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face_area = 0.5 * np.linalg.norm(normal, axis=1)
+    steep = np.abs(normal[:, 2]) < np.cos(np.radians(WALL_MIN_TILT_DEG)) * 2.0 * np.maximum(face_area, 1e-300)
+    near = ndimage.grey_dilation(comp, footprint=np.ones((3, 3), bool))  # walls stand on the footprint's edge
+    wall_area = np.bincount(near.reshape(-1)[grid.index(centroid[steep, :2])], face_area[steep], minlength=n_comp + 1)
+    walled = (wall_area >= config.min_wall_height * perimeter) if config.min_wall_height > 0 else np.ones(n_comp + 1, dtype=bool)
+    big = np.flatnonzero((area >= config.min_footprint_area) & walled)
+    big = big[big > 0]
+    stats.update(components=int(n_comp), small_components=int(((area < config.min_footprint_area) & (np.arange(n_comp + 1) > 0)).sum()),
+                 wall_less_components=int(((area >= config.min_footprint_area) & ~walled & (np.arange(n_comp + 1) > 0)).sum()))
+    if len(big) == 0:
+        return Tiling(np.full(m, -1, dtype=np.int64), [], ground, grid, dict(stats, unassigned_faces=m))
+
+    # order west to east, then south to north; tile index per component
+    cflat = comp.reshape(-1)
+    in_big = np.flatnonzero(np.isin(cflat, big))
+    xy = grid.centres(in_big)
+    _, inv = np.unique(cflat[in_big], return_inverse=True)
+    cx = np.bincount(inv, weights=xy[:, 0]) / np.bincount(inv)
+    cy = np.bincount(inv, weights=xy[:, 1]) / np.bincount(inv)
+    rank = np.empty(len(big), dtype=np.int64)
+    rank[np.lexsort((cy, cx))] = np.arange(len(big))
+    tile_of_comp = np.full(n_comp + 1, -1, dtype=np.int64)
+    tile_of_comp[big] = rank
+
+    # nearest building cell and its distance, for every cell
+    owner = tile_of_comp[comp]
+    dist, (ii, jj) = ndimage.distance_transform_edt(owner < 0, sampling=grid.cell, return_indices=True)
+    nearest = owner[ii, jj].reshape(-1)
+    dist = dist.reshape(-1)
+    # each face: the nearest of its corners and centroid
+    probes = grid.index(np.concatenate([tri, centroid[:, None]], axis=1)[..., :2])  # (m, 4)
+    d = dist[probes]
+    best = np.argmin(d, axis=1)
+    pick = probes[np.arange(m), best]
+    label = np.where(d[np.arange(m), best] <= config.margin, nearest[pick], -1).astype(np.int64)
+    # raised faces of small components (trees, cars, sheds) stay out of every tile
+    face_comp = comp.reshape(-1)[grid.index(centroid[:, :2])]
+    label[raised & (tile_of_comp[face_comp] < 0)] = -1
+
+    tiles = [_tile_record(t, np.flatnonzero(owner.reshape(-1) == t), label, grid, ground, tri) for t in range(len(big))]
+    stats.update(unassigned_faces=int((label < 0).sum()))
+    return Tiling(label, tiles, ground, grid, stats)
+
+
+def _tile_record(t: int, cells: np.ndarray, label: np.ndarray, grid: Grid, ground: np.ndarray, tri: np.ndarray) -> dict:
+    """The ``tiles.json`` record of tile ``t`` with footprint ``cells`` (flat indices)."""
+    xy = grid.centres(cells)
+    half = 0.5 * grid.cell
+    ground_z = float(np.median(ground.reshape(-1)[cells]))
+    top = float(tri[label == t][..., 2].max())
+    return {
+        "id": int(t),
+        "name": tile_name(t),
+        "file": f"{tile_name(t)}.ply",
+        "faces": int((label == t).sum()),
+        "footprint_area": round(float(len(cells) * grid.cell**2), 3),
+        "footprint_bbox": [round(float(v), 3) for v in (*(xy.min(axis=0) - half), *(xy.max(axis=0) + half))],
+        "centroid": [round(float(v), 3) for v in xy.mean(axis=0)],
+        "ground_height": round(ground_z, 3),
+        "height": round(top - ground_z, 3),
+    }
+
+
+def tile_name(t: int) -> str:
+    return f"b{t:03d}"
+
+
+# --- rooftops tiles ----------------------------------------------------------------------------
+
+
+@contextmanager
+def _replace_dir(outdir: Path):
+    """Yield a temporary folder that replaces ``outdir`` as a whole on success.
+
+    ``outdir`` must be absent, empty or an earlier tiles folder (with
+    ``tiles.json``): stale tiles of an earlier run never survive.
+    """
+    outdir = Path(outdir)
+    if outdir.exists() and not outdir.is_dir():
+        raise TileError(f"{outdir}: exists and is not a folder")
+    if outdir.is_dir() and any(outdir.iterdir()) and not (outdir / "tiles.json").exists():
+        raise TileError(f"{outdir}: not empty and not a tiles folder (no tiles.json); refusing to replace it")
+    parent = outdir.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=parent))
+    old = None
+    try:
+        yield tmp
+        if outdir.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.old.", dir=parent))
+            os.replace(outdir, old / "d")
+        os.replace(tmp, outdir)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def _ply_face_properties(path: Path, m: int) -> dict:
+    """The integer face properties (m,) of a PLY file (none for other formats)."""
+    if Path(path).suffix.lower() != ".ply":
+        return {}
+    _, raw = ply_face_data(path)
+    if raw is None or raw.dtype.names is None:
+        return {}
+    out = {}
+    for k in raw.dtype.names:
+        col = np.asarray(raw[k])
+        if k in ("vertex_indices", SOURCE_FACE) or col.ndim != 1 or len(col) != m or not np.issubdtype(col.dtype, np.integer):
+            continue
+        if k in ("red", "green", "blue", "alpha"):
+            continue
+        out[k] = col.astype(np.int64)
+    return out
+
+
+def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
+    """Cut the mesh file into per-building tiles in ``outdir`` (replaced atomically); returns tiles.json's content."""
+    from rooftops.config import to_dict
+    from rooftops.core.mesh import read_mesh
+    from rooftops.core.plyio import write_labelled_ply
+    from rooftops.core.render import segment_colours
+
+    mesh_path, outdir = Path(mesh_path), Path(outdir)
+    vertices, faces = read_mesh(mesh_path)
+    tiling = building_tiles(vertices, faces, config, name=str(mesh_path))
+    extra = _ply_face_properties(mesh_path, len(faces))
+    record = {
+        "format": TILES_FORMAT,
+        "format_version": TILES_FORMAT_VERSION,
+        "rooftops_version": __version__,
+        "mesh": str(mesh_path),
+        "mesh_resolved": str(mesh_path.resolve()),
+        "mesh_vertices": len(vertices),
+        "mesh_faces": len(faces),
+        "parameters": to_dict(config),
+        "face_properties": [SOURCE_FACE, *extra],
+        "tiles": tiling.tiles,
+        "unassigned_faces": int((tiling.label < 0).sum()),
+        "stats": tiling.stats,
+    }
+    with _replace_dir(outdir) as tmp:
+        order = np.argsort(tiling.label, kind="stable")
+        bounds = np.searchsorted(tiling.label[order], np.arange(len(tiling.tiles) + 1))
+        for t, rec in enumerate(tiling.tiles):
+            src = order[bounds[t] : bounds[t + 1]]  # input order within the tile
+            keep, local = np.unique(faces[src], return_inverse=True)
+            rec["vertices"] = len(keep)
+            props = {SOURCE_FACE: src, **{k: v[src] for k, v in extra.items()}}
+            write_labelled_ply(tmp / rec["file"], vertices[keep], local.reshape(-1, 3), props)
+        if config.render and tiling.tiles:
+            from rooftops.config import RenderConfig
+            from rooftops.core.render import render_png
+
+            on = tiling.label >= 0
+            render_png(tmp / "tiles.png", vertices, faces[on], segment_colours(tiling.label[on]), RenderConfig(),
+                       outline_labels=tiling.label[on])
+        (tmp / "tiles.json").write_text(json.dumps(record, indent=1))
+    return record
+
+
+def _read_json(path: Path, missing: str):
+    """The JSON content of ``path``; a TileError naming it when it is absent (``missing``) or invalid."""
+    if not path.is_file():
+        raise TileError(f"{path}: {missing}")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise TileError(f"{path}: not valid JSON ({exc})") from None
+
+
+def read_tiles(tiles_dir) -> dict:
+    """``tiles.json`` of a tiles folder, checked for this version's format."""
+    path = Path(tiles_dir) / "tiles.json"
+    if not Path(tiles_dir).is_dir():
+        raise TileError(f"{tiles_dir}: not a folder (expected the TILES_DIR of 'rooftops tiles')")
+    rec = _read_json(path, "missing (expected the TILES_DIR of 'rooftops tiles')")
+    if rec.get("format") != TILES_FORMAT or rec.get("format_version") != TILES_FORMAT_VERSION:
+        raise TileError(f"{path}: format {rec.get('format')!r} version {rec.get('format_version')!r}, "
+                        f"expected {TILES_FORMAT!r} version {TILES_FORMAT_VERSION}; run 'rooftops tiles' again")
+    return rec
+
+
+# --- rooftops join -----------------------------------------------------------------------------
+
+
