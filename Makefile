@@ -32,6 +32,7 @@ demo: setup
 	@echo "report: results/summary/accuracy.html (and accuracy.md); per dataset results/<name>/ (roofs.json, roofs.city.json, roofs.geojson, roofs.png, evaluation.md, reconstruct/reconstruction.md); logs in logs/"
 
 test: setup
+	$(BIN)/python scripts/make_config.py --check
 	$(BIN)/python -m pytest -q
 	$(BIN)/snakemake --lint
 	$(BIN)/snakemake --cores 2 --dry-run --quiet rules

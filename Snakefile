@@ -22,6 +22,7 @@ report: "workflow/report/workflow.rst"
 
 
 include: "workflow/rules/common.smk"
+include: "workflow/rules/config.smk"
 include: "workflow/rules/synthetic.smk"
 include: "workflow/rules/reconstruct.smk"
 include: "workflow/rules/segment.smk"

@@ -13,7 +13,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rooftops.config import load_config  # noqa: E402
-from rooftops.segment.pipeline import segment_mesh
+from rooftops.segment.pipeline import segment_mesh  # noqa: E402
 from rooftops.synth.buildings import ARCHETYPES  # noqa: E402
 from tests.conftest import NOISE, building, plane_scores  # noqa: E402
 

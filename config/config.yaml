@@ -41,7 +41,7 @@ reconstruct:
   images:  # the images read
     min_size: 200  # images smaller than this (either side) are refused [px]
     extensions: .jpg,.jpeg,.png,.tif,.tiff  # extensions read (case-insensitive), comma-separated
-    rig: null  # COLMAP rig-config JSON of the camera rig (image_prefix, ref_sensor, cam_from_rig_*; `--rig`); null: the rig of the synthetic dataset the images belong to, if any
+    rig: null  # COLMAP rig-config JSON of the camera rig (image_prefix, ref_sensor, cam_from_rig_*; `--rig`); null: IMAGE_DIR/rig_config.json (or that of its only sub-folder holding one), if any
     folder_rig: false  # without a rig file: the camera folders are one rig with unknown sensor poses (estimated after mapping)
   features:  # SIFT features
     max_image_size: 1600  # SIFT runs on images downscaled to at most this size (longest side) [px]

@@ -1,14 +1,71 @@
-"""Command-line interface: ``rooftops reconstruct | tiles | segment | join | evaluate | summary | synth | synth-building``."""
+"""Command-line interface: ``rooftops reconstruct | tiles | segment | join | evaluate | evaluate-reconstruction | summary | synth | synth-building``."""
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
 from rooftops import __version__
 
 EXIT_BAD_INPUT = 2
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM (``timeout``, SLURM) raised like Ctrl-C, so that every temporary output is removed."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_interrupted(signum, frame):
+    signal.signal(signum, signal.SIG_IGN)  # a second SIGTERM must not cut the clean-up short
+    raise Interrupted(signum)
+
+
+class _RearmAfterImport:
+    """pycolmap (its glog) installs a SIGTERM handler of its own when imported, which dumps a
+    stack trace and kills the process: put ours back once it is imported (a meta-path finder)."""
+
+    modules = ("pycolmap",)
+
+    def find_spec(self, name, path=None, target=None):
+        if name not in self.modules:
+            return None
+        import importlib.util
+
+        sys.meta_path.remove(self)
+        try:
+            spec = importlib.util.find_spec(name)
+        finally:
+            sys.meta_path.insert(0, self)
+        if spec is None or spec.loader is None or not hasattr(spec.loader, "exec_module"):
+            return spec
+        exec_module = spec.loader.exec_module
+
+        def exec_and_rearm(module):
+            exec_module(module)
+            _arm()
+
+        spec.loader.exec_module = exec_and_rearm
+        return spec
+
+
+def _arm() -> None:
+    """SIGTERM raises :class:`Interrupted` (main thread only)."""
+    try:
+        signal.signal(signal.SIGTERM, _raise_interrupted)
+    except ValueError:  # not the main thread
+        pass
+
+
+def _check(path, kind: str = "dir") -> None:
+    """Refuse an output path that cannot be written before any work (exit 2)."""
+    from rooftops.core.outputs import check_output
+
+    check_output(path, kind)
 
 
 def _segment(args) -> int:
@@ -18,6 +75,7 @@ def _segment(args) -> int:
     from rooftops.export.segmentation import write_segmentation
     from rooftops.segment.pipeline import segment_mesh
 
+    _check(args.output)
     config = load_config(args.config, args.set, up=args.up, seed=args.seed)
     vertices, faces = read_mesh(args.mesh)
     progress = Progress(quiet=args.quiet)
@@ -35,13 +93,11 @@ def _segment(args) -> int:
 
 def _evaluate(args) -> int:
     from rooftops.config import EvaluateConfig, RenderConfig, SegmentConfig, load_config
-    from rooftops.evaluate.labels import (
-        EvaluationError,
-        evaluate_counts,
-        evaluate_labels,
-        write_report,
-    )
+    from rooftops.evaluate.counts import evaluate_counts
+    from rooftops.evaluate.labels import EvaluationError, evaluate_labels
+    from rooftops.evaluate.report import write_report
 
+    _check(args.output or args.path)
     if (args.labels is None) == (args.counts is None):
         raise EvaluationError("give exactly one of --labels GT.ply|GT.npy and --counts manual_counts.csv")
     overrides = list(args.set) + ([f"label_property={args.label_property}"] if args.label_property else [])
@@ -63,9 +119,28 @@ def _evaluate(args) -> int:
     return 0
 
 
-def _summary(args) -> int:
-    from rooftops.evaluate.summary import summarise, write_summary
+def _evaluate_reconstruction(args) -> int:
+    from rooftops.evaluate.reconstruction import TRUTH_DIR, evaluate_reconstruction
 
+    _check(args.output or args.run / TRUTH_DIR)
+    truth, paths = evaluate_reconstruction(args.run, args.dataset, args.output)
+    if not args.quiet:
+        c, roofs = truth.get("cameras"), (truth.get("surface") or {}).get("roofs")
+        parts = [f"cameras: position error median {c['position_error_m']['median']:.3g} m, rotation error median "
+                 f"{c['rotation_error_deg']['median']:.3g}°"] if c and c["compared"] else []
+        if roofs:
+            parts.append(f"roofs at 10 cm: accuracy {roofs['accuracy']['0.1']:.1%}, completeness {roofs['completeness']['0.1']:.1%}")
+        if "note" in truth:
+            parts.append(truth["note"])
+        print(f"[rooftops] {'; '.join(parts)} -> {', '.join(map(str, paths))}", file=sys.stderr)
+    return 0
+
+
+def _summary(args) -> int:
+    from rooftops.evaluate.aggregate import summarise
+    from rooftops.evaluate.summary import write_summary
+
+    _check(args.output)
     summary = summarise(args.manifest)
     paths = write_summary(summary, args.output)
     if not args.quiet:
@@ -80,6 +155,7 @@ def _tiles(args) -> int:
     from rooftops.config import TileConfig, load_config
     from rooftops.tiles.split import write_tiles
 
+    _check(args.output)
     config = load_config(args.config, args.set, cls=TileConfig, section="tiles")
     rec = write_tiles(args.mesh, args.output, config)
     if not args.quiet:
@@ -90,14 +166,14 @@ def _tiles(args) -> int:
 
 
 def _join(args) -> int:
-    import json
+    from rooftops.export.segmentation import read_roofs
+    from rooftops.tiles.join import join_tiles, read_buildings
 
-    from rooftops.tiles.join import join_tiles
-
+    _check(args.output)
     paths = join_tiles(args.tiles, args.buildings, args.output, reconstruction=args.reconstruction, mesh=args.mesh)
     if not args.quiet:
-        b = json.loads((args.output / "roofs.json").read_text())["building"]
-        n = len(json.loads((args.output / "buildings.json").read_text())["buildings"])
+        b = read_roofs(args.output / "roofs.json")["building"]
+        n = len(read_buildings(args.output / "buildings.json")["buildings"])
         where = "WGS84 GeoJSON" if (args.output / "roofs_local.geojson").exists() else "local coordinates"
         print(f"[rooftops] {n} tile(s) joined: {b['roof_plane_count']} roof planes ({b['roof_type']}, {where}) -> "
               f"{', '.join(map(str, paths))}", file=sys.stderr)
@@ -108,6 +184,7 @@ def _reconstruct(args) -> int:
     from rooftops.config import ReconstructConfig, load_config
     from rooftops.recon.pipeline import reconstruct
 
+    _check(args.output)
     config = load_config(args.config, args.set, cls=ReconstructConfig, section="reconstruct")
     if args.rig is not None:
         import dataclasses
@@ -126,25 +203,41 @@ def _synth(args) -> int:
     from rooftops.synth.dataset import generate
     from rooftops.synth.presets import resolve
 
+    _check(args.output)
     name, scene, config = resolve(args.scene, seed=args.seed, images=args.images, size=args.size, gsd=args.gsd, overrides=args.set)
     generate(args.output, scene, config, name=args.name or name, progress=not args.quiet)
     return 0
 
 
 def _synth_building(args) -> int:
+    from rooftops.core.outputs import atomic_file
     from rooftops.core.plyio import write_labelled_ply
     from rooftops.core.render import segment_colours
     from rooftops.synth.buildings import KINDS, building_mesh
 
+    _check(args.output, "file")
     b = building_mesh(args.archetype, target_faces=args.faces, seed=args.seed, noise=args.noise)
     out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    write_labelled_ply(tmp, b.vertices, b.faces, {"gt_plane": b.plane, "kind": b.kind}, segment_colours(b.plane))
-    tmp.replace(out)
+    with atomic_file(out) as tmp:
+        write_labelled_ply(tmp, b.vertices, b.faces, {"gt_plane": b.plane, "kind": b.kind}, segment_colours(b.plane))
     if not args.quiet:
         print(f"[rooftops] {args.archetype}: {len(b.faces)} faces, {b.n_planes} roof planes, kinds {KINDS} -> {out}", file=sys.stderr)
     return 0
+
+
+def _options(config: str | None = None, set_: str | None = None) -> argparse.ArgumentParser:
+    """The options several subcommands share (--config, --set, --quiet), as a parent parser.
+
+    ``config`` and ``set_`` are the help texts of --config and --set (None: the
+    subcommand has no such option); --quiet is always there.
+    """
+    p = argparse.ArgumentParser(add_help=False)
+    if config is not None:
+        p.add_argument("--config", type=Path, help=config)
+    if set_ is not None:
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_)
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    return p
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -154,99 +247,116 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"rooftops {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    seg = sub.add_parser("segment", help="find the planar segments and roof planes of a building mesh")
+    seg = sub.add_parser("segment", help="find the planar segments and roof planes of a building mesh", parents=[_options(
+        "YAML file with parameters (see config/config.yaml, section 'segment')",
+        "override one parameter, e.g. merge.threshold=0.3")])
     seg.add_argument("mesh", type=Path, help="OBJ, PLY, OFF, STL, GLB or glTF mesh")
     seg.add_argument("-o", "--output", type=Path, required=True, help="output folder")
-    seg.add_argument("--config", type=Path, help="YAML file with parameters (see config/config.yaml, section 'segment')")
-    seg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter, e.g. merge.threshold=0.3")
     seg.add_argument("--up", choices=("z", "y"), help="up axis of the input (default z)")
     seg.add_argument("--seed", type=int, help="random seed (K-means)")
-    seg.add_argument("--quiet", action="store_true", help="no progress output")
     seg.set_defaults(func=_segment)
 
-    ev = sub.add_parser("evaluate", help="score roof planes against ground-truth labels or manual counts")
+    ev = sub.add_parser("evaluate", help="score roof planes against ground-truth labels or manual counts", parents=[_options(
+        "YAML file; its 'evaluate' section sets the thresholds", "override a threshold, e.g. overlap=0.6")])
     ev.add_argument("path", type=Path, help="OUTDIR of 'rooftops segment' (--labels), or a folder of them (--counts)")
     ev.add_argument("--labels", type=Path, help="ground truth: per-face roof-plane ids (.npy), or a PLY with a face property")
     ev.add_argument("--label-property", help="face property of a labelled PLY (default gt_plane)")
     ev.add_argument("--counts", type=Path, help="CSV with columns model, manual_planes[, triangles]")
     ev.add_argument("-o", "--output", type=Path, help="where evaluation.json/.md go (default: PATH)")
-    ev.add_argument("--config", type=Path, help="YAML file; its 'evaluate' section sets the thresholds")
-    ev.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a threshold, e.g. overlap=0.6")
-    ev.add_argument("--quiet", action="store_true")
     ev.set_defaults(func=_evaluate)
 
-    sm = sub.add_parser("summary", help="the cross-dataset accuracy report of a workflow run (Markdown, HTML, plots)")
+    er = sub.add_parser("evaluate-reconstruction", help="camera and surface errors of a reconstruction of a synthetic dataset",
+                        parents=[_options()])
+    er.add_argument("run", type=Path, help="run folder of 'rooftops reconstruct'")
+    er.add_argument("dataset", type=Path, help="the synthetic dataset ('rooftops synth' folder) the run's images came from")
+    er.add_argument("-o", "--output", type=Path, help="where truth.json/.md and scene.ply (the true scene in the run's frame, "
+                    "labelled, for 'rooftops evaluate --labels') go (default: RUN/truth)")
+    er.set_defaults(func=_evaluate_reconstruction)
+
+    sm = sub.add_parser("summary", help="the cross-dataset accuracy report of a workflow run (Markdown, HTML, plots)",
+                        parents=[_options()])
     sm.add_argument("manifest", type=Path, help="MANIFEST.json written by the workflow (datasets, results, logs, benchmarks)")
     sm.add_argument("-o", "--output", type=Path, required=True, help="output folder (accuracy.md/.html/.png, time_per_stage.png, summary.json)")
-    sm.add_argument("--quiet", action="store_true")
     sm.set_defaults(func=_summary)
 
-    tl = sub.add_parser("tiles", help="split a scene mesh into per-building tiles, each segmented on its own")
+    tl = sub.add_parser("tiles", help="split a scene mesh into per-building tiles, each segmented on its own", parents=[_options(
+        "YAML file; its 'tiles' section sets the parameters", "override, e.g. margin=6")])
     tl.add_argument("mesh", type=Path, help="z-up metric mesh of the scene (OBJ, PLY, OFF, STL, GLB or glTF)")
     tl.add_argument("-o", "--output", type=Path, required=True, help="tiles folder: tiles.json, <tile>.ply, tiles.png (replaced)")
-    tl.add_argument("--config", type=Path, help="YAML file; its 'tiles' section sets the parameters")
-    tl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. margin=6")
-    tl.add_argument("--quiet", action="store_true")
     tl.set_defaults(func=_tiles)
 
-    jn = sub.add_parser("join", help="join the segmentations of the tiles into the roof planes of the scene")
+    jn = sub.add_parser("join", help="join the segmentations of the tiles into the roof planes of the scene", parents=[_options()])
     jn.add_argument("tiles", type=Path, help="tiles folder of 'rooftops tiles'")
     jn.add_argument("buildings", type=Path, help="folder of the tiles' 'rooftops segment' OUTDIRs, one per tile name")
     jn.add_argument("-o", "--output", type=Path, required=True, help="output folder (the scene's segments.ply, roofs.json, ...)")
     jn.add_argument("--reconstruction", type=Path, help="reconstruction.json of 'rooftops reconstruct' (or a synthetic "
                     "dataset.json): its origin puts roofs.geojson in WGS84 longitude/latitude")
     jn.add_argument("--mesh", type=Path, help="the mesh the tiles were cut from (default: the one tiles.json names)")
-    jn.add_argument("--quiet", action="store_true")
     jn.set_defaults(func=_join)
 
-    rc = sub.add_parser("reconstruct", help="images -> cameras -> depth maps -> georeferenced mesh, on CPU")
+    rc = sub.add_parser("reconstruct", help="images -> cameras -> depth maps -> georeferenced mesh, on CPU", parents=[_options(
+        "YAML file; its 'reconstruct' section sets the parameters", "override, e.g. dense.max_image_size=1200")])
     rc.add_argument("images", type=Path, help="folder of images (sub-folders = rig cameras)")
     rc.add_argument("-o", "--output", type=Path, required=True, help="run folder (finished stages are reused)")
-    rc.add_argument("--config", type=Path, help="YAML file; its 'reconstruct' section sets the parameters")
-    rc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. dense.max_image_size=1200")
     rc.add_argument("--rig", type=Path, metavar="RIG.json",
-                    help="camera rig in COLMAP's rig_config.json format (images.rig; default: a synthetic dataset's own rig)")
-    rc.add_argument("--quiet", action="store_true")
+                    help="camera rig in COLMAP's rig_config.json format (images.rig; default: IMAGES/rig_config.json if there is one)")
     rc.set_defaults(func=_reconstruct)
 
-    sy = sub.add_parser("synth", help="render a synthetic oblique UAV dataset with exact ground truth")
-    sy.add_argument("scene", help="an archetype, a preset of synthetic/presets (e.g. tiny, street), or a scene YAML file")
+    sy = sub.add_parser("synth", help="render a synthetic oblique UAV dataset with exact ground truth", parents=[_options(
+        None, "override, e.g. rig.oblique_tilt_deg=40")])
+    sy.add_argument("scene", help="an archetype, a preset (e.g. tiny, street; see synthetic/presets), or a scene YAML file")
     sy.add_argument("-o", "--output", type=Path, required=True, help="dataset folder")
     sy.add_argument("--seed", type=int, help="random seed (building parameters, clutter, textures)")
     sy.add_argument("--images", type=int, help="number of images wanted (the flight's spacings scale to it)")
     sy.add_argument("--size", help="image size WxH, e.g. 1600x1200")
     sy.add_argument("--gsd", type=float, help="ground sample distance of the nadir camera (m/px)")
-    sy.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. rig.oblique_tilt_deg=40")
     sy.add_argument("--name", help="dataset name (default: the scene's)")
-    sy.add_argument("--quiet", action="store_true")
     sy.set_defaults(func=_synth)
 
-    syn = sub.add_parser("synth-building", help="write a synthetic building mesh with ground-truth plane labels (PLY)")
+    syn = sub.add_parser("synth-building", help="write a synthetic building mesh with ground-truth plane labels (PLY)",
+                         parents=[_options()])
     syn.add_argument("archetype", choices=ARCHETYPES)
     syn.add_argument("-o", "--output", type=Path, required=True, help="output PLY")
     syn.add_argument("--faces", type=int, default=50_000, help="approximate face count")
     syn.add_argument("--noise", type=float, default=0.0, help="Gaussian vertex noise, fraction of the building size")
     syn.add_argument("--seed", type=int, default=0)
-    syn.add_argument("--quiet", action="store_true")
     syn.set_defaults(func=_synth_building)
     return parser
 
 
 def main(argv=None) -> int:
     from rooftops.config import ConfigError
+    from rooftops.core.jsonio import ArtefactError
     from rooftops.core.mesh import MeshError
+    from rooftops.core.outputs import OutputError
     from rooftops.evaluate.labels import EvaluationError
-    from rooftops.evaluate.summary import SummaryError
+    from rooftops.evaluate.manifest import SummaryError
     from rooftops.recon.errors import ReconstructError
     from rooftops.tiles.split import TileError
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    # SIGTERM (timeout, SLURM) unwinds like Ctrl-C: the temporary outputs are removed on the way out
+    previous = signal.getsignal(signal.SIGTERM)
+    _arm()
+    rearm = _RearmAfterImport()
+    sys.meta_path.insert(0, rearm)
     try:
         return args.func(args)
-    except (MeshError, ConfigError, EvaluationError, ReconstructError, SummaryError, TileError) as exc:
+    except (MeshError, ConfigError, EvaluationError, ReconstructError, SummaryError, TileError, OutputError,
+            ArtefactError) as exc:
         print(f"rooftops: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        print(f"rooftops: interrupted ({signal.Signals(signum).name})", file=sys.stderr, flush=True)
+        return 128 + signum
+    finally:
+        sys.meta_path.remove(rearm)
+        try:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+        except ValueError:  # not the main thread
+            pass
 
 
 if __name__ == "__main__":  # pragma: no cover

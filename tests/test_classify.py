@@ -1,6 +1,5 @@
 import numpy as np
 
-from rooftops.config import ClassifyConfig
 from rooftops.segment.s5_classify import classify_vertices
 
 
@@ -14,8 +13,8 @@ def blobs(seed=0):
 def test_seeded_and_deterministic():
     x = blobs()
     sharp = np.zeros(len(x), bool)
-    a, ca = classify_vertices(x, sharp, ClassifyConfig(clusters=4, merge_tolerance=0), seed=3)
-    b, cb = classify_vertices(x, sharp, ClassifyConfig(clusters=4, merge_tolerance=0), seed=3)
+    a, ca = classify_vertices(x, sharp, clusters=4, merge_tolerance=0, seed=3)
+    b, cb = classify_vertices(x, sharp, clusters=4, merge_tolerance=0, seed=3)
     assert np.array_equal(a, b) and np.allclose(ca, cb)
     assert len(ca) == 4
     assert ca[0].sum() <= ca[-1].sum()  # ordered from the flattest cluster
@@ -24,7 +23,7 @@ def test_seeded_and_deterministic():
 def test_regularisation_merges_close_centres():
     x = blobs()
     sharp = np.zeros(len(x), bool)
-    label, centres = classify_vertices(x, sharp, ClassifyConfig(clusters=4, merge_tolerance=0.05), seed=0)
+    label, centres = classify_vertices(x, sharp, clusters=4, merge_tolerance=0.05, seed=0)
     assert len(centres) == 3  # the two blobs 0.01 apart become one cluster
     assert len(np.unique(label[:1000])) == 1
 
@@ -33,5 +32,5 @@ def test_sharp_vertices_get_no_cluster():
     x = blobs()
     sharp = np.zeros(len(x), bool)
     sharp[::7] = True
-    label, _ = classify_vertices(x, sharp, ClassifyConfig(clusters=3), seed=0)
+    label, _ = classify_vertices(x, sharp, clusters=3, seed=0)
     assert (label[sharp] == -1).all() and (label[~sharp] >= 0).all()

@@ -1,20 +1,23 @@
 """Normal-cycle curvature on analytic surfaces (>= 20,000 vertices)."""
 
+from dataclasses import asdict
+
 import numpy as np
 import pytest
 
 from rooftops.config import CurvatureConfig, SharpConfig
-from rooftops.core.topology import face_normals, topology
+from rooftops.core.mesh import Mesh
+from rooftops.core.topology import topology
 from rooftops.segment.s3_sharp import sharp_features
 from rooftops.segment.s4_curvature import curvature_tensor
 
 
 def run(v, f, config=CurvatureConfig()):
-    n, a = face_normals(v, f)
     t = topology(f)
-    s = sharp_features(n, t, len(v), SharpConfig())
     scale = np.median(np.linalg.norm(v[t.edges[:, 0]] - v[t.edges[:, 1]], axis=1))
-    return curvature_tensor(v, f, t, n, a, s.edge, config, scale), scale
+    mesh = Mesh(v, f, scale=scale)
+    s = sharp_features(mesh, angle_deg=SharpConfig().angle_deg)
+    return curvature_tensor(mesh, sharp_edges=s.edge, **asdict(config)), scale
 
 
 def sphere(radius=2.0):

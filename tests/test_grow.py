@@ -4,6 +4,7 @@ from collections import deque
 
 import numpy as np
 
+from rooftops.core.mesh import Mesh
 from rooftops.core.topology import face_normals, topology
 from rooftops.segment.s6_grow import grow_regions, opposite_vertices, seed_values
 
@@ -60,7 +61,9 @@ def test_matches_the_reference_rule_exactly():
         cluster = rng.integers(0, 3, size=len(v))
         cluster[rng.random(len(v)) < 0.15] = -1  # sharp vertices
         sharp_edge = rng.random(len(topo.edges)) < 0.1
-        ours, _ = grow_regions(f, topo, sharp_edge, cluster, normals, max_leftover_iterations=0)
+        ours, _ = grow_regions(
+            Mesh(v, f), cluster, sharp_edges=sharp_edge, normals=normals, leftover_max_iterations=0, max_normal_angle_deg=0.0
+        )
         ref = reference_growing(f, topo, sharp_edge, cluster)
         grown = ref >= 0
         assert np.array_equal(ours[grown], ref[grown])
@@ -75,7 +78,7 @@ def test_growth_stops_at_sharp_edges_and_leftovers_are_assigned():
     mid = (np.abs(v[topo.edges[:, 0], 0] - 9.5) < 0.6) & (np.abs(v[topo.edges[:, 1], 0] - 9.5) < 0.6)
     sharp_edge = mid & (v[topo.edges[:, 0], 0] != v[topo.edges[:, 1], 0])
     sharp_edge |= topo.edge_count == 1
-    label, values = grow_regions(f, topo, sharp_edge, cluster, normals)
+    label, values = grow_regions(Mesh(v, f), cluster, sharp_edges=sharp_edge, normals=normals, max_normal_angle_deg=0.0)
     assert (label >= 0).all()
     centre_x = v[f].mean(axis=1)[:, 0]
     assert len(np.unique(label[centre_x < 9])) == 1 and len(np.unique(label[centre_x > 10])) == 1

@@ -1,7 +1,10 @@
+from dataclasses import asdict
+
 import numpy as np
 
 from rooftops.config import MergeConfig
 from rooftops.core.planes import Moments, plane_fit
+from rooftops.core.mesh import Mesh
 from rooftops.core.topology import face_normals, region_boundaries, topology
 from rooftops.segment.s7_merge import merge_regions
 
@@ -21,12 +24,10 @@ def strips(n=30, bend_deg=0.0):
 
 
 def run(v, f, label, value=None, **cfg):
-    topo = topology(f)
-    normals, areas = face_normals(v, f)
     r = label.max() + 1
     value = np.zeros((r, 2)) if value is None else value
     boundary = np.zeros((len(v), 2))
-    return merge_regions(label, value, v, f, topo, normals, areas, boundary, 1.0, MergeConfig(**cfg))
+    return merge_regions(Mesh(v, f, scale=1.0), label, value, boundary_curvature=boundary, **asdict(MergeConfig(**cfg)))
 
 
 def test_equal_curvature_regions_merge_into_one():

@@ -1,19 +1,26 @@
-"""Dense depth maps (rooftops.recon.dense) on the tiny synthetic dataset with its true cameras."""
+"""Dense depth maps (rooftops.recon.stereo and its helpers) on the tiny synthetic dataset with its true cameras."""
 
 import json
 from dataclasses import replace
 
 import cv2  # noqa: F401  (before pycolmap)
 import numpy as np
+import pycolmap
 import pytest
 
 from rooftops.cli import main
 from rooftops.config import DenseConfig
-from rooftops.core.camera import Camera, Pose
+from rooftops.core.camera import Camera, Pose, camera_rays, project
 from rooftops.core.colmap_model import read_model
 from rooftops.core.mesh import read_mesh
 from rooftops.core.plyio import read_face_property
-from rooftops.recon import dense
+from rooftops.recon.depthio import INDEX_NAME, read_depth_maps, write_depth_maps
+from rooftops.recon.patchmatch import PATCH_MATCH_CONFIG, read_colmap_array, write_patch_match_workspace
+from rooftops.recon.rectify import rectify
+from rooftops.recon.sources import select_sources
+from rooftops.recon.stereo import check_views, consistency_counts, depth_maps, depth_normals, filter_depth_maps, raw_depth_maps
+from rooftops.recon.triangulate import triangulate_matches
+from rooftops.recon.views import load_views
 
 #: stand-in for the sparse model: points sampled on the true scene within this
 #: distance (m) of the buildings, this many, with this seed
@@ -55,7 +62,7 @@ def _kind_image(scene_ply, view, kinds):
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray((vertices - offset).astype(np.float32))),
                         o3d.core.Tensor(np.ascontiguousarray(faces.astype(np.uint32))))
-    rays = dense._rays(view.camera).reshape(-1, 3) @ view.pose.R  # world directions
+    rays = camera_rays(view.camera, np.float64).T @ view.pose.R  # world directions
     origin = np.broadcast_to(view.pose.centre - offset, rays.shape)
     hit = scene.cast_rays(o3d.core.Tensor(np.c_[origin, rays].astype(np.float32)))
     prim = hit["primitive_ids"].numpy().astype(np.int64)
@@ -70,13 +77,13 @@ def tiny(tmp_path_factory):
     assert main(["synth", "tiny", "-o", str(d), "--quiet"]) == 0
     meta = json.loads((d / "dataset.json").read_text())
     cameras, images, _ = read_model(d / "gt" / "sparse")
-    views = dense.load_views(cameras, images, d / "images", CONFIG.max_image_size)
+    views = load_views(cameras, images, d / "images", CONFIG.max_image_size)
     vertices, faces = read_mesh(d / "gt" / "scene.ply")
     points = _sample_points(vertices, faces, POINTS, POINTS_RADIUS, SEED)
     config = CONFIG
-    sources = dense.select_sources(views, points, config.num_sources)
-    raw = dense.raw_depth_maps(views, sources, config, points3d=points)
-    maps = dense.filter_depth_maps(raw, views, sources, config)
+    sources = select_sources(views, points, config.num_sources)
+    raw = raw_depth_maps(views, sources, config, points3d=points)
+    maps = filter_depth_maps(raw, views, sources, config)
     names = [v.name for v in views]
     truth = {}
     for im in meta["images"]:
@@ -108,7 +115,7 @@ def test_views_are_pinhole_and_scaled(tiny):
         assert max(v.image.shape[:2]) <= DenseConfig().max_image_size
     # downscaling keeps the projection: a scene point lands at the scaled pixel
     cam_id, _, pose = tiny["images"][0][1:]
-    small = dense.load_views(tiny["cameras"], tiny["images"][:1], tiny["dir"] / "images", 320)[0]
+    small = load_views(tiny["cameras"], tiny["images"][:1], tiny["dir"] / "images", 320)[0]
     assert small.image.shape[:2] == (240, 320)
     p = tiny["points"][:500]
     full_uv = tiny["cameras"][cam_id].project(pose.to_camera(p))
@@ -133,7 +140,7 @@ def test_undistortion(tmp_path):
     (tmp_path / "a").mkdir()
     cv2.imwrite(str(tmp_path / "a" / "x.png"), cv2.cvtColor(distorted, cv2.COLOR_RGB2BGR))
     pose = Pose(np.eye(3), np.zeros(3))
-    v = dense.load_views({1: cam}, [(1, 1, "a/x.png", pose)], tmp_path, 1000)[0]
+    v = load_views({1: cam}, [(1, 1, "a/x.png", pose)], tmp_path, 1000)[0]
     assert v.camera.model == "PINHOLE" and v.mask is not None
     inner = np.zeros((h, w), bool)
     inner[20:-20, 20:-20] = True
@@ -154,8 +161,8 @@ def test_sources(tiny):
     # the oblique pairs up with the same camera of the neighbouring exposure (sideways baseline)
     assert sources[names.index("right/0002.jpg")][0] == names.index("right/0003.jpg")
     # deterministic, and without points (frusta / axes) still usable
-    assert dense.select_sources(views, tiny["points"], 4) == sources
-    blind = dense.select_sources(views, None, 4)
+    assert select_sources(views, tiny["points"], 4) == sources
+    blind = select_sources(views, None, 4)
     assert all(0 < len(s) <= 4 and r not in s for r, s in blind.items())
 
 
@@ -214,44 +221,44 @@ def test_ground_normals_point_up(tiny):
 def test_deterministic(tiny):
     views, sources, config, points = tiny["views"], tiny["sources"], tiny["config"], tiny["points"]
     k = next(iter(tiny["truth"]))
-    again = dense.raw_depth_maps(views, {k: sources[k]}, config, points3d=points)
+    again = raw_depth_maps(views, {k: sources[k]}, config, points3d=points)
     assert np.array_equal(again[k], tiny["raw"][k])
-    others = dense.check_views(k, sources)
-    count = dense.consistency_counts(k, tiny["raw"], views, others, config.consistency)
+    others = check_views(k, sources)
+    count = consistency_counts(k, tiny["raw"], views, others, config.consistency)
     depth = np.where(count >= config.min_consistent_views, tiny["raw"][k], 0.0)
     assert np.array_equal(depth, tiny["maps"][k].depth)
-    assert np.array_equal(dense.depth_normals(depth, views[k].camera), tiny["maps"][k].normal)
+    assert np.array_equal(depth_normals(depth, views[k].camera), tiny["maps"][k].normal)
 
 
 def test_rectify_rejects_forward_motion(tiny):
     view = tiny["views"][0]
     ahead = Pose(view.pose.R, view.pose.t - np.array([0.0, 0.0, 5.0]))  # moved 5 m along its axis
     moved = replace(view, pose=ahead)
-    assert dense.rectify(view, moved, tiny["points"], DenseConfig().num_disparities) is None
+    assert rectify(view, moved, tiny["points"], DenseConfig().num_disparities) is None
 
 
 def test_depth_normals_of_a_plane():
     cam = Camera(120, 90, 100.0, 100.0, 60.0, 45.0)
     n = np.array([0.2, -0.3, -1.0])
     n /= np.linalg.norm(n)
-    rays = dense._rays(cam)
+    rays = camera_rays(cam, np.float64).T.reshape(cam.height, cam.width, 3)
     depth = (-10.0 / (rays @ n)).astype(np.float32)  # plane n . x = 10 (facing the camera)
-    normals = dense.depth_normals(depth, cam)
+    normals = depth_normals(depth, cam)
     inner = normals[5:-5, 5:-5].reshape(-1, 3)
     assert np.allclose(inner, n, atol=1e-3)
     holes = depth.copy()
     holes[40:50, 40:50] = 0
-    assert np.all(dense.depth_normals(holes, cam)[45, 45] == 0)
+    assert np.all(depth_normals(holes, cam)[45, 45] == 0)
 
 
 def test_write_and_read(tiny, tmp_path):
     maps, views = tiny["maps"][:3], tiny["views"][:3]
-    dense.write_depth_maps(maps, tmp_path / "dense", views)
-    index = json.loads((tmp_path / "dense" / dense.INDEX_NAME).read_text())
+    write_depth_maps(maps, tmp_path / "dense", views)
+    index = json.loads((tmp_path / "dense" / INDEX_NAME).read_text())
     assert [e["name"] for e in index["maps"]] == [m.name for m in maps]
     assert (tmp_path / "dense" / "nadir__0000.jpg.depth.npy").exists()
     assert index["maps"][0]["camera"]["params"][0] == views[0].camera.fx
-    back = dense.read_depth_maps(tmp_path / "dense")
+    back = read_depth_maps(tmp_path / "dense")
     for a, b in zip(maps, back):
         assert a.name == b.name and np.array_equal(a.depth, b.depth) and np.array_equal(a.normal, b.normal)
         assert np.array_equal(a.confidence, b.confidence)
@@ -259,23 +266,23 @@ def test_write_and_read(tiny, tmp_path):
 
 def test_patch_match_workspace_and_arrays(tiny, tmp_path):
     views, sources = tiny["views"][:5], {0: [1, 2], 1: [0]}
-    ws = dense.write_patch_match_workspace(tmp_path / "ws", views, sources)
-    lines = (ws / "stereo" / dense.PATCH_MATCH_CONFIG).read_text().split("\n")
+    ws = write_patch_match_workspace(tmp_path / "ws", views, sources)
+    lines = (ws / "stereo" / PATCH_MATCH_CONFIG).read_text().split("\n")
     assert lines[:4] == [views[0].name, f"{views[1].name}, {views[2].name}", views[1].name, views[0].name]
     assert (ws / "images" / views[0].name).exists() and (ws / "sparse" / "cameras.txt").exists()
     assert len(read_model(ws / "sparse").images) == 5
     arr = np.arange(24, dtype=np.float32).reshape(2, 4, 3)  # (h, w, c)
     path = tmp_path / "x.bin"
     path.write_bytes(b"4&2&3&" + np.ascontiguousarray(arr.transpose(2, 0, 1)).tobytes())
-    assert np.array_equal(dense.read_colmap_array(path), arr)
+    assert np.array_equal(read_colmap_array(path), arr)
     path.write_bytes(b"4&2&1&" + arr[..., 0].tobytes())
-    assert np.array_equal(dense.read_colmap_array(path), arr[..., 0])
+    assert np.array_equal(read_colmap_array(path), arr[..., 0])
 
 
-@pytest.mark.skipif(not getattr(dense.pycolmap, "has_cuda", False), reason="COLMAP PatchMatch needs CUDA")
+@pytest.mark.skipif(not getattr(pycolmap, "has_cuda", False), reason="COLMAP PatchMatch needs CUDA")
 def test_patch_match(tiny):
     k = next(iter(tiny["truth"]))
-    maps = dense.depth_maps(tiny["views"], tiny["sources"], CONFIG, points3d=tiny["points"])
+    maps = depth_maps(tiny["views"], tiny["sources"], CONFIG, points3d=tiny["points"])
     valid, err = _errors(maps[k].depth, tiny["truth"][k][0], np.ones(maps[k].depth.shape, bool))
     assert valid >= 0.5 and np.median(err) <= 0.01
 
@@ -288,14 +295,14 @@ def test_depth_maps_driver_and_matches_fallback(tiny):
     sub = [views[k], views[names.index("right/0003.jpg")]]
     subsources = {0: [1], 1: [0]}
     messages = []
-    maps = dense.depth_maps(sub, subsources, CONFIG, progress=messages.append, points3d=tiny["points"])
+    maps = depth_maps(sub, subsources, CONFIG, progress=messages.append, points3d=tiny["points"])
     assert [m.name for m in maps] == [v.name for v in sub] and len(messages) == len(sub) + 1
     assert (maps[0].depth > 0).mean() > 0.3
     # triangulated matches lie on the true surface (true depth map of view k)
-    pts = dense.triangulate_matches(sub, subsources)
+    pts = triangulate_matches(sub, subsources)
     assert len(pts) >= MIN_MATCHES
     true = tiny["truth"][k][0]
-    z, uv, inside = dense._project(views[k], pts)
+    z, uv, inside = project(views[k].camera, views[k].pose, pts)
     col, row = np.floor(uv[inside]).astype(int).T
     err = np.abs(z[inside] - true[row, col]) / true[row, col]
     assert inside.mean() > 0.5 and np.median(err) < 0.005

@@ -11,13 +11,14 @@ import trimesh
 
 from rooftops.config import MeshConfig
 from rooftops.core.camera import camera_rays
+from rooftops.core.plyio import read_ply
 from rooftops.evaluate.surface import (
     point_to_surface,
     sample_surface,
     surface_scores,
     tau_key,
 )
-from rooftops.recon import fusion
+from rooftops.recon import fusion, meshing
 from rooftops.synth.flight import CAMERAS, flight_plan, rig_cameras
 from rooftops.synth.imaging import SceneRenderer
 from rooftops.synth.presets import resolve
@@ -77,7 +78,7 @@ def clean(tiny):
                                    aoi=tiny["aoi"], progress=messages.append)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    vertices, faces = fusion.poisson_mesh(cloud, CONFIG, tiny["aoi"])
+    vertices, faces = meshing.poisson_mesh(cloud, CONFIG, tiny["aoi"])
     return {"cloud": cloud, "vertices": vertices, "faces": faces, "peak": peak, "messages": messages}
 
 
@@ -85,7 +86,7 @@ def clean(tiny):
 def noisy(tiny):
     depths = _noisy(tiny["depths"], NOISE, NOISE_SEED)
     cloud = fusion.fuse_depth_maps(depths, tiny["images"], tiny["cameras"], tiny["poses"], NOISY_CONFIG, aoi=tiny["aoi"])
-    vertices, faces = fusion.poisson_mesh(cloud, NOISY_CONFIG, tiny["aoi"])
+    vertices, faces = meshing.poisson_mesh(cloud, NOISY_CONFIG, tiny["aoi"])
     return {"cloud": cloud, "vertices": vertices, "faces": faces}
 
 
@@ -214,12 +215,12 @@ def test_tsdf_mesh(tiny):
         d = d.copy().reshape(-1)
         d[pixels[~out]] = 0.0
         depths.append(d.reshape(c.height, c.width))
-    v, f, col = fusion.tsdf_mesh(depths, tiny["images"], tiny["cameras"], tiny["poses"], 0.1, 0.3, 80.0)
+    v, f, col = meshing.tsdf_mesh(depths, tiny["images"], tiny["cameras"], tiny["poses"], 0.1, 0.3, 80.0)
     assert len(v) == len(col) and col.dtype == np.uint8 and len(f) > 10_000
     roof = _scores(tiny, v, f, tiny["scene"].kind == ROOF)
     assert roof["accuracy"][tau_key(0.10)] >= 0.90 and roof["completeness"][tau_key(0.10)] >= 0.90
-    v2, f2, _ = fusion.tsdf_mesh(depths[:5], tiny["images"][:5], tiny["cameras"][:5], tiny["poses"][:5], 0.2, 0.6, 80.0)
-    v3, f3, _ = fusion.tsdf_mesh(depths[:5], tiny["images"][:5], tiny["cameras"][:5], tiny["poses"][:5], 0.2, 0.6, 80.0)
+    v2, f2, _ = meshing.tsdf_mesh(depths[:5], tiny["images"][:5], tiny["cameras"][:5], tiny["poses"][:5], 0.2, 0.6, 80.0)
+    v3, f3, _ = meshing.tsdf_mesh(depths[:5], tiny["images"][:5], tiny["cameras"][:5], tiny["poses"][:5], 0.2, 0.6, 80.0)
     assert np.array_equal(v2, v3) and np.array_equal(f2, f3)
 
 
@@ -231,7 +232,7 @@ def test_fusion_and_poisson_are_deterministic(tiny):
     for x, y in zip((a.points, a.normals, a.colours, a.support), (b.points, b.normals, b.colours, b.support)):
         assert np.array_equal(x, y)
     small = MeshConfig(voxel_size=0.1, poisson_depth=7, target_faces=5000)  # decimation included
-    m1, m2 = fusion.poisson_mesh(a, small, tiny["aoi"]), fusion.poisson_mesh(b, small, tiny["aoi"])
+    m1, m2 = meshing.poisson_mesh(a, small, tiny["aoi"]), meshing.poisson_mesh(b, small, tiny["aoi"])
     assert len(m1[1]) <= 5000 and np.array_equal(m1[0], m2[0]) and np.array_equal(m1[1], m2[1])
 
 
@@ -288,7 +289,7 @@ def test_sample_surface():
 
 def test_write_mesh_round_trip(tmp_path, clean):
     v, f = clean["vertices"], clean["faces"]
-    colours = fusion.mesh_colours(v, clean["cloud"])
+    colours = meshing.mesh_colours(v, clean["cloud"])
     paths = fusion.write_mesh(tmp_path / "m.ply", tmp_path / "m.obj", v, f, colours)
     assert [p.name for p in paths] == ["m.ply", "m.obj"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.obj", "m.ply"]  # no temporary files left
@@ -310,7 +311,8 @@ def test_write_point_cloud(tmp_path, clean):
     path = fusion.write_point_cloud(tmp_path / "fused.ply", cloud)
     pc = trimesh.load(path, process=False)
     assert np.array_equal(np.asarray(pc.vertices), cloud.points)
-    raw = pc.metadata["_ply_raw"]["vertex"]["data"]
+    ply = read_ply(path, require_faces=False)
+    raw = {**ply.vertex_properties, "nz": ply.normals[:, 2], **dict(zip(("red", "green", "blue"), ply.vertex_colours.T))}
     assert np.array_equal(raw["support"], cloud.support) and np.allclose(raw["nz"], cloud.normals[:, 2], atol=1e-6)
     assert np.array_equal(np.c_[raw["red"], raw["green"], raw["blue"]], cloud.colours)
 
@@ -325,6 +327,6 @@ def test_enclosed_holes_are_kept_large_trims_are_not():
     f = np.concatenate([np.c_[i, i + n, i + 1], np.c_[i + 1, i + n, i + n + 1]])
     hole = (np.abs(v[:, 0] - 5) < 0.6) & (np.abs(v[:, 1] - 5) < 0.6)  # about 1.4 m²
     far = v[:, 0] > 14.0  # a 6 m strip: 120 m²
-    keep = fusion.enclosed_holes(v, f, hole | far, max_area=4.0)
+    keep = meshing.enclosed_holes(v, f, hole | far, max_area=4.0)
     assert keep[hole].all() and not keep[far].any()
-    assert not fusion.enclosed_holes(v, f, hole, max_area=0.5).any()
+    assert not meshing.enclosed_holes(v, f, hole, max_area=0.5).any()

@@ -1,5 +1,6 @@
-"""`rooftops reconstruct` end to end on the tiny synthetic dataset (with its
-rig), resuming, and bad input (a bad rig file among it)."""
+"""`rooftops reconstruct` end to end on the tiny synthetic dataset (with the
+rig_config.json of its images), `rooftops evaluate-reconstruction` against its
+truth, resuming, and bad input (a bad rig file among it)."""
 
 import json
 import shutil
@@ -26,6 +27,7 @@ def run(tmp_path_factory):
     d = tmp_path_factory.mktemp("recon")
     assert main(["synth", "tiny", "-o", str(d / "tiny"), "--quiet"]) == 0
     assert main(_args(d / "tiny" / "images", d / "run")) == 0
+    assert main(["evaluate-reconstruction", str(d / "run"), str(d / "tiny"), "--quiet"]) == 0
     return d
 
 
@@ -34,22 +36,26 @@ def test_report_meets_the_bars(run):
     s = report["sparse"]
     assert s["registered_fraction"] >= 0.95 and s["mean_reprojection_error_px"] <= 1.0
     assert s["frame"] == "enu" and s["origin"] is not None
-    cams = report["truth"]["cameras"]
+    assert "truth" not in report  # the reconstruction's own report: no ground truth
+    truth = json.loads((run / "run" / "truth" / "truth.json").read_text())
+    cams = truth["cameras"]
     assert cams["compared"] == s["registered"]
     assert cams["position_error_of_altitude"]["max"] <= 0.01
-    roofs = report["truth"]["surface"]["roofs"]
+    roofs = truth["surface"]["roofs"]
     assert roofs["accuracy"]["0.1"] >= 0.9 and roofs["completeness"]["0.1"] >= 0.9
     for stage in ("sparse", "dense", "mesh"):
         st = report["stages"][stage]
         assert st["seconds"] > 0 and st["peak_rss_gib"] > 0
     md = (run / "run" / "reconstruction.md").read_text()
-    assert "| roofs | 10 cm |" in md and "![mesh.png](mesh.png)" in md
+    assert "| roofs | 10 cm |" in (run / "run" / "truth" / "truth.md").read_text() and "![mesh.png](mesh.png)" in md
+    assert "truth" not in md.lower()
     assert (run / "run" / "mesh" / "mesh.ply").exists() and (run / "run" / "mesh" / "mesh.obj").exists()
 
 
 def test_the_rig_of_the_dataset_is_used(run):
-    """rig_config.json holds the dataset's five cameras at their true poses; the
-    mapped model poses each exposure as one frame of five images."""
+    """The rig_config.json of the dataset's images is used: the run's
+    rig_config.json holds the five cameras at their true poses; the mapped
+    model poses each exposure as one frame of five images."""
     configs = json.loads((run / "run" / "rig_config.json").read_text())
     assert len(configs) == 1
     cams = {c["image_prefix"]: c for c in configs[0]["cameras"]}
@@ -69,13 +75,14 @@ def test_the_rig_of_the_dataset_is_used(run):
 
     report = json.loads((run / "run" / "reconstruction.json").read_text())
     rig = report["sparse"]["rig"]
-    assert rig["used"] and rig["source"] == "dataset" and rig["poses"] == "given" and not rig["refined"]
+    assert rig["used"] and rig["source"] == "file" and rig["poses"] == "given" and not rig["refined"]
+    assert rig["origin"] == str((run / "tiny" / "images" / "rig_config.json").resolve())
     assert (rig["rigs"], rig["sensors"], rig["frames"], rig["max_images_per_frame"]) == (1, 5, 4, 5)
     model = read_model(run / "run" / "sparse" / "model")
     assert model.rig is not None and len(model.rig.frames) == 4
     assert all(len(members) == 5 for _, members, _ in model.rig.frames)
     assert len(model.images) == report["sparse"]["registered"] == 20
-    assert "Rig (dataset" in (run / "run" / "reconstruction.md").read_text()
+    assert "Rig (file" in (run / "run" / "reconstruction.md").read_text()
 
 
 def test_segmentation_of_the_reconstructed_mesh(run):

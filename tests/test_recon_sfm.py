@@ -6,7 +6,8 @@
   (registration, reprojection error, camera centres and rotations), the
   alignment without GPS and with GPS on one flight line, and the error paths;
 - the camera rig (:mod:`rooftops.recon.rig`): rig files checked against the
-  images, the synthetic dataset's rig, the camera folders as a rig with
+  images, the rig_config.json that comes with the images (the synthetic
+  dataset's), the camera folders as a rig with
   unknown poses, and those poses estimated on the tiny model;
 - :func:`run_sfm` on the real Brighton images, downscaled, and every stage of
   ``rooftops reconstruct`` on them.
@@ -37,21 +38,20 @@ from rooftops.recon import sfm
 from rooftops.recon.images import ImageSet, ReconstructError, camera_group, scan_images
 from rooftops.recon.rig import (
     resolve_rig,
-    rig_from_dataset,
     rig_from_file,
     rig_from_folders,
 )
-from rooftops.recon.sfm import (
+from rooftops.recon.georeference import (
     FRAME_ARBITRARY_UP,
     FRAME_ENU,
     align_reconstruction,
     down_direction,
-    estimate_rig,
     level_transform,
     robust_similarity,
-    run_sfm,
-    umeyama,
 )
+from rooftops.recon.georeference import fit_similarity as umeyama
+from rooftops.recon.mapping import estimate_rig, rig_stats
+from rooftops.recon.sfm import run_sfm
 
 from .conftest import SHARED
 
@@ -279,8 +279,8 @@ def test_rig_from_folders(tmp_path):
 
 def test_rig_of_the_synthetic_dataset(tiny):
     images = scan_images(tiny / "images", ImagesConfig())
-    rig, note = resolve_rig(images, tiny / "images", ImagesConfig(), dataset=tiny)
-    assert rig.source == "dataset" and rig.poses_known and "exact" in note
+    rig, note = resolve_rig(images, tiny / "images", ImagesConfig())
+    assert rig.source == "file" and rig.poses_known and "rig_config.json of the image folder" in note
     truth = pycolmap.Reconstruction(tiny / "gt" / "sparse")
     (true_rig,) = [r for r in truth.rigs.values() if r.num_sensors() > 1]
     folder = {im.camera_id: im.name.split("/")[0] + "/" for im in truth.images.values()}
@@ -293,13 +293,14 @@ def test_rig_of_the_synthetic_dataset(tiny):
         assert np.allclose(c["cam_from_rig_translation"], pose.translation, atol=1e-12)
     # the dataset folder itself as the image folder: its names start with images/
     whole = scan_images(tiny, ImagesConfig())
-    rig, _ = rig_from_dataset(tiny, tiny, whole)
+    rig, _ = resolve_rig(whole, tiny, ImagesConfig())
     assert sorted(c["image_prefix"] for c in rig.configs[0]["cameras"]) == [f"images/{c}/" for c in ("backward", "forward", "left", "nadir", "right")]
     # one camera folder only: no rig
-    assert rig_from_dataset(tiny, tiny / "images" / "nadir", scan_images(tiny / "images" / "nadir", ImagesConfig()))[0] is None
+    assert resolve_rig(scan_images(tiny / "images" / "nadir", ImagesConfig()), tiny / "images" / "nadir", ImagesConfig())[0] is None
     # a rig file wins over the dataset's
     path = _write(tiny.parent / "mine.json", [{"cameras": [{"image_prefix": "nadir/", "ref_sensor": True}, {"image_prefix": "left/"}]}])
-    assert resolve_rig(images, tiny / "images", ImagesConfig(rig=path), dataset=tiny)[0].source == "file"
+    given = resolve_rig(images, tiny / "images", ImagesConfig(rig=path))[0]
+    assert given.source == "file" and given.origin == str(tiny.parent.joinpath("mine.json").resolve())
 
 
 # --- geometry helpers ------------------------------------------------------------------
@@ -472,7 +473,7 @@ def test_tiny_rig_poses_estimated(tiny, tiny_sparse, tmp_path):
     assert st["estimated"] and st["reprojection_after_px"] <= TINY_MAX_REPROJ_PX
     frames = [f for f in rec.frames.values() if f.has_pose()]
     assert len(frames) == 4 and all(len(list(f.data_ids)) == 5 for f in frames)
-    stats = sfm.rig_stats(rec, [c["image_prefix"] for c in rig.configs[0]["cameras"]])
+    stats = rig_stats(rec, [c["image_prefix"] for c in rig.configs[0]["cameras"]])
     assert stats["rigs"] == 1 and stats["sensors"] == 5 and stats["frames"] == 4 and stats["images_in_frames"] == 20
     # the estimated sensor rotations against the truth (relative to the reference camera)
     truth = pycolmap.Reconstruction(tiny / "gt" / "sparse")
@@ -496,9 +497,9 @@ def test_run_sfm_errors(tmp_path, monkeypatch):
     for i in range(4):
         _jpeg(d / f"IMG_{i:04d}.jpg", seed=i)
     images = scan_images(d, ImagesConfig())
-    monkeypatch.setattr(sfm, "_extract", lambda *a: {"imported": images.names, "keypoints": {}, "cameras": 1, "pose_priors": 0})
-    monkeypatch.setattr(sfm, "_match", lambda *a: {"pairs_matched": 6, "pairs_verified": 0, "inlier_matches": 0})
-    monkeypatch.setattr(sfm, "_map", lambda *a: ({}, "incremental"))
+    monkeypatch.setattr(sfm, "extract_features", lambda *a: {"imported": images.names, "keypoints": {}, "cameras": 1, "pose_priors": 0})
+    monkeypatch.setattr(sfm, "match_images", lambda *a: {"pairs_matched": 6, "pairs_verified": 0, "inlier_matches": 0})
+    monkeypatch.setattr(sfm, "map_images", lambda *a: ({}, "incremental"))
     with pytest.raises(ReconstructError, match="no model could be built") as err:
         run_sfm(images, d, tmp_path / "work", _config())
     assert "IMG_0003.jpg" in str(err.value)
@@ -507,7 +508,7 @@ def test_run_sfm_errors(tmp_path, monkeypatch):
     rec = pycolmap.Reconstruction()
     rec.add_camera_with_trivial_rig(pycolmap.Camera(camera_id=1, model="SIMPLE_PINHOLE", width=320, height=240, params=[300.0, 160.0, 120.0]))
     rec.add_image_with_trivial_frame(pycolmap.Image(name="IMG_0002.jpg", camera_id=1, image_id=1), pycolmap.Rigid3d())
-    monkeypatch.setattr(sfm, "_map", lambda *a: ({0: rec}, "incremental"))
+    monkeypatch.setattr(sfm, "map_images", lambda *a: ({0: rec}, "incremental"))
     config = dataclasses.replace(_config(), mapping=MappingConfig(min_registered_fraction=0.5))
     with pytest.raises(ReconstructError, match="only 1 of 4 images registered") as err:
         run_sfm(images, d, tmp_path / "work", config)
@@ -591,7 +592,7 @@ def test_brighton_every_stage(brighton, tmp_path):
 def test_choose_matching():
     from rooftops.config import MatchingConfig
     from rooftops.recon.images import ImageInfo
-    from rooftops.recon.sfm import choose_matching
+    from rooftops.recon.matching import choose_matching
 
     def image_set(n, with_gps):
         infos = [ImageInfo(f"{i:04d}.jpg", path=None, gps=(52.0, 4.0, 30.0) if i < with_gps else None) for i in range(n)]

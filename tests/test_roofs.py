@@ -1,13 +1,15 @@
 """Roof planes: classification, joins, attributes, outlines, roof types, and their files."""
 
 import json
+from dataclasses import asdict
 
 import jsonschema
 import numpy as np
 import pytest
 
 from rooftops.config import RoofConfig
-from rooftops.core.topology import face_normals, topology
+from rooftops.core.mesh import Mesh
+from rooftops.core.topology import face_normals
 from rooftops.evaluate.metrics import plane_scores
 from rooftops.roofs.planes import CLASSES, find_roof_planes
 from rooftops.roofs.rooftype import roof_type
@@ -108,9 +110,7 @@ def test_parapet_cap_is_not_a_plane():
 
 
 def _roofs_for(label, b, config=RoofConfig()):
-    topo = topology(b.faces)
-    normals, areas = face_normals(b.vertices, b.faces)
-    return find_roof_planes(label, b.vertices, b.faces, normals, areas, topo, 0.15, config)
+    return find_roof_planes(Mesh(b.vertices, b.faces, scale=0.15), label, **asdict(config))
 
 
 def test_coplanar_segments_join_and_a_spanning_segment_stays():

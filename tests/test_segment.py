@@ -57,3 +57,37 @@ def test_outputs_follow_the_input_faces():
     assert seg.segment[-2] == seg.segment[0]
     assert (seg.segment >= 0).all()
     assert sum(s["faces"] for s in seg.segments) == len(faces)
+
+
+def test_stage_options_are_the_config_fields_with_their_defaults():
+    """Every stage takes its config section's fields as keywords, with the same defaults."""
+    import inspect
+    from dataclasses import fields
+
+    from rooftops import config as c
+    from rooftops.roofs.planes import find_roof_planes
+    from rooftops.segment import s1_intake, s2_denoise, s3_sharp, s4_curvature, s5_classify, s6_grow, s7_merge
+
+    stages = [
+        (s1_intake.intake, c.IntakeConfig), (s2_denoise.filter_normals, c.DenoiseConfig),
+        (s3_sharp.enriched_mesh, c.SharpConfig), (s4_curvature.curvature_tensor, c.CurvatureConfig),
+        (s5_classify.classify_vertices, c.ClassifyConfig), (s6_grow.grow_regions, c.GrowConfig),
+        (s7_merge.merge_regions, c.MergeConfig), (find_roof_planes, c.RoofConfig),
+    ]
+    for stage, cls in stages:
+        params = inspect.signature(stage).parameters
+        for f in fields(cls):
+            p = params[f.name]
+            assert p.kind is p.KEYWORD_ONLY and p.default == f.default, (stage.__name__, f.name)
+
+
+def test_mesh_caches_derived_data_and_shares_it_with_moved_vertices():
+    from rooftops.core.mesh import Mesh
+
+    b = building("gable")
+    mesh = Mesh(b.vertices, b.faces)
+    assert mesh.topology is mesh.topology and mesh.face_areas is mesh.face_areas
+    assert not mesh.vertices.flags.writeable and not mesh.face_normals.flags.writeable
+    moved = mesh.with_vertices(mesh.vertices * 2.0)
+    assert moved.topology is mesh.topology and moved.median_edge_length == mesh.median_edge_length
+    assert np.allclose(moved.face_areas, 4.0 * mesh.face_areas)

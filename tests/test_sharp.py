@@ -1,7 +1,7 @@
 import numpy as np
 
-from rooftops.config import SharpConfig
-from rooftops.core.topology import face_normals, topology
+from rooftops.core.mesh import Mesh
+from rooftops.core.topology import face_normals
 from rooftops.segment.s3_sharp import (
     enrich,
     enriched_mesh,
@@ -20,8 +20,7 @@ def box():
 def test_cube_edges_are_sharp_diagonals_are_not():
     v, f = box()
     n, _ = face_normals(v, f)
-    t = topology(f)
-    s = sharp_features(n, t, len(v), SharpConfig(angle_deg=25))
+    s = sharp_features(Mesh(v, f), normals=n, angle_deg=25)
     assert s.edge.sum() == 12  # the cube's edges, not the 6 face diagonals
     assert s.vertex.all()
 
@@ -30,13 +29,14 @@ def test_boundary_edges_are_sharp():
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
     f = np.array([[0, 1, 2], [0, 2, 3]])
     n, _ = face_normals(v, f)
-    s = sharp_features(n, topology(f), 4)
+    s = sharp_features(Mesh(v, f), normals=n)
     assert s.edge.sum() == 4 and s.vertex.all()
 
 
 def test_enrichment_splits_all_sharp_triangles_and_undo_restores_faces():
     v, f = box()
-    enr, topo, normals, areas, sharp = enriched_mesh(v, f)
+    enr, normals, sharp = enriched_mesh(Mesh(v, f))
+    areas = enr.face_areas
     assert enr.n_added == 12  # every cube triangle has three sharp corners
     assert len(enr.faces) == 36
     assert not sharp.vertex[len(v):].any()  # the centroids are not sharp
@@ -58,5 +58,5 @@ def test_undo_takes_the_label_with_most_area():
 def test_enrich_nothing_to_do():
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0], [0.5, 0.5, 0]])
     f = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
-    e = enrich(v, f, np.array([True, True, True, True, False]))
+    e = enrich(Mesh(v, f), np.array([True, True, True, True, False]))
     assert e.n_added == 0 and len(e.faces) == 4

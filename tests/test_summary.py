@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from rooftops.cli import main
-from rooftops.evaluate.summary import log_error, read_benchmark
+from rooftops.evaluate.aggregate import log_error, read_benchmark
+from rooftops.evaluate.manifest import MANIFEST_FORMAT, MANIFEST_VERSION
 
 HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
 ERROR_LINE = "rooftops: error: resources/broken.ply: no such file"
@@ -97,26 +98,31 @@ def work(tmp_path_factory):
         Path("logs/evaluate_hip.log").write_text("rooftops: error: resources/hip_v2.ply: label file not found\n")
         Path("logs/segment_broken.log").write_text(f"[rooftops] reading resources/broken.ply\n{ERROR_LINE}\n")
         bench = Path("results/benchmarks")
-        manifest = {"datasets": [
+        manifest = {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, "datasets": [
             {"name": "gable", "kind": "synthetic", "archetype": "gable", "results": "results/gable",
-             "reconstruction": "results/gable/reconstruct", "manual_planes": 2, "logs": ["logs/segment_gable.log"],
-             "benchmarks": {
-                 "synth_dataset": [benchmark(bench / "synth_dataset/gable.tsv", 3.2, 210.0)],
-                 "reconstruct": [benchmark(bench / "reconstruct/gable.tsv", 60.0, 1100.0)],
-                 "segment": [benchmark(bench / "segment/gable_0.tsv", 1.5, 150.0), benchmark(bench / "segment/gable_1.tsv", 2.5, 300.0)],
-                 "join": [str(bench / "join/gable.tsv")],  # not written: left out
-                 "evaluate": [benchmark(bench / "evaluate/gable.tsv", 1.0, 120.0)],
-             }},
+             "reconstruction": "results/gable/reconstruct", "manual_planes": 2, "stages": [
+                 {"stage": "synth", "benchmark": benchmark(bench / "synth_dataset/gable.tsv", 3.2, 210.0)},
+                 {"stage": "reconstruct", "benchmark": benchmark(bench / "reconstruct/gable.tsv", 60.0, 1100.0),
+                  "parts": "results/gable/reconstruct/reconstruction.json"},
+                 {"stage": "segment", "benchmark": benchmark(bench / "segment/gable_0.tsv", 1.5, 150.0), "log": "logs/segment_gable.log"},
+                 {"stage": "segment", "benchmark": benchmark(bench / "segment/gable_1.tsv", 2.5, 300.0)},
+                 {"stage": "join", "benchmark": str(bench / "join/gable.tsv")},  # not written: left out
+                 {"stage": "evaluate", "benchmark": benchmark(bench / "evaluate/gable.tsv", 1.0, 120.0)},
+             ]},
             {"name": "hip_mesh", "kind": "mesh", "archetype": "hip", "results": "results/hip", "reconstruction": None,
-             "manual_planes": 5, "logs": ["logs/segment_hip.log", "logs/evaluate_hip.log"], "benchmarks": {"segment": [benchmark(bench / "segment/hip.tsv", 2.0, 180.0)]}},
+             "manual_planes": 5, "stages": [
+                 {"stage": "segment", "benchmark": benchmark(bench / "segment/hip.tsv", 2.0, 180.0), "log": "logs/segment_hip.log"},
+                 {"stage": "evaluate", "log": "logs/evaluate_hip.log"}]},
             {"name": "broken", "kind": "images", "archetype": None, "results": "results/broken", "reconstruction": "results/broken/reconstruct",
-             "manual_planes": 3, "logs": ["logs/reconstruct_broken.log", "logs/segment_broken.log"], "benchmarks": {"segment": [str(bench / "segment/broken.tsv")]}},
+             "manual_planes": 3, "stages": [
+                 {"stage": "reconstruct", "log": "logs/reconstruct_broken.log"},
+                 {"stage": "segment", "benchmark": str(bench / "segment/broken.tsv"), "log": "logs/segment_broken.log"}]},
             {"name": "pending", "kind": "synthetic", "archetype": "mansard", "results": "results/pending", "reconstruction": None,
-             "manual_planes": 4, "logs": ["logs/segment_pending.log"], "benchmarks": {}},
+             "manual_planes": 4, "stages": [{"stage": "segment", "log": "logs/segment_pending.log"}]},
             {"name": "corrupt", "kind": "mesh", "archetype": None, "results": "results/corrupt", "reconstruction": None,
-             "manual_planes": 4, "logs": [], "benchmarks": {}},
+             "manual_planes": 4, "stages": []},
             {"name": "badeval", "kind": "mesh", "archetype": None, "results": "results/badeval", "reconstruction": None,
-             "manual_planes": 4, "logs": [], "benchmarks": {}},
+             "manual_planes": 4, "stages": []},
         ]}
         Path("manifest.json").write_text(json.dumps(manifest, indent=1))
         assert main(["summary", "manifest.json", "-o", "results/summary", "--quiet"]) == 0
@@ -265,7 +271,7 @@ def test_damaged_files_of_one_dataset_do_not_stop_the_summary(work, tmp_path):
     (tmp_path / "results/fine/segments.json").write_text("[]")
     (tmp_path / "run2").mkdir()
     (tmp_path / "run2" / "reconstruction.json").write_text("{")
-    manifest = {"datasets": [
+    manifest = {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, "datasets": [
         {"name": "odd", "kind": "images", "results": "results/odd", "reconstruction": "run", "manual_planes": 2},
         {"name": "fine", "kind": "images", "results": "results/fine", "reconstruction": "run2", "manual_planes": 4},
     ]}
@@ -297,16 +303,27 @@ def test_log_error_and_benchmark_readers(tmp_path):
         read_benchmark(tsv)
 
 
-@pytest.mark.parametrize("case", ["missing", "not json", "no datasets", "bad count", "bad kind", "twice"])
+@pytest.mark.parametrize("case", ["missing", "not json", "no format", "old version", "no datasets", "bad count", "bad kind",
+                                  "twice", "bad status", "bad stage", "unknown stage key", "benchmark and seconds"])
 def test_bad_manifest_exits_2_and_writes_nothing(tmp_path, capsys, case):
     path = tmp_path / "manifest.json"
     entry = {"name": "a", "kind": "mesh", "results": "results/a"}
+
+    def manifest(*datasets, **head):
+        return json.dumps({"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, **head, "datasets": list(datasets)})
+
     text = {
         "not json": "{datasets: ",
-        "no datasets": json.dumps({"datasets": []}),
-        "bad count": json.dumps({"datasets": [dict(entry, manual_planes="2")]}),
-        "bad kind": json.dumps({"datasets": [dict(entry, kind="lidar")]}),
-        "twice": json.dumps({"datasets": [entry, entry]}),
+        "no format": json.dumps({"datasets": [entry]}),
+        "old version": manifest(entry, format_version=0),
+        "no datasets": manifest(),
+        "bad count": manifest(dict(entry, manual_planes="2")),
+        "bad kind": manifest(dict(entry, kind="lidar")),
+        "twice": manifest(entry, entry),
+        "bad status": manifest(dict(entry, status="done")),
+        "bad stage": manifest(dict(entry, stages=[{"benchmark": "x.tsv"}])),
+        "unknown stage key": manifest(dict(entry, stages=[{"stage": "segment", "benchmarks": ["x.tsv"]}])),
+        "benchmark and seconds": manifest(dict(entry, stages=[{"stage": "segment", "benchmark": "x.tsv", "seconds": 2.0}])),
     }.get(case)
     if text is not None:
         path.write_text(text)

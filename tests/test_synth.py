@@ -111,6 +111,12 @@ def test_tiny_dataset_contents(tiny):
         assert im.shape == (480, 640, 3)
         assert im.std() > 20  # textured, not blank
     assert (d / "gt" / "sparse" / "cameras.txt").exists() and (d / "gt" / "sparse" / "images.txt").exists()
+    # the rig beside the images, in COLMAP's rig-config format (what `rooftops reconstruct` looks for)
+    import pycolmap
+
+    configs = json.loads((d / "images" / "rig_config.json").read_text())
+    assert [c["image_prefix"] for c in configs[0]["cameras"]] == [f"{c}/" for c in CAMERAS] and configs[0]["cameras"][0]["ref_sensor"]
+    assert len(pycolmap.read_rig_config(d / "images" / "rig_config.json")[0].cameras) == len(CAMERAS)
     assert len(list((d / "gt" / "depth").glob("*.npy"))) == 5
     assert (d / "contact.jpg").exists()
     rows = (d / "manual_counts.csv").read_text().splitlines()

@@ -11,7 +11,7 @@ class ImagesConfig:
     extensions: str = param(".jpg,.jpeg,.png,.tif,.tiff", doc="extensions read (case-insensitive), comma-separated")
     rig: str | None = param(None,
                             doc="COLMAP rig-config JSON of the camera rig (image_prefix, ref_sensor, cam_from_rig_*; "
-                                "`--rig`); null: the rig of the synthetic dataset the images belong to, if any")
+                                "`--rig`); null: IMAGE_DIR/rig_config.json (or that of its only sub-folder holding one), if any")
     folder_rig: bool = param(False,
                              doc="without a rig file: the camera folders are one rig with unknown sensor poses "
                                  "(estimated after mapping)")

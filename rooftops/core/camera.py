@@ -10,10 +10,17 @@
 
 The world frame is local, metric, z up, x east, y north (ENU about the
 dataset's geographic origin).
+
+The one camera projection of the package is :func:`project` (world points
+(n, 3) -> depths (n,), pixels (n, 2), in-image flags (n,)), built on
+:meth:`Camera.pixel_coordinates` (normalised -> pixel coordinates, with
+distortion); the one pixel ray grid is :func:`camera_rays` (its inverse,
+per pixel centre, through :func:`undistort`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -55,18 +62,41 @@ class Camera:
 
     def distort(self, xy: np.ndarray) -> np.ndarray:
         """Normalised image coordinates (n, 2) -> distorted normalised coordinates (n, 2)."""
-        x, y = xy[:, 0], xy[:, 1]
+        return np.stack(self._distorted(xy[:, 0], xy[:, 1]), axis=1)
+
+    def _distorted(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distorted normalised coordinates of normalised ones, component arrays of any (same) shape."""
         r2 = x * x + y * y
         radial = 1.0 + self.k1 * r2 + self.k2 * r2 * r2
         xd = x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x)
         yd = y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y
-        return np.stack([xd, yd], axis=1)
+        return xd, yd
+
+    def pixel_coordinates(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (u, v) of normalised image coordinates (x, y) = (X/Z, Y/Z):
+        component arrays of any (same) shape, distortion applied (none for PINHOLE)."""
+        if self.model != "PINHOLE":
+            x, y = self._distorted(x, y)
+        return self.fx * x + self.cx, self.fy * y + self.cy
 
     def project(self, points_cam: np.ndarray) -> np.ndarray:
         """Pixel coordinates (n, 2) of camera-frame points (n, 3) (z > 0)."""
         xy = points_cam[:, :2] / points_cam[:, 2:3]
-        d = self.distort(xy)
-        return np.stack([self.fx * d[:, 0] + self.cx, self.fy * d[:, 1] + self.cy], axis=1)
+        return np.stack(self.pixel_coordinates(xy[:, 0], xy[:, 1]), axis=1)
+
+
+def fit_camera(camera: Camera, height: int, width: int) -> Camera:
+    """``camera`` scaled to an image of ``height`` x ``width`` px (itself when the size matches).
+
+    With the pixel-corner origin the principal point scales with the focal
+    lengths; the distortion coefficients act on normalised coordinates and stay.
+    """
+    if (camera.height, camera.width) == (height, width):
+        return camera
+    sx, sy = width / camera.width, height / camera.height
+    return dataclasses.replace(
+        camera, width=width, height=height, fx=camera.fx * sx, fy=camera.fy * sy, cx=camera.cx * sx, cy=camera.cy * sy
+    )
 
 
 @dataclass(frozen=True)
@@ -98,6 +128,47 @@ class Pose:
         return points @ self.R.T + self.t
 
 
+def affine(M: np.ndarray, v: np.ndarray | None, x, y, z) -> list[np.ndarray]:
+    """``M @ (x, y, z) + v`` for coordinate arrays x, y, z of one (broadcastable)
+    shape, component by component (much faster than a BLAS matmul of a tall
+    (n, 3) array): M (3, 3), v (3,) or None; returns the three output
+    components, each of that shape (dtype by NumPy's promotion of the inputs)."""
+    out = []
+    for row in range(3):
+        c = M[row, 0] * x + M[row, 1] * y + M[row, 2] * z
+        out.append(c + v[row] if v is not None else c)
+    return out
+
+
+def to_camera(pose: Pose, x, y, z) -> list[np.ndarray]:
+    """Camera-frame components (x, y, z) of world coordinate arrays x, y, z (any same shape): R X + t."""
+    return affine(np.asarray(pose.R, np.float64), np.asarray(pose.t, np.float64), x, y, z)
+
+
+def to_world(pose: Pose, x, y, z) -> list[np.ndarray]:
+    """World components (x, y, z) of camera-frame coordinate arrays x, y, z (any same shape): R^T (X - t)."""
+    R = np.asarray(pose.R, np.float64)
+    return affine(R.T, -R.T @ np.asarray(pose.t, np.float64), x, y, z)
+
+
+def project(camera: Camera, pose: Pose, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The projection of world points into one view: the one in the package.
+
+    points : (n, 3) world coordinates (any strides; ``points3.T`` of a (3, n) array works)
+
+    Returns ``z`` (n,) float64 camera depth (along the optical axis), ``uv``
+    (n, 2) float64 pixel coordinates (pixel-corner origin, distortion applied;
+    finite but meaningless where z <= 0) and ``inside`` (n,) bool: in front of
+    the camera (z > 0) and inside the image (0 <= u < width, 0 <= v < height).
+    """
+    x, y, z = to_camera(pose, points[:, 0], points[:, 1], points[:, 2])
+    safe = np.where(z > 0, z, 1.0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        u, v = camera.pixel_coordinates(x / safe, y / safe)
+    inside = (z > 0) & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    return z, np.stack([u, v], axis=1), inside
+
+
 #: at most this many Newton steps refine cv2.undistortPoints (each squares the
 #: error); they stop at this reprojection error (px)
 NEWTON_STEPS = 3
@@ -110,7 +181,7 @@ UNDISTORT_TOLERANCE_PX = 1e-7
 UNDISTORT_CHUNK = 1 << 15
 
 
-#: per-camera ray grids kept in memory (h * w * 12 bytes each)
+#: per-camera (and dtype) ray grids kept in memory (h * w * 12 bytes each in float32, 24 in float64)
 RAY_CACHE_SIZE = 8
 
 
@@ -160,21 +231,29 @@ def _undistort_chunk(camera: Camera, uv: np.ndarray) -> np.ndarray:
     return np.stack([x, y], axis=1)
 
 
-@functools.lru_cache(maxsize=RAY_CACHE_SIZE)
-def camera_rays(camera: Camera) -> np.ndarray:
-    """(3, height * width) float32 camera-frame ray directions (x, y, 1) of the
-    pixel centres, row by row (channel-first); read-only, cached per camera.
+def camera_rays(camera: Camera, dtype=np.float32) -> np.ndarray:
+    """The pixel ray grid: (3, height * width) camera-frame ray directions
+    (x, y, 1) of the pixel centres, row by row (channel-first; ``.reshape(3,
+    height, width)`` gives the image layout), of ``dtype`` (float32 or
+    float64: the float32 grid is the float64 one rounded); read-only, cached
+    per camera and dtype.
 
     With z = 1 a ray's parameter at a hit is the depth along the optical axis.
     """
+    return _camera_rays(camera, np.dtype(dtype))
+
+
+@functools.lru_cache(maxsize=RAY_CACHE_SIZE)
+def _camera_rays(camera: Camera, dtype: np.dtype) -> np.ndarray:
     j, i = np.meshgrid(np.arange(camera.width) + 0.5, np.arange(camera.height) + 0.5)
-    return _directions(camera, np.stack([j.ravel(), i.ravel()], axis=1))
+    return pixel_rays(camera, np.stack([j.ravel(), i.ravel()], axis=1), dtype)
 
 
-def _directions(camera: Camera, pixels: np.ndarray) -> np.ndarray:
-    """(3, n) float32 camera-frame directions (x, y, 1) through pixel positions (n, 2)."""
+def pixel_rays(camera: Camera, pixels: np.ndarray, dtype=np.float32) -> np.ndarray:
+    """(3, n) read-only camera-frame directions (x, y, 1) of ``dtype`` through
+    pixel positions (n, 2) (distortion removed by :func:`undistort`)."""
     xy = undistort(camera, pixels)
-    rays = np.ones((3, len(xy)), dtype=np.float32)
+    rays = np.ones((3, len(xy)), dtype=dtype)
     rays[:2] = xy.T
     rays.setflags(write=False)
     return rays

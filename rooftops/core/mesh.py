@@ -1,6 +1,7 @@
 """Mesh data type, reading, and intake (repair while keeping the input order).
 
-The reading goes through trimesh (OBJ, PLY ascii/binary, OFF, STL, GLB/glTF);
+The reading goes through :func:`rooftops.core.plyio.read_ply` for PLY (ASCII or
+binary, float64) and through trimesh for the other formats (OBJ, OFF, STL, GLB/glTF);
 intake then merges duplicate vertices, drops zero-area and duplicate faces and
 moves the mesh to a local origin, remembering how every input face maps to a
 kept face so that outputs line up with the input file face by face.
@@ -8,30 +9,133 @@ kept face so that outputs line up with the input file face by face.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import InitVar, dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
+from rooftops.core.errors import MeshError  # noqa: F401  (defined there, used from here)
+from rooftops.core.topology import Topology, face_normals, topology, vertex_face_matrix
 
-class MeshError(ValueError):
-    """The input is not a usable triangle mesh; the message names file and problem."""
 
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Mesh:
-    """A triangle mesh in a local, z-up frame.
+    """A triangle mesh in a local, z-up frame, with its derived data computed once.
 
-    vertices : (n, 3) float64, local coordinates (``world = R.T @ local + origin``)
-    faces    : (m, 3) int64
-    origin   : (3,) float64, the world position of the local origin
+    vertices : (n, 3) float64, local coordinates (``world = R.T @ local + origin``), read-only
+    faces    : (m, 3) int64 vertex indices, read-only
+    origin   : (3,) float64, the world position of the local origin (default 0)
     rotation : (3, 3) float64, world -> local rotation (identity for z-up input)
+    scale    : optional (init only), the length unit of the scale-relative
+        tolerances, returned by :attr:`median_edge_length`; computed from
+        the mesh when not given (intake gives the input mesh's value)
+
+    The derived data below is computed on first use and cached (the mesh is
+    immutable; its arrays are read-only views, so the caller's arrays stay
+    writeable — do not modify them behind the mesh's back):
+
+    topology           : :class:`~rooftops.core.topology.Topology` of the faces
+    face_normals       : (m, 3) unit geometric normals
+    face_areas         : (m,) triangle areas
+    triangles          : (m, 3, 3) corner coordinates
+    face_moments       : :class:`~rooftops.core.planes.Moments` of every face
+    edge_vectors       : (e, 3) ``v[b] - v[a]`` of every topology edge (a, b)
+    edge_lengths       : (e,) their lengths
+    vertex_face_matrix : sparse (n, m) vertex-face incidence (csr, 0/1)
+    median_edge_length : the scale (see ``scale``)
+
+    :meth:`with_vertices` gives the same faces with other vertex positions
+    (e.g. denoised ones), sharing the topology and the scale.
     """
 
     vertices: np.ndarray
     faces: np.ndarray
-    origin: np.ndarray
-    rotation: np.ndarray
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    scale: InitVar[float | None] = None
+
+    def __post_init__(self, scale):
+        vertices = np.asarray(self.vertices, dtype=np.float64)
+        faces = np.asarray(self.faces)
+        if vertices.ndim != 2 or vertices.shape[1] != 3:
+            raise MeshError(f"vertices must be an (n, 3) array, got shape {vertices.shape}")
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise MeshError(f"faces must be an (m, 3) array, got shape {faces.shape}")
+        faces = faces.astype(np.int64, copy=False)
+        if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+            raise MeshError("face indices refer to vertices that do not exist")
+        object.__setattr__(self, "vertices", _readonly(vertices))
+        object.__setattr__(self, "faces", _readonly(faces))
+        object.__setattr__(self, "origin", np.asarray(self.origin, dtype=np.float64))
+        object.__setattr__(self, "rotation", np.asarray(self.rotation, dtype=np.float64))
+        if scale is not None:
+            self.__dict__["median_edge_length"] = float(scale)
+
+    def with_vertices(self, vertices: np.ndarray) -> "Mesh":
+        """The same faces, frame, topology and scale with vertices (n, 3) moved (e.g. denoised)."""
+        out = Mesh(vertices, self.faces, self.origin, self.rotation, scale=self.median_edge_length)
+        if len(out.vertices) != len(self.vertices):
+            raise MeshError(f"with_vertices: {len(out.vertices)} vertices for a mesh of {len(self.vertices)}")
+        out.__dict__["topology"] = self.topology
+        if "vertex_face_matrix" in self.__dict__:
+            out.__dict__["vertex_face_matrix"] = self.vertex_face_matrix
+        return out
+
+    @cached_property
+    def topology(self) -> Topology:
+        return topology(self.faces)
+
+    @cached_property
+    def _normals_areas(self) -> tuple[np.ndarray, np.ndarray]:
+        normals, areas = face_normals(self.vertices, self.faces)
+        return _readonly(normals), _readonly(areas)
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        return self._normals_areas[0]
+
+    @property
+    def face_areas(self) -> np.ndarray:
+        return self._normals_areas[1]
+
+    @cached_property
+    def triangles(self) -> np.ndarray:
+        return _readonly(self.vertices[self.faces])
+
+    @cached_property
+    def face_moments(self):
+        from rooftops.core.planes import Moments
+
+        mom = Moments.of_faces(self.triangles, self.face_areas)
+        return Moments(_readonly(mom.area), _readonly(mom.first), _readonly(mom.second))
+
+    @cached_property
+    def edge_vectors(self) -> np.ndarray:
+        e = self.topology.edges
+        return _readonly(self.vertices[e[:, 1]] - self.vertices[e[:, 0]])
+
+    @cached_property
+    def edge_lengths(self) -> np.ndarray:
+        return _readonly(np.linalg.norm(self.edge_vectors, axis=1))
+
+    @cached_property
+    def vertex_face_matrix(self):
+        return vertex_face_matrix(self.faces, len(self.vertices))
+
+    @cached_property
+    def median_edge_length(self) -> float:
+        """Median length of the faces' non-zero edges (each face's three sides)."""
+        v, f = self.vertices, self.faces
+        lengths = np.linalg.norm(v[f[:, [1, 2, 0]]] - v[f], axis=2)
+        return float(np.median(lengths[lengths > 0])) if np.any(lengths > 0) else 0.0
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (``a`` itself stays writeable)."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -49,6 +153,11 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError(f"{path}: is a directory, expected a mesh file")
     if path.stat().st_size == 0:
         raise MeshError(f"{path}: the file is empty")
+    if path.suffix.lower() == ".ply":
+        from rooftops.core.plyio import read_ply
+
+        ply = read_ply(path)
+        return ply.vertices, ply.faces
     try:
         loaded = trimesh.load(str(path), process=False, force=None)
     except Exception as exc:  # trimesh raises many types for broken files
@@ -80,7 +189,6 @@ def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(m,) triangle areas of vertices (n, 3), faces (m, 3)."""
-    v = np.asarray(vertices, np.float64)
-    f = np.asarray(faces, np.int64)
-    return 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    """(m,) triangle areas of vertices (n, 3), faces (m, 3) (those of
+    :func:`rooftops.core.topology.face_normals`; a :class:`Mesh` caches them)."""
+    return face_normals(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))[1]

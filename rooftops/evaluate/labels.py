@@ -9,18 +9,17 @@ Two comparisons:
   to the predicted faces by closest point (reconstructed meshes).  Scores:
   those of :func:`rooftops.evaluate.metrics.plane_scores`, plus the area-weighted Rand
   index over the faces that are roof in the truth or the prediction.
-- :func:`evaluate_counts` — the thesis's comparison of automatically
-  detected and manually counted planes per model (``manual_counts.csv``).
+- :func:`face_states` — per face: in its matched plane, wrong, missed or not
+  roof (the colours of ``evaluation.png``).
 
-:func:`write_report` writes ``evaluation.json``, ``evaluation.md`` and, for
-label comparisons, ``evaluation.png`` (faces in a matched plane green, wrong
-roof faces red, missed roof faces orange).
+The thesis's comparison of detected and manually counted planes is
+:mod:`rooftops.evaluate.counts`; the report files (``evaluation.json``,
+``evaluation.md``, ``evaluation.png``) are written by
+:func:`rooftops.evaluate.report.write_report`.
 """
 
 from __future__ import annotations
 
-import csv
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,14 +28,10 @@ import numpy as np
 from rooftops import __version__
 from rooftops.config import EvaluateConfig
 from rooftops.core.planes import Moments, plane_fit
-from rooftops.core.plyio import read_face_property
+from rooftops.core.plyio import read_ply
 from rooftops.core.topology import face_normals
-from rooftops.evaluate.metrics import count_scores, plane_scores, rand_index
+from rooftops.evaluate.metrics import plane_scores, rand_index
 from rooftops.export.segmentation import ResultsError, read_outdir_roofs
-
-#: columns a counts CSV must have; ``triangles`` is optional
-COUNT_COLUMNS = ("model", "manual_planes")
-
 
 class EvaluationError(ValueError):
     """The inputs of an evaluation are missing or inconsistent; the message names the file."""
@@ -55,16 +50,16 @@ class Predicted:
 
 def read_outdir(outdir) -> Predicted:
     """Read and check an OUTDIR of ``rooftops segment`` (this version's format)."""
-    from rooftops.core.mesh import MeshError, read_mesh
+    from rooftops.core.mesh import MeshError
 
     outdir = Path(outdir)
     if not outdir.is_dir():
         raise EvaluationError(f"{outdir}: not a folder (expected the OUTDIR of 'rooftops segment')")
-    roofs = _read_roofs(outdir)
+    roofs = read_roofs(outdir)
     ply = outdir / "segments.ply"
     try:
-        vertices, faces = read_mesh(ply)
-        roof_plane = read_face_property(ply, "roof_plane")
+        mesh = read_ply(ply)
+        vertices, faces, roof_plane = mesh.vertices, mesh.faces, mesh.face_label("roof_plane")
     except (MeshError, KeyError) as exc:
         raise EvaluationError(str(exc).strip("'\"")) from None
     if len(roof_plane) != len(faces):
@@ -94,7 +89,7 @@ class Truth:
     source: dict
 
 
-def _read_roofs(folder) -> dict:
+def read_roofs(folder) -> dict:
     try:
         return read_outdir_roofs(folder)
     except ResultsError as exc:
@@ -125,11 +120,11 @@ def read_truth(path, pred: Predicted, config: EvaluateConfig) -> Truth:
         return Truth(label, pred_area, plane_normals(pred.vertices, pred.faces, label), {"labels": str(path), "transfer": "none"})
     if path.suffix.lower() != ".ply":
         raise EvaluationError(f"{path}: labels must be a .npy array or a .ply mesh with a face property")
-    from rooftops.core.mesh import MeshError, read_mesh
+    from rooftops.core.mesh import MeshError
 
     try:
-        gt_vertices, gt_faces = read_mesh(path)
-        gt_label = read_face_property(path, config.label_property)
+        gt = read_ply(path)
+        gt_vertices, gt_faces, gt_label = gt.vertices, gt.faces, gt.face_label(config.label_property)
     except (MeshError, KeyError) as exc:
         raise EvaluationError(str(exc).strip("'\"")) from None
     if len(gt_label) != len(gt_faces):
@@ -197,67 +192,10 @@ def evaluate_labels(outdir, labels, config: EvaluateConfig = EvaluateConfig()) -
     }
 
 
-def read_counts(path) -> list[dict]:
-    """Rows of a manual-counts CSV: model, manual_planes, optional triangles."""
-    path = Path(path)
-    if not path.exists():
-        raise EvaluationError(f"{path}: counts file not found")
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
-        cols = [c.strip() for c in (reader.fieldnames or [])]
-        missing = [c for c in COUNT_COLUMNS if c not in cols]
-        if missing:
-            raise EvaluationError(f"{path}: missing column(s) {', '.join(missing)} (has: {', '.join(cols) or 'none'}; needs {', '.join(COUNT_COLUMNS)}[, triangles])")
-        rows = []
-        for n, raw in enumerate(reader, start=2):
-            row = {k.strip(): (v or "").strip() for k, v in raw.items() if k}
-            try:
-                manual = int(row["manual_planes"])
-                triangles = int(row["triangles"]) if row.get("triangles") else None
-            except ValueError:
-                raise EvaluationError(f"{path}, line {n}: manual_planes and triangles must be whole numbers") from None
-            if not row["model"]:
-                raise EvaluationError(f"{path}, line {n}: empty model name")
-            rows.append({"model": row["model"], "manual_planes": manual, "triangles": triangles})
-    if not rows:
-        raise EvaluationError(f"{path}: no rows")
-    return rows
-
-
-def evaluate_counts(results_dir, counts, config: EvaluateConfig = EvaluateConfig()) -> dict:
-    """Detected against manually counted roof planes per model.
-
-    Each model of the CSV is the folder ``RESULTS_DIR/<model>`` (an OUTDIR of
-    ``rooftops segment``), or RESULTS_DIR itself when its name is the model.
-    """
-    results_dir = Path(results_dir)
-    rows = read_counts(counts)
-    table = []
-    for row in rows:
-        folder = results_dir / row["model"]
-        if not folder.is_dir() and results_dir.name == row["model"]:
-            folder = results_dir
-        if not folder.is_dir():
-            raise EvaluationError(f"{counts}: model {row['model']!r} has no results folder {folder}")
-        roofs = _read_roofs(folder)
-        seg_json = folder / "segments.json"
-        faces = json.loads(seg_json.read_text())["faces"] if seg_json.exists() else None
-        detected = roofs["building"]["roof_plane_count"]
-        table.append({
-            "model": row["model"], "triangles": row["triangles"] if row["triangles"] is not None else faces,
-            "detected_planes": detected, "manual_planes": row["manual_planes"],
-            "min_max": (min(detected, row["manual_planes"]) / max(detected, row["manual_planes"])) if max(detected, row["manual_planes"]) else 1.0,
-            "roof_type": roofs["building"]["roof_type"],
-            "picture": str(folder / "roofs.png") if (folder / "roofs.png").exists() else None,
-        })
-    scores = count_scores([r["detected_planes"] for r in table], [r["manual_planes"] for r in table])
-    return {"rooftops_version": __version__, "kind": "counts", "results": str(results_dir), "counts": str(counts), "models": table, "scores": scores}
-
-
-# --- reports ---------------------------------------------------------------------------
+# --- per-face states (the picture of a label evaluation) ----------------------------
 
 MATCHED, WRONG, MISSED, NOT_ROOF = 0, 1, 2, 3
-_STATE_COLOURS = np.array([[60, 170, 75], [215, 50, 40], [245, 150, 30], [175, 175, 175]], dtype=np.uint8)
+STATE_COLOURS = np.array([[60, 170, 75], [215, 50, 40], [245, 150, 30], [175, 175, 175]], dtype=np.uint8)
 
 
 def face_states(truth: np.ndarray, pred: np.ndarray, matches: list) -> np.ndarray:
@@ -272,104 +210,3 @@ def face_states(truth: np.ndarray, pred: np.ndarray, matches: list) -> np.ndarra
     state[(truth >= 0) & (pred < 0)] = MISSED
     state[(pred >= 0) & (pred == want)] = MATCHED
     return state
-
-
-def _pct(x) -> str:
-    return "–" if x is None else f"{100 * x:.1f} %"
-
-
-def labels_markdown(ev: dict, picture: str | None, roofs_picture: str | None) -> str:
-    s = ev["scores"]
-    lg = s["large"]
-    rel = s["relations"]
-    out = [
-        f"# Evaluation of {ev['predicted']}",
-        "",
-        f"Ground truth: `{ev['truth']['labels']}` (transfer: {ev['truth']['transfer']}); {ev['faces']} faces; "
-        f"roof type guess: **{ev['roof_type']}**; rooftops {ev['rooftops_version']}.",
-        "",
-        "| planes | true | predicted | TP | completeness | correctness | quality |",
-        "|---|---:|---:|---:|---:|---:|---:|",
-        f"| all | {s['n_truth']} | {s['n_pred']} | {s['tp']} | {_pct(s['completeness'])} | {_pct(s['correctness'])} | {_pct(s['quality'])} |",
-        f"| > {lg['area']:g} m² | {lg['n_truth']} | {lg['n_pred']} | {lg['tp_truth']} / {lg['tp_pred']} | {_pct(lg['completeness'])} | {_pct(lg['correctness'])} | {_pct(lg['quality'])} |",
-        "",
-        f"- exact plane count: {'yes' if ev['exact_count'] else 'no'} ({s['n_pred']} found, {s['n_truth']} true)",
-        f"- relations: " + ", ".join(f"{k} {v}" for k, v in rel.items()),
-        f"- area-weighted face accuracy: {_pct(s['accuracy'])}; Rand index (area-weighted, roof faces): {s['rand_index']:.4f}",
-        f"- normal angle error of matched planes: median {_deg(s['normal_error_median'])}, 90th percentile {_deg(s['normal_error_p90'])}",
-        "",
-        "A true plane and a predicted plane match when each holds at least "
-        f"{100 * s['parameters']['overlap']:.0f} % of the other's area (ISPRS benchmark, Rottensteiner et al. 2014).",
-        "",
-    ]
-    if picture or roofs_picture:
-        out += ["| roof planes | faces: matched (green), wrong (red), missed (orange) |", "|---|---|",
-                f"| ![roof planes]({roofs_picture or ''}) | ![evaluation]({picture or ''}) |", ""]
-    out += ["## True planes", "", "| true plane | area | matched | best predicted | share |", "|---:|---:|---:|---:|---:|"]
-    for t in s["truth_planes"]:
-        out.append(f"| {t['id']} | {t['area']:.2f} | {'–' if t['matched'] is None else t['matched']} | "
-                   f"{'–' if t['best'] is None else t['best']} | {_pct(t['share'])} |")
-    return "\n".join(out) + "\n"
-
-
-def counts_markdown(ev: dict, base: Path) -> str:
-    s = ev["scores"]
-    out = [
-        f"# Roof-plane counts: {ev['results']}",
-        "",
-        f"Manual counts: `{ev['counts']}`; rooftops {ev['rooftops_version']}.",
-        "",
-        "| model | triangles | detected planes | manual planes | min/max | roof type | picture |",
-        "|---|---:|---:|---:|---:|---|---|",
-    ]
-    for r in ev["models"]:
-        pic = f"![{r['model']}]({_rel(r['picture'], base)})" if r["picture"] else ""
-        out.append(f"| {r['model']} | {r['triangles'] if r['triangles'] is not None else '–'} | {r['detected_planes']} | "
-                   f"{r['manual_planes']} | {r['min_max']:.3f} | {r['roof_type']} | {pic} |")
-    out += [
-        "",
-        f"- overall ratio (the thesis's measure): {s['detected']} / {s['manual']} = {_pct(s['ratio'])}",
-        f"- models with the exact count: {s['exact']} of {s['n_models']}",
-        f"- mean of min(detected, manual) / max(detected, manual): {s['mean_min_max']:.4f} "
-        "(a split plus a merge cannot hide in it, as it can in the overall ratio)",
-    ]
-    return "\n".join(out) + "\n"
-
-
-def _deg(x) -> str:
-    return "–" if x is None else f"{x:.2f}°"
-
-
-def _rel(path: str, base: Path) -> str:
-    import os
-
-    return os.path.relpath(path, base)
-
-
-def write_report(ev: dict, output, render_config=None) -> list[Path]:
-    """``evaluation.json``, ``evaluation.md`` (and ``evaluation.png``) into ``output``."""
-    from rooftops.core.outputs import atomic_outdir
-
-    output = Path(output)
-    ev = dict(ev)
-    faces = ev.pop("_faces", None)
-    with atomic_outdir(output) as tmp:
-        picture = roofs_picture = None
-        if ev["kind"] == "labels":
-            pred, truth = faces
-            if render_config is not None and render_config.enabled:
-                from rooftops.core.render import render_png
-
-                state = face_states(truth.label, pred.roof_plane, ev["scores"]["matches"])
-                render_png(tmp / "evaluation.png", pred.vertices, pred.faces, _STATE_COLOURS[state], render_config,
-                           outline_labels=pred.roof_plane)
-                picture = "evaluation.png"
-            if (pred.path / "roofs.png").exists():
-                roofs_picture = _rel(str(pred.path / "roofs.png"), output.resolve())
-            text = labels_markdown(ev, picture, roofs_picture)
-        else:
-            text = counts_markdown(ev, output.resolve())
-        (tmp / "evaluation.json").write_text(json.dumps(ev, indent=1))
-        (tmp / "evaluation.md").write_text(text)
-        written = sorted(p.name for p in tmp.iterdir())
-    return [output / n for n in written]

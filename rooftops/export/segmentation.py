@@ -18,14 +18,14 @@ import json
 from pathlib import Path
 
 from rooftops import __version__
-from rooftops.core.outputs import atomic_outdir
+from rooftops.core.jsonio import check_artefact, load_schema, read_json
+from rooftops.core.outputs import atomic_output
 from rooftops.core.plyio import write_labelled_ply
 from rooftops.core.render import segment_colours
 
 #: ``roofs.json`` identifies itself with these; readers refuse other versions
 ROOFS_FORMAT = "rooftops.roofs"
 ROOFS_FORMAT_VERSION = 1
-SCHEMA_DIR = Path(__file__).resolve().parents[1] / "schemas"
 
 
 def segmentation_record(seg, mesh_path: str | None = None) -> dict:
@@ -65,7 +65,7 @@ def roofs_record(seg, mesh_path: str | None = None) -> dict:
 
 
 def roofs_schema() -> dict:
-    return json.loads((SCHEMA_DIR / "roofs.schema.json").read_text())
+    return load_schema("roofs")
 
 
 def write_renders(outdir, seg, config) -> list[Path]:
@@ -90,7 +90,7 @@ def write_segmentation(outdir, seg, mesh_path=None, name: str | None = None) -> 
     taken = seg.intake
     name = name or (Path(mesh_path).stem if mesh_path else "building")
     render = seg.params.get("render", {})
-    with atomic_outdir(outdir) as tmp:
+    with atomic_output(outdir, "segment") as tmp:
         write_labelled_ply(
             tmp / "segments.ply",
             taken.input_vertices,
@@ -120,10 +120,11 @@ def read_outdir_roofs(folder: Path) -> dict:
     path = Path(folder) / "roofs.json"
     if not path.exists():
         raise ResultsError(f"{path}: missing" + (" — written by an older rooftops; run 'rooftops segment' again" if (Path(folder) / "segments.json").exists() else ""))
-    try:
-        roofs = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ResultsError(f"{path}: not valid JSON ({exc})") from None
-    if roofs.get("format") != ROOFS_FORMAT or roofs.get("format_version") != ROOFS_FORMAT_VERSION:
-        raise ResultsError(f"{path}: format {roofs.get('format')!r} version {roofs.get('format_version')!r}, expected {ROOFS_FORMAT!r} version {ROOFS_FORMAT_VERSION}; run 'rooftops segment' again")
-    return roofs
+    return read_roofs(path, ResultsError, hint="run 'rooftops segment' again", schema=True)
+
+
+def read_roofs(path, error=ResultsError, hint: str | None = None, schema: bool = False) -> dict:
+    """The content of a ``roofs.json`` (of segment or join), checked for this version's format
+    (and, with ``schema``, against ``rooftops/schemas/roofs.schema.json``)."""
+    return check_artefact(read_json(path, error), path, ROOFS_FORMAT, ROOFS_FORMAT_VERSION,
+                          schema="roofs" if schema else None, error=error, hint=hint)

@@ -1,4 +1,4 @@
-"""Stage 5 of ``rooftops reconstruct``: depth-map fusion and meshing.
+"""Stage 5 of ``rooftops reconstruct``, first half: depth-map fusion into a point cloud.
 
 - :func:`fuse_depth_maps`: every valid depth pixel is back-projected; a point
   is kept when at least ``min_views`` views (its own included) agree on it,
@@ -10,11 +10,8 @@
   voxel-averaged as the views stream past, so only one view's full-resolution
   points exist at a time.  Normals come from the views' normal maps where
   given, else from Open3D's PCA estimate; either way they are oriented
-  towards the cameras that saw the point.
-- :func:`poisson_mesh`: Open3D screened Poisson, trimmed by density, cropped
-  to the area of interest, cleaned of small pieces and decimated.
-- :func:`tsdf_mesh`: the alternative path, Open3D TSDF integration and
-  marching cubes.
+  towards the cameras that saw the point.  The meshes are made by
+  :mod:`rooftops.recon.meshing`.
 - :func:`write_mesh`, :func:`write_point_cloud`: binary PLY (and OBJ) files
   written atomically (a temporary file beside the target, then a rename).
 
@@ -30,7 +27,6 @@ than through floating-point summation order.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -41,8 +37,8 @@ import cv2
 import numpy as np
 
 from rooftops.config import MeshConfig
-from rooftops.core.camera import Camera, Pose, camera_rays
-from rooftops.core.mesh import face_areas
+from rooftops.core.camera import Camera, Pose, affine, camera_rays, fit_camera, project, to_camera, to_world
+from rooftops.core.plyio import write_ply
 
 #: relative depth agreement |d_j - z_j| / z_j for a view j to confirm a point: twice
 #: the dense stage's filter (``DenseConfig.consistency``), since the agreeing
@@ -68,28 +64,6 @@ NORMAL_EPS = 1e-6
 GREY = 128
 #: bits per axis of the packed voxel keys (signed range +-2**(bits-1) voxels)
 KEY_BITS = 21
-#: screened Poisson: cube diameter / samples' bounding-cube diameter (Open3D default)
-POISSON_SCALE = 1.1
-#: Poisson threads: one, since Open3D's multi-threaded solve is not deterministic
-POISSON_THREADS = 1
-#: the cloud is cropped to the area of interest grown by this many voxels
-#: before Poisson, so that the surface at the crop edge is not a boundary artefact
-AOI_PAD_VOXELS = 20.0
-#: Poisson vertices farther than this many voxels from every cloud point are trimmed
-#: (the extrapolated surface of an open scene; 0 disables)
-MAX_GAP_VOXELS = 2.0
-#: Poisson vertices whose normal makes a cosine below this with the normal of the
-#: nearest cloud point are trimmed (the unseen back of surfaces seen from one side)
-BACKFACE_COS = 0.0
-#: TSDF: voxels per block side, initial block capacity (the CPU hash map grows),
-#: and the summed view weight a surface needs to be extracted
-TSDF_BLOCK_RESOLUTION = 8
-TSDF_BLOCK_COUNT = 50_000
-TSDF_MIN_WEIGHT = 2.0
-#: connected pieces smaller than this many voxel areas (voxel_size ** 2) are removed
-MIN_PIECE_VOXEL_AREAS = 400.0
-#: pixel centres sit at integer + PIXEL_CENTRE here, at integers in Open3D
-PIXEL_CENTRE = 0.5
 #: largest 8-bit colour value (OBJ and Open3D colours are 0..1)
 COLOUR_MAX = 255.0
 #: OBJ coordinates are written with this many decimals (0.1 um)
@@ -132,42 +106,6 @@ class PointCloud:
 # geometry helpers (points are channel-first, (3, n), inside this module)
 
 
-def fit_camera(camera: Camera, height: int, width: int) -> Camera:
-    """``camera`` scaled to an image of ``height`` x ``width`` px (itself when the size matches).
-
-    With the pixel-corner origin the principal point scales with the focal
-    lengths; the distortion coefficients act on normalised coordinates and stay.
-    """
-    if (camera.height, camera.width) == (height, width):
-        return camera
-    sx, sy = width / camera.width, height / camera.height
-    return dataclasses.replace(
-        camera, width=width, height=height, fx=camera.fx * sx, fy=camera.fy * sy, cx=camera.cx * sx, cy=camera.cy * sy
-    )
-
-
-def _affine(M: np.ndarray, v: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """M (3, 3) @ X (3, n) + v (3,) as (3, n) float64, one row at a time (faster than matmul for 3 x n)."""
-    out = np.empty((3, X.shape[1]))
-    for a in range(3):
-        np.multiply(X[0], M[a, 0], out=out[a])
-        out[a] += M[a, 1] * X[1]
-        out[a] += M[a, 2] * X[2]
-        out[a] += v[a]
-    return out
-
-
-def to_world(points_cam: np.ndarray, pose: Pose) -> np.ndarray:
-    """Camera-frame points (3, n) in the world (3, n): R^T (x - t)."""
-    R = np.asarray(pose.R, np.float64)
-    return _affine(R.T, -R.T @ np.asarray(pose.t, np.float64), points_cam)
-
-
-def to_camera(points: np.ndarray, pose: Pose) -> np.ndarray:
-    """World points (3, n) in the camera frame (3, n): R x + t."""
-    return _affine(np.asarray(pose.R, np.float64), np.asarray(pose.t, np.float64), points)
-
-
 def back_project(depth: np.ndarray, camera: Camera, pose: Pose):
     """World points of the valid pixels of one depth map.
 
@@ -184,34 +122,19 @@ def points_at(depth: np.ndarray, pixels: np.ndarray, camera: Camera, pose: Pose)
     """(3, k) world points of flat pixels (k,) (row-major) of a depth map (h, w) or (h w,)."""
     rays = np.take(camera_rays(camera), pixels, axis=1).astype(np.float64)  # (3, k), z = 1
     rays *= np.take(np.asarray(depth).reshape(-1), pixels).astype(np.float64)
-    return to_world(rays, pose)
+    return np.stack(to_world(pose, *rays))
 
 
-def project(points: np.ndarray, camera: Camera, pose: Pose):
-    """Pixels of world points (3, n) in one view.
+def _lookup(points: np.ndarray, camera: Camera, pose: Pose):
+    """Pixels of world points (3, n) in one view (:func:`rooftops.core.camera.project`).
 
     Returns ``z`` (n,) camera depth, ``pixel`` (n,) int64 flat (row-major)
     pixel index and ``inside`` (n,) bool (in front of the camera and inside
     the image; pixel is 0 elsewhere).
     """
-    cam = to_camera(points, pose)
-    z = cam[2]
-    front = z > 0
-    if camera.model == "PINHOLE":
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = cam[0] / z
-            u *= camera.fx
-            u += camera.cx
-            v = cam[1] / z
-            v *= camera.fy
-            v += camera.cy
-    else:
-        u, v = np.full(len(z), -1.0), np.full(len(z), -1.0)
-        if front.any():
-            u[front], v[front] = camera.project(cam[:, front].T).T
-    inside = front & (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+    z, uv, inside = project(camera, pose, points.T)
     # truncation is the floor where inside (u, v >= 0)
-    pixel = np.where(inside, v.astype(np.int64) * camera.width + u.astype(np.int64), 0)
+    pixel = np.where(inside, uv[:, 1].astype(np.int64) * camera.width + uv[:, 0].astype(np.int64), 0)
     return z, pixel, inside
 
 
@@ -311,7 +234,7 @@ def select_neighbours(coarse: list[np.ndarray], cameras: list[Camera], poses: li
         if coarse[i].shape[1]:
             for j in range(n):
                 if j != i:
-                    share[j] = project(coarse[i], cameras[j], poses[j])[2].mean()
+                    share[j] = project(cameras[j], poses[j], coarse[i].T)[2].mean()
         order = np.argsort(-share, kind="stable")
         out.append(order[share[order] >= MIN_OVERLAP][:MAX_CHECK_VIEWS])
     return out
@@ -401,7 +324,7 @@ def fuse_depth_maps(
         nmap = None if normals is None else normals[i]
         if nmap is not None:
             nc = np.asarray(nmap, np.float64).reshape(-1, 3)[pixels].T
-            nw = _affine(np.asarray(poses[i].R, np.float64).T, np.zeros(3), nc)
+            nw = np.stack(affine(np.asarray(poses[i].R, np.float64).T, None, *nc))
             length = np.sqrt(np.einsum("ij,ij->j", nw, nw))
             nw *= np.where(length > NORMAL_EPS, 1.0 / np.maximum(length, NORMAL_EPS), 0.0)
             nw *= np.where(np.einsum("ij,ij->j", nw, view) < 0, -1.0, 1.0)
@@ -424,7 +347,7 @@ def _agreement(points: np.ndarray, views: np.ndarray, cache: _DepthCache, cams: 
     total = np.zeros_like(points)
     for j in views:
         depth = cache[int(j)]
-        z, pixel, inside = project(points, cams[j], poses[j])
+        z, pixel, inside = _lookup(points, cams[j], poses[j])
         dz = np.take(depth.reshape(-1), pixel).astype(np.float64)
         ok = np.flatnonzero(inside & (dz > 0) & (np.abs(dz - z) < consistency * z))
         if len(ok):
@@ -443,8 +366,8 @@ def _mean_shift(estimate: np.ndarray, own: np.ndarray, camera: Camera, pose: Pos
     of that pull.
     """
     agree, total = _agreement(estimate, views, cache, cams, poses, consistency)
-    z = to_camera(estimate, pose)[2]
-    z_own = to_camera(own, pose)[2]
+    z = to_camera(pose, *estimate)[2]
+    z_own = to_camera(pose, *own)[2]
     mine = np.abs(z_own - z) < consistency * z
     agree += mine
     total += own * mine
@@ -495,236 +418,6 @@ def estimate_normals(points: np.ndarray, voxel_size: float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------
-# meshing
-
-
-def _o3d_mesh(vertices: np.ndarray, faces: np.ndarray):
-    import open3d as o3d
-
-    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(faces.astype(np.int32)))
-
-
-def poisson_mesh(cloud: PointCloud, config: MeshConfig = DEFAULT_CONFIG, aoi=None):
-    """Screened Poisson mesh of an oriented cloud.
-
-    cloud  : :class:`PointCloud` with normals
-    config : ``poisson_depth`` (octree depth), ``density_quantile`` (vertices
-             of lower Poisson density are trimmed), ``voxel_size`` (the scale
-             of the trimming and cleaning thresholds), ``target_faces``
-             (quadric decimation to at most this many faces; 0 = none)
-    aoi    : optional (2, 3) min / max box: the cloud is cropped to it grown by
-             AOI_PAD_VOXELS voxels before Poisson, the mesh to the box itself
-
-    Steps: Poisson (Open3D, on coordinates recentred at the cloud's centre);
-    trim vertices below the density quantile and (MAX_GAP_VOXELS) far from
-    every cloud point, except small holes inside the surface
-    (``max_hole_area``, :func:`enclosed_holes`), and back faces; crop; drop connected pieces smaller than
-    MIN_PIECE_VOXEL_AREAS voxel areas; decimate.
-
-    Returns vertices (n, 3) float64 world and faces (m, 3) int64.
-    """
-    import open3d as o3d
-
-    voxel = float(config.voxel_size)
-    box = None if aoi is None else np.asarray(aoi, dtype=np.float64).reshape(2, 3)
-    if box is not None:
-        pad = AOI_PAD_VOXELS * voxel
-        cloud = cloud.cropped(np.stack([box[0] - pad, box[1] + pad]))
-    if len(cloud) == 0:
-        return np.empty((0, 3)), np.empty((0, 3), np.int64)
-    centre = (cloud.points.min(axis=0) + cloud.points.max(axis=0)) / 2.0
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(cloud.points - centre))
-    pcd.normals = o3d.utility.Vector3dVector(cloud.normals)
-    mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
-        pcd, depth=int(config.poisson_depth), scale=POISSON_SCALE, linear_fit=False, n_threads=POISSON_THREADS
-    )
-    vertices = np.asarray(mesh.vertices) + centre
-    faces = np.asarray(mesh.triangles).astype(np.int64)
-    density = np.asarray(density)
-    drop = density < np.quantile(density, config.density_quantile) if len(density) else np.zeros(0, bool)
-    if len(vertices):
-        from scipy.spatial import cKDTree
-
-        mesh.compute_vertex_normals()
-        dist, near = cKDTree(cloud.points - centre).query(vertices - centre)
-        if MAX_GAP_VOXELS > 0:
-            drop |= dist > MAX_GAP_VOXELS * voxel
-        if config.max_hole_area > 0:
-            drop &= ~enclosed_holes(vertices, faces, drop, config.max_hole_area)
-        # the far side of thin sheets seen from one side (eaves, the scene's underside)
-        # faces away from its nearest samples' normals
-        facing = np.einsum("ij,ij->i", np.asarray(mesh.vertex_normals), cloud.normals[near])
-        drop |= facing < BACKFACE_COS
-    if box is not None:
-        drop |= ~np.all((vertices >= box[0]) & (vertices <= box[1]), axis=1)
-    vertices, faces = _keep_vertices(vertices, faces, ~drop)
-    vertices, faces = remove_small_pieces(vertices, faces, MIN_PIECE_VOXEL_AREAS * voxel * voxel)
-    if config.target_faces and len(faces) > config.target_faces:
-        dec = _o3d_mesh(vertices - centre, faces).simplify_quadric_decimation(int(config.target_faces))
-        dec.remove_degenerate_triangles()
-        dec.remove_unreferenced_vertices()
-        vertices, faces = np.asarray(dec.vertices) + centre, np.asarray(dec.triangles).astype(np.int64)
-    return vertices, faces
-
-
-def enclosed_holes(vertices: np.ndarray, faces: np.ndarray, drop: np.ndarray, max_area: float) -> np.ndarray:
-    """(n,) bool: the vertices of ``drop`` that form small holes in the kept surface.
-
-    vertices (n, 3), faces (m, 3), drop (n,) bool (vertices to trim).  The
-    dropped vertices fall into connected pieces (edges between two dropped
-    vertices); a piece whose area (a third of each adjacent face's) is at most
-    ``max_area`` is a hole — a patch without depth inside the surface — and is
-    kept (True); the large pieces (the closed Poisson surface's far side, the
-    unseen surroundings) are not.
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    n = len(vertices)
-    if not drop.any() or len(faces) == 0:
-        return np.zeros(n, dtype=bool)
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    both = drop[edges[:, 0]] & drop[edges[:, 1]]
-    graph = coo_matrix((np.ones(int(both.sum())), (edges[both, 0], edges[both, 1])), shape=(n, n))
-    count, piece = connected_components(graph, directed=False)
-    tri = vertices[faces]
-    face_area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    vertex_area = np.bincount(faces.reshape(-1), np.repeat(face_area / 3.0, 3), minlength=n)
-    piece_area = np.bincount(piece[drop], vertex_area[drop], minlength=count)
-    return drop & (piece_area[piece] <= max_area)
-
-
-def _keep_vertices(vertices: np.ndarray, faces: np.ndarray, keep: np.ndarray):
-    """The faces (m, 3) whose three vertices are kept (keep (n,) bool), vertices renumbered."""
-    faces = faces[keep[faces].all(axis=1)]
-    used = np.zeros(len(vertices), bool)
-    used[faces.ravel()] = True
-    index = np.cumsum(used) - 1
-    return vertices[used], index[faces]
-
-
-def remove_small_pieces(vertices: np.ndarray, faces: np.ndarray, min_area: float):
-    """Drop connected pieces (vertex-connected) of area < ``min_area`` (m^2).
-
-    vertices (n, 3), faces (m, 3) -> vertices (n', 3), faces (m', 3) renumbered.
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    if len(faces) == 0:
-        return vertices, faces
-    n = len(vertices)
-    a, b = np.r_[faces[:, 0], faces[:, 1]], np.r_[faces[:, 1], faces[:, 2]]
-    graph = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
-    piece = label[faces[:, 0]]
-    area = np.bincount(piece, weights=face_areas(vertices, faces), minlength=label.max() + 1)
-    keep = np.zeros(n, bool)
-    keep[faces.ravel()] = True
-    return _keep_vertices(vertices, faces, keep & (area[label] >= min_area))
-
-
-def tsdf_mesh(depths, images, cameras, poses, voxel_size: float, truncation: float, depth_max: float):
-    """TSDF fusion (Open3D ``VoxelBlockGrid``, CPU) and marching cubes.
-
-    depths  : per view (h, w) float32 camera z, 0 = invalid (streamed, one at a time)
-    images  : per view (h', w', 3) uint8 RGB (resized to the depth map) or None
-    cameras : per view pinhole :class:`Camera` (no distortion: undistort first)
-    poses   : per view world-to-camera :class:`Pose`
-    voxel_size, truncation : TSDF voxel and truncation distance (m)
-    depth_max : depths beyond this (m) are not integrated
-
-    Surfaces are extracted where the summed weight (one per view) reaches
-    TSDF_MIN_WEIGHT.  Coordinates are recentred at the mean camera centre
-    inside Open3D (float32).
-
-    Returns vertices (n, 3) float64 world, faces (m, 3) int64, colours (n, 3) uint8.
-    """
-    import open3d as o3d
-    import open3d.core as o3c
-
-    n = len(depths)
-    if not (len(cameras) == len(poses) == n) or (images is not None and len(images) != n):
-        raise ValueError("depths, images, cameras and poses must have one entry per view")
-    device = o3c.Device("CPU:0")
-    grid = o3d.t.geometry.VoxelBlockGrid(
-        attr_names=("tsdf", "weight", "color"),
-        attr_dtypes=(o3c.float32, o3c.float32, o3c.float32),
-        attr_channels=(1, 1, 3),
-        voxel_size=float(voxel_size),
-        block_resolution=TSDF_BLOCK_RESOLUTION,
-        block_count=TSDF_BLOCK_COUNT,
-        device=device,
-    )
-    multiplier = float(truncation) / float(voxel_size)
-    offset = np.mean([np.asarray(p.centre, np.float64) for p in poses], axis=0) if n else np.zeros(3)
-    for i in range(n):
-        depth = np.nan_to_num(np.asarray(depths[i], dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
-        depth = np.ascontiguousarray(np.where((depth > 0) & (depth <= depth_max), depth, np.float32(0.0)))
-        h, w = depth.shape
-        if not depth.any():  # Open3D refuses a view that touches no block
-            continue
-        cam = fit_camera(cameras[i], h, w)
-        if cam.model != "PINHOLE":
-            raise ValueError("tsdf_mesh needs undistorted (PINHOLE) cameras")
-        image = None if images is None else images[i]
-        colour = np.full((h, w, 3), GREY, np.uint8) if image is None else np.asarray(image, np.uint8)
-        if colour.shape[:2] != (h, w):
-            colour = cv2.resize(colour, (w, h), interpolation=cv2.INTER_AREA)
-        # Open3D puts pixel centres at integer coordinates: the principal point moves by half a pixel
-        cx, cy = cam.cx - PIXEL_CENTRE, cam.cy - PIXEL_CENTRE
-        K = o3c.Tensor(np.array([[cam.fx, 0.0, cx], [0.0, cam.fy, cy], [0.0, 0.0, 1.0]]), o3c.float64)
-        R = np.asarray(poses[i].R, np.float64)
-        extrinsic = np.eye(4)
-        extrinsic[:3, :3] = R
-        extrinsic[:3, 3] = R @ offset + np.asarray(poses[i].t, np.float64)
-        E = o3c.Tensor(extrinsic, o3c.float64)
-        d_img = o3d.t.geometry.Image(o3c.Tensor(depth))
-        c_img = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(colour.astype(np.float32) / np.float32(COLOUR_MAX))))
-        blocks = grid.compute_unique_block_coordinates(d_img, K, E, depth_scale=1.0, depth_max=float(depth_max), trunc_voxel_multiplier=multiplier)
-        grid.integrate(blocks, d_img, c_img, K, K, E, depth_scale=1.0, depth_max=float(depth_max), trunc_voxel_multiplier=multiplier)
-    mesh = grid.extract_triangle_mesh(weight_threshold=TSDF_MIN_WEIGHT)
-    if "positions" not in mesh.vertex or len(mesh.vertex.positions) == 0:
-        return np.empty((0, 3)), np.empty((0, 3), np.int64), np.empty((0, 3), np.uint8)
-    vertices = mesh.vertex.positions.numpy().astype(np.float64) + offset
-    faces = mesh.triangle.indices.numpy().astype(np.int64)
-    if "colors" in mesh.vertex:
-        colours = np.clip(np.round(mesh.vertex.colors.numpy() * COLOUR_MAX), 0, COLOUR_MAX).astype(np.uint8)
-    else:
-        colours = np.full((len(vertices), 3), GREY, np.uint8)
-    return canonical_order(vertices, faces, colours)
-
-
-def canonical_order(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray | None = None):
-    """The same mesh in a canonical order (parallel extraction orders vary run to run).
-
-    Vertices (n, 3) sorted by (x, y, z); each face (m, 3) rotated to start at
-    its smallest index (orientation kept); faces sorted.  Colours (n, 3)
-    follow the vertices.  Returns (vertices, faces) or (vertices, faces, colours).
-    """
-    order = np.lexsort((vertices[:, 2], vertices[:, 1], vertices[:, 0]))
-    rank = np.empty(len(order), np.int64)
-    rank[order] = np.arange(len(order))
-    f = rank[faces]
-    first = np.argmin(f, axis=1)
-    f = np.take_along_axis(f, (first[:, None] + np.arange(3)[None, :]) % 3, axis=1)
-    f = f[np.lexsort((f[:, 2], f[:, 1], f[:, 0]))]
-    out = (vertices[order], f)
-    return out if colours is None else out + (colours[order],)
-
-
-def mesh_colours(vertices: np.ndarray, cloud: PointCloud) -> np.ndarray:
-    """(n, 3) uint8 colours of mesh vertices (n, 3): those of the nearest cloud points."""
-    from scipy.spatial import cKDTree
-
-    if len(cloud) == 0:
-        return np.full((len(vertices), 3), GREY, np.uint8)
-    centre = cloud.points.mean(axis=0)
-    _, idx = cKDTree(cloud.points - centre).query(vertices - centre)
-    return cloud.colours[idx]
-
-
-# ----------------------------------------------------------------------------------------
 # files
 
 
@@ -762,26 +455,7 @@ def write_mesh(path_ply, path_obj, vertices, faces, colours=None) -> list[Path]:
             raise ValueError(f"{len(colours)} colours for {len(vertices)} vertices")
     written = []
     if path_ply is not None:
-        vfields = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
-        header = ["ply", "format binary_little_endian 1.0", f"element vertex {len(vertices)}"]
-        header += ["property double x", "property double y", "property double z"]
-        if colours is not None:
-            vfields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
-            header += ["property uchar red", "property uchar green", "property uchar blue"]
-        header += [f"element face {len(faces)}", "property list uchar int vertex_indices", "end_header"]
-        vrec = np.empty(len(vertices), dtype=vfields)
-        vrec["x"], vrec["y"], vrec["z"] = vertices.T
-        if colours is not None:
-            vrec["red"], vrec["green"], vrec["blue"] = colours.T
-        frec = np.empty(len(faces), dtype=[("n", "u1"), ("v", "<i4", (3,))])
-        frec["n"], frec["v"] = 3, faces
-
-        def ply(fh):
-            fh.write(("\n".join(header) + "\n").encode("ascii"))
-            fh.write(vrec.tobytes())
-            fh.write(frec.tobytes())
-
-        written.append(_atomic_write(path_ply, ply))
+        written.append(_atomic_write(path_ply, lambda fh: write_ply(fh, vertices, faces, vertex_colours=colours)))
     if path_obj is not None:
 
         def obj(fh):
@@ -801,21 +475,6 @@ def write_point_cloud(path, cloud: PointCloud) -> Path:
     """Binary PLY of a :class:`PointCloud`: double x y z, float nx ny nz, uchar
     red green blue, int support; written atomically."""
     n = len(cloud)
-    rec = np.empty(
-        n,
-        dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4"),
-               ("red", "u1"), ("green", "u1"), ("blue", "u1"), ("support", "<i4")],
-    )
-    rec["x"], rec["y"], rec["z"] = np.asarray(cloud.points, np.float64).T.reshape(3, n)
-    rec["nx"], rec["ny"], rec["nz"] = np.asarray(cloud.normals, np.float32).T.reshape(3, n)
-    rec["red"], rec["green"], rec["blue"] = np.asarray(cloud.colours, np.uint8).T.reshape(3, n)
-    rec["support"] = cloud.support
-    header = ["ply", "format binary_little_endian 1.0", f"element vertex {n}"]
-    header += [f"property double {c}" for c in "xyz"] + [f"property float n{c}" for c in "xyz"]
-    header += ["property uchar red", "property uchar green", "property uchar blue", "property int support", "end_header"]
-
-    def ply(fh):
-        fh.write(("\n".join(header) + "\n").encode("ascii"))
-        fh.write(rec.tobytes())
-
-    return _atomic_write(path, ply)
+    return _atomic_write(path, lambda fh: write_ply(
+        fh, np.asarray(cloud.points, np.float64).reshape(n, 3), normals=np.asarray(cloud.normals, np.float32).reshape(n, 3),
+        vertex_colours=np.asarray(cloud.colours, np.uint8).reshape(n, 3), vertex_properties={"support": cloud.support}))

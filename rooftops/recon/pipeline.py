@@ -4,12 +4,15 @@ Stages (one module each, outputs under RUN_DIR, resumable — see
 :mod:`rooftops.recon.stages`):
 
 1. ``images``  (:mod:`.images`, :mod:`.rig`): scan and check the images, read
-   EXIF; the camera rig, when known, as ``rig_config.json`` (COLMAP's format)
+   EXIF; the camera rig, when known (``--rig``, or a ``rig_config.json`` in
+   IMAGE_DIR), as ``rig_config.json`` (COLMAP's format)
 2. ``sparse``  (:mod:`.sfm`): SIFT, matching, mapping, alignment to a local ENU frame
 3. ``dense``   (:mod:`.dense`): depth and normal maps on CPU (PatchMatch with CUDA)
 4. ``mesh``    (:mod:`.fusion`): fused points, screened Poisson mesh → ``mesh.ply`` / ``mesh.obj``
-5. report: ``reconstruction.json`` / ``reconstruction.md`` (+ pictures), with
-   ground-truth errors when IMAGE_DIR belongs to a synthetic dataset.
+5. report: ``reconstruction.json`` / ``reconstruction.md`` (+ pictures): the
+   reconstruction's own figures.  Errors against a synthetic dataset's truth
+   are an evaluation step (``rooftops evaluate-reconstruction``,
+   :mod:`rooftops.evaluate.reconstruction`).
 """
 
 from __future__ import annotations
@@ -36,19 +39,12 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     import pycolmap
 
     from rooftops.core.colmap_model import read_model
-    from rooftops.recon.dense import (
-        depth_maps,
-        load_views,
-        read_depth_maps,
-        select_sources,
-        write_depth_maps,
-    )
-    from rooftops.recon.fusion import (
-        fuse_depth_maps,
-        poisson_mesh,
-        write_mesh,
-        write_point_cloud,
-    )
+    from rooftops.recon.depthio import read_depth_maps, write_depth_maps
+    from rooftops.recon.fusion import fuse_depth_maps, write_mesh, write_point_cloud
+    from rooftops.recon.meshing import poisson_mesh
+    from rooftops.recon.sources import select_sources
+    from rooftops.recon.stereo import depth_maps
+    from rooftops.recon.views import load_views
     from rooftops.recon.images import scan_images
     from rooftops.recon.rig import RIG_CONFIG_NAME, resolve_rig, write_rig_config
     from rooftops.recon.sfm import run_sfm
@@ -61,7 +57,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
         runner.log(f"warning: skipped {name}: {reason}")
     runner.log(f"{len(image_set.images)} usable images in {image_dir} ({len(image_set.skipped)} skipped)")
     write_image_list(run_dir / "images.json", image_set)
-    rig, rig_note = resolve_rig(image_set, image_dir, config.images, find_truth(image_dir))
+    rig, rig_note = resolve_rig(image_set, image_dir, config.images)
     write_rig_config(run_dir / RIG_CONFIG_NAME, rig)
     runner.log(rig_note + (f" -> {run_dir / RIG_CONFIG_NAME}" if rig is not None else ""))
 
@@ -110,7 +106,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
             write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces)
             stats.update(points=int(len(cloud.points)), vertices=int(len(vertices)), faces=int(len(faces)))
 
-    return write_report(run_dir, image_dir, runner, sparse_record, images, config)
+    return write_report(run_dir, image_dir, runner, sparse_record, config)
 
 
 def write_image_list(path: Path, image_set) -> None:
@@ -141,22 +137,8 @@ def area_of_interest(images, points, margin: float):
     return np.array([[lo[0] - margin, lo[1] - margin, zlo - margin], [hi[0] + margin, hi[1] + margin, zhi + margin]])
 
 
-def find_truth(image_dir: Path) -> Path | None:
-    """The synthetic dataset folder IMAGE_DIR belongs to (with dataset.json and gt/), if any."""
-    for d in (image_dir, image_dir.parent):
-        f = d / "dataset.json"
-        if f.exists():
-            try:
-                if json.loads(f.read_text()).get("format") == "rooftops.synthetic":
-                    return d
-            except json.JSONDecodeError:
-                return None
-    return None
-
-
-def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_record: dict, images, config) -> dict:
+def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_record: dict, config) -> dict:
     """``reconstruction.json`` and ``reconstruction.md`` (with a picture of the mesh)."""
-    from rooftops.evaluate.reconstruction import truth_comparison
     from rooftops.recon.report import report_markdown
 
     stages = {s: json.loads((run_dir / s / "stage.json").read_text()) for s in ("sparse", "dense", "mesh") if (run_dir / s / "stage.json").exists()}
@@ -170,11 +152,10 @@ def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_rec
         "mesh": {"ply": "mesh/mesh.ply", "obj": "mesh/mesh.obj"},
         "config": to_dict(config),
     }
-    truth = find_truth(image_dir)
-    if truth is not None:
-        report["truth"] = truth_comparison(truth, run_dir, images, sparse_record["stats"])
     pictures = _pictures(run_dir)
-    (run_dir / "reconstruction.json").write_text(json.dumps(report, indent=1))
+    from rooftops.core.jsonio import write_artefact
+
+    write_artefact(run_dir / "reconstruction.json", "rooftops.reconstruction", 1, report)
     (run_dir / "reconstruction.md").write_text(report_markdown(report, pictures))
     runner.log(f"report: {run_dir / 'reconstruction.md'}")
     return report
@@ -182,17 +163,16 @@ def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_rec
 
 def _pictures(run_dir: Path) -> list[str]:
     """An oblique render of the mesh (mesh.png)."""
-    import trimesh
-
+    from rooftops.core.plyio import read_ply
     from rooftops.core.render import render_png
 
     path = run_dir / "mesh" / "mesh.ply"
     if not path.exists():
         return []
-    mesh = trimesh.load(path, process=False)
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+    mesh = read_ply(path, require_faces=False)
+    if len(mesh.faces) == 0:
         return []
-    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    v, f = mesh.vertices, mesh.faces
     colours = np.full((len(f), 3), 200, dtype=np.uint8)
     render_png(run_dir / "mesh.png", v, f, colours, RenderConfig())
     return ["mesh.png"]

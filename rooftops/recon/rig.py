@@ -27,8 +27,12 @@ has an unknown pose.
 1. ``images.rig``: a rig-config file of the user's (``--rig RIG.json``);
    checked here against the images (clear :class:`ReconstructError` naming
    the file);
-2. the rig of a synthetic dataset the image folder belongs to
-   (``gt/sparse/rigs.txt``, exact poses);
+2. a ``rig_config.json`` that came with the images (:func:`rig_file_beside`):
+   ``IMAGE_DIR/rig_config.json``, else the one of the only sub-folder of
+   IMAGE_DIR that holds one (its image prefixes are then relative to that
+   sub-folder, e.g. ``images/rig_config.json`` when IMAGE_DIR is the folder
+   above ``images/``); checked like ``--rig``.  ``rooftops synth`` writes its
+   exact rig so (``DATASET/images/rig_config.json``);
 3. with ``images.folder_rig``: the camera folders (or file-name prefixes) as
    one rig with *unknown* poses, when at least two groups share exposure
    names (off by default: folders of separate flights with restarting file
@@ -60,11 +64,11 @@ import cv2  # noqa: F401  # isort: skip
 from rooftops.recon.errors import ReconstructError
 from rooftops.recon.images import ImageSet
 
-#: the rig configuration written into RUN_DIR by the images stage
+#: the rig configuration written into RUN_DIR by the images stage, and the name of
+#: the one that comes with the images (IMAGE_DIR/rig_config.json, see :func:`rig_file_beside`)
 RIG_CONFIG_NAME = "rig_config.json"
-#: where the rig came from
+#: where the rig came from: a rig-config file (``--rig`` or the images' own), or the camera folders
 SOURCE_FILE = "file"
-SOURCE_DATASET = "dataset"
 SOURCE_FOLDERS = "folders"
 #: a quaternion's norm may differ this much from 1 (it is normalised)
 QUATERNION_TOLERANCE = 1e-3
@@ -82,7 +86,7 @@ class Rig:
     """A rig configuration for the sparse stage.
 
     configs : COLMAP rig-config JSON content (list of rigs, see the module doc)
-    source  : :data:`SOURCE_FILE`, :data:`SOURCE_DATASET` or :data:`SOURCE_FOLDERS`
+    source  : :data:`SOURCE_FILE` or :data:`SOURCE_FOLDERS`
     origin  : the file or folder it came from
     """
 
@@ -228,8 +232,11 @@ def check_against_images(configs: list, image_set: ImageSet) -> dict:
             "images_in_rig": in_rig}
 
 
-def rig_from_file(path, image_set: ImageSet) -> Rig:
+def rig_from_file(path, image_set: ImageSet, prefix: str = "") -> Rig:
     """The rig of a rig-config JSON file, checked against the images.
+
+    prefix: put before every ``image_prefix`` of the file (a file of a
+    sub-folder of the image folder: ``"images/"``).
 
     Raises
     ------
@@ -250,6 +257,8 @@ def rig_from_file(path, image_set: ImageSet) -> Rig:
         raise ReconstructError(f"{path}: rig configuration is not valid JSON ({exc})") from None
     try:
         configs = normalise_configs(data)
+        if prefix:
+            configs = [{"cameras": [{**c, "image_prefix": prefix + c["image_prefix"]} for c in r["cameras"]]} for r in configs]
         check_against_images(configs, image_set)
     except ValueError as exc:
         raise ReconstructError(f"{path}: bad rig configuration: {exc} (format: COLMAP's rig_config.json, see "
@@ -257,62 +266,23 @@ def rig_from_file(path, image_set: ImageSet) -> Rig:
     return Rig(configs, SOURCE_FILE, str(path.resolve()))
 
 
-def _model_prefix(names: list[str], offset: str) -> str | None:
-    """The image prefix (folder) of a rig sensor whose true images are ``names``."""
-    folders = {(offset + n).rsplit("/", 1)[0] + "/" if "/" in n else None for n in names}
-    if len(folders) != 1 or None in folders:
-        return None
-    return folders.pop()
-
-
-def rig_from_dataset(dataset, image_dir, image_set: ImageSet) -> tuple[Rig | None, str]:
-    """The exact rig of a synthetic dataset (``gt/sparse``) for images read
-    from ``image_dir``, or None and why not."""
-    import pycolmap
-
-    dataset, image_dir = Path(dataset).resolve(), Path(image_dir).resolve()
-    base = dataset / "images"
-    if image_dir == base:
-        offset = ""
-    elif base.is_relative_to(image_dir):
-        offset = base.relative_to(image_dir).as_posix() + "/"
-    else:
-        return None, f"{image_dir} holds only part of the dataset's images"
-    model = dataset / "gt" / "sparse"
-    if not (model / "rigs.txt").is_file():
-        return None, f"{model} has no rigs.txt"
-    rec = pycolmap.Reconstruction(str(model))
-    rigs = [r for r in rec.rigs.values() if r.num_sensors() > 1]
-    if not rigs:
-        return None, "the dataset has no multi-camera rig"
-    by_camera: dict[int, list[str]] = {}
-    for im in rec.images.values():
-        by_camera.setdefault(int(im.camera_id), []).append(im.name)
-    present = set(image_set.names)
-    configs = []
-    for r in rigs:
-        ref = int(r.ref_sensor_id.id)
-        ref_prefix = _model_prefix(by_camera.get(ref, []), offset)
-        if ref_prefix is None or not any(n.startswith(ref_prefix) for n in present):
-            return None, "the images of the rig's reference camera are not all in one folder, or none is usable"
-        cameras = [{"image_prefix": ref_prefix, "ref_sensor": True}]
-        for sensor, pose in sorted(r.non_ref_sensors.items(), key=lambda kv: kv[0].id):
-            prefix = _model_prefix(by_camera.get(int(sensor.id), []), offset)
-            if pose is None or prefix is None or not any(n.startswith(prefix) for n in present):
-                continue  # no usable image of this camera (COLMAP needs one), or no pose
-            x, y, z, w = (float(v) for v in pose.rotation.quat)
-            cameras.append({"image_prefix": prefix, "cam_from_rig_rotation": [w, x, y, z],
-                            "cam_from_rig_translation": [float(v) for v in pose.translation]})
-        if len(cameras) > 1:
-            configs.append({"cameras": cameras})
-    if not configs:
-        return None, "no two rig cameras have usable images"
+def rig_file_beside(image_dir) -> tuple[Path, str] | None:
+    """The rig configuration that came with the images and the image prefix
+    it is relative to: ``IMAGE_DIR/rig_config.json`` (prefix ""), else the
+    ``rig_config.json`` of the only direct sub-folder of IMAGE_DIR that has
+    one (prefix ``"<sub-folder>/"``); None when there is none (or several
+    sub-folders have one: which one is meant is unclear)."""
+    image_dir = Path(image_dir)
+    own = image_dir / RIG_CONFIG_NAME
+    if own.is_file():
+        return own, ""
     try:
-        configs = normalise_configs(configs)
-        check_against_images(configs, image_set)
-    except ValueError as exc:
-        return None, f"the dataset's rig does not fit the images ({exc})"
-    return Rig(configs, SOURCE_DATASET, str(model)), ""
+        found = sorted(d / RIG_CONFIG_NAME for d in image_dir.iterdir() if d.is_dir() and (d / RIG_CONFIG_NAME).is_file())
+    except OSError:
+        return None
+    if len(found) != 1:
+        return None
+    return found[0], found[0].parent.name + "/"
 
 
 def _literal_prefix(camera: str, names: list[str]) -> str | None:
@@ -363,27 +333,28 @@ def rig_from_folders(image_set: ImageSet) -> tuple[Rig | None, str]:
     return Rig(configs, SOURCE_FOLDERS, str(image_set.root)), ""
 
 
-def resolve_rig(image_set: ImageSet, image_dir, config, dataset=None) -> tuple[Rig | None, str]:
+def resolve_rig(image_set: ImageSet, image_dir, config) -> tuple[Rig | None, str]:
     """The rig of a run and a note on how it was found (see the module doc).
 
-    config: :class:`~rooftops.config.ImagesConfig` (``rig``, ``folder_rig``);
-    dataset: the synthetic dataset folder the images belong to, or None.
+    config: :class:`~rooftops.config.ImagesConfig` (``rig``, ``folder_rig``).
     """
     if config.rig:
         rig = rig_from_file(config.rig, image_set)
         return rig, f"rig from {rig.origin}"
+    beside = rig_file_beside(image_dir)
+    if beside is not None:
+        path, prefix = beside
+        rig = rig_from_file(path, image_set, prefix)
+        return rig, f"rig from {rig.origin} (the {RIG_CONFIG_NAME} of the image folder" + (
+            f", image prefixes under {prefix})" if prefix else ")")
     notes = []
-    if dataset is not None:
-        rig, why = rig_from_dataset(dataset, image_dir, image_set)
-        if rig is not None:
-            return rig, f"rig of the synthetic dataset ({rig.origin}, exact sensor poses)"
-        notes.append(f"dataset rig not used: {why}")
     if config.folder_rig:
         rig, why = rig_from_folders(image_set)
         if rig is not None:
             return rig, "rig from the camera groups (sensor poses unknown: estimated after mapping)"
         notes.append(f"folder rig not used: {why}")
-    return None, "; ".join(notes) or "no rig (give one with --rig RIG.json, or set images.folder_rig)"
+    return None, "; ".join(notes) or (f"no rig (give one with --rig RIG.json or as IMAGE_DIR/{RIG_CONFIG_NAME}, "
+                                      f"or set images.folder_rig)")
 
 
 def write_rig_config(path, rig: Rig | None) -> None:

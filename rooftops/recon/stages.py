@@ -9,7 +9,6 @@ whose ``stage.json`` names the same inputs, so the workflow can resume.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import sys
 import threading
@@ -90,25 +89,23 @@ class StageRunner:
 
         The yielded dict ``stats`` is filled by the caller and saved in stage.json.
         """
-        tmp = self.run_dir / f".{stage}.tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
+        from rooftops.core.outputs import ALL, atomic_output
+
+        for old in self.run_dir.glob(f".{stage}.tmp*"):  # of a run killed by SIGKILL
+            shutil.rmtree(old, ignore_errors=True)
         stats: dict = {}
         self.log(f"{stage} ...")
         t0 = time.perf_counter()
-        try:
-            with PeakMemory() as mem:
-                yield tmp, stats
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            self.log(f"{stage} failed after {time.perf_counter() - t0:.1f} s")
-            raise
-        files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
-        record = {"key": key, "seconds": round(time.perf_counter() - t0, 3), "peak_rss_gib": round(mem.peak / 2**30, 3),
-                  "files": files, "stats": stats}
-        (tmp / "stage.json").write_text(json.dumps(record, indent=1))
-        final = self.run_dir / stage
-        shutil.rmtree(final, ignore_errors=True)
-        os.replace(tmp, final)
+        with atomic_output(self.run_dir / stage, own=ALL) as tmp:  # the stage's folder is replaced as a whole
+            try:
+                with PeakMemory() as mem:
+                    yield tmp, stats
+            except BaseException:
+                self.log(f"{stage} failed after {time.perf_counter() - t0:.1f} s")
+                raise
+            files = sorted(str(p.relative_to(tmp)) for p in tmp.rglob("*") if p.is_file())
+            record = {"key": key, "seconds": round(time.perf_counter() - t0, 3), "peak_rss_gib": round(mem.peak / 2**30, 3),
+                      "files": files, "stats": stats}
+            (tmp / "stage.json").write_text(json.dumps(record, indent=1))
         self.records[stage] = record
         self.log(f"{stage} done in {record['seconds']:.1f} s (peak {record['peak_rss_gib']:.2f} GiB)")

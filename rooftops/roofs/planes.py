@@ -34,15 +34,16 @@ adjacency (:func:`roof_type`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
+from rooftops.core.mesh import Mesh
 from rooftops.core.planes import Moments, plane_fit
-from rooftops.core.topology import Topology, region_boundaries
+from rooftops.core.topology import region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
 
@@ -69,10 +70,22 @@ class SegmentPlanes:
     moments: Moments
 
 
-def segment_planes(label: np.ndarray, vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, areas: np.ndarray) -> SegmentPlanes:
-    """Plane fit of each label 0..k-1 of faces (m, 3) with face normals (m, 3), areas (m,)."""
+def segment_planes(mesh: Mesh, labels: np.ndarray, *, normals: np.ndarray | None = None) -> SegmentPlanes:
+    """Plane fit of each label 0..k-1 of ``labels`` (m,) over the faces of ``mesh``.
+
+    normals : (m, 3) face normals that orient the planes (and give the
+        spread); the geometric ones if None.
+    """
+    label = np.asarray(labels)
+    if label.shape != (len(mesh.faces),):
+        raise ValueError(f"segment_planes: labels must be ({len(mesh.faces)},), got {label.shape}")
+    normals = mesh.face_normals if normals is None else normals
+    return _fit_planes(label, mesh.face_moments, normals, mesh.face_areas)
+
+
+def _fit_planes(label, face_moments: Moments, normals, areas) -> SegmentPlanes:
     k = int(label.max()) + 1
-    mom = Moments.of_faces(vertices[faces], areas).reduce(label, k)
+    mom = face_moments.reduce(label, k)
     normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
     facing = np.stack([np.bincount(label, weights=normals[:, d] * areas, minlength=k) for d in range(3)], axis=1)
     normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
@@ -101,10 +114,12 @@ class Adjacency:
         return sp.csr_matrix((data, (np.r_[i, j], np.r_[j, i])), shape=(k, k))
 
 
-def segment_adjacency(label: np.ndarray, vertices: np.ndarray, topo: Topology) -> Adjacency:
+def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
+    """Adjacency of the segments ``labels`` (m,) 0..k-1 of ``mesh``'s faces."""
+    label = np.asarray(labels)
     k = int(label.max()) + 1
-    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
-    i, j, length, zsum, zcount, perimeter = region_boundaries(label, topo, vertices[:, 2:3], lengths)
+    topo = mesh.topology
+    i, j, length, zsum, zcount, perimeter = region_boundaries(label, topo, mesh.vertices[:, 2:3], mesh.edge_lengths)
     border_faces = np.flatnonzero((topo.edge_count[topo.face_edges] == 1).any(axis=1))
     border = np.zeros(k, dtype=bool)
     border[label[border_faces]] = True
@@ -249,27 +264,49 @@ class RoofPlanes:
 
 
 def find_roof_planes(
-    label: np.ndarray,
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    normals: np.ndarray,
-    areas: np.ndarray,
-    topo: Topology,
-    scale: float,
-    config: RoofConfig = RoofConfig(),
+    mesh: Mesh,
+    labels: np.ndarray,
+    *,
+    normals: np.ndarray | None = None,
     offset: np.ndarray | None = None,
+    max_tilt_deg: float = 80.0,
+    min_area_fraction: float = 0.005,
+    min_area_edge_factor: float = 20.0,
+    ground_height_fraction: float = 0.05,
+    ground_max_tilt_deg: float = 10.0,
+    min_width: float = 0.5,
+    max_normal_spread_deg: float = 30.0,
+    min_height_above_ground: float = 2.0,
+    isolated_max_area_fraction: float = 0.1,
+    min_carrier_contact: float = 0.25,
+    join_angle_deg: float = 4.0,
+    join_rms_factor: float = 0.5,
+    object_max_area_fraction: float = 0.1,
+    outline_tolerance_factor: float = 1.5,
+    flat_slope_deg: float = 5.0,
+    type_angle_tolerance_deg: float = 15.0,
+    north_deg: float = 0.0,
 ) -> RoofPlanes:
-    """Classify segments ``label`` (m,) of a z-up mesh and describe its roof planes.
+    """Classify segments ``labels`` (m,) 0..k-1 of a z-up mesh and describe its roof planes.
 
-    vertices (n, 3) local coordinates, faces (m, 3), normals (m, 3) and
-    areas (m,) of the faces, topo the faces' topology, scale the median edge
-    length.  ``offset`` (3,) is added to every output coordinate (the local
-    origin in the z-up world frame).
+    mesh    : local coordinates; its ``median_edge_length`` is the unit of
+        the scale-relative options
+    normals : (m, 3) face normals (filtered on noisy meshes); geometric if None
+    offset  : (3,) added to every output coordinate; default the local
+        origin in the z-up world frame, ``mesh.rotation @ mesh.origin``
+    The other options are those of :class:`~rooftops.config.RoofConfig`.
     """
-    offset = np.zeros(3) if offset is None else np.asarray(offset, float)
+    options = locals()
+    config = RoofConfig(**{f.name: options[f.name] for f in fields(RoofConfig)})
+    label = np.asarray(labels)
+    if label.shape != (len(mesh.faces),) or len(label) == 0:
+        raise ValueError(f"find_roof_planes: labels must be ({len(mesh.faces)},), got {label.shape}")
+    normals = mesh.face_normals if normals is None else normals
+    offset = mesh.rotation @ mesh.origin if offset is None else np.asarray(offset, float)
+    vertices, faces, topo, scale = mesh.vertices, mesh.faces, mesh.topology, mesh.median_edge_length
     k = int(label.max()) + 1
-    seg = segment_planes(label, vertices, faces, normals, areas)
-    adj = segment_adjacency(label, vertices, topo)
+    seg = segment_planes(mesh, label, normals=normals)
+    adj = segment_adjacency(mesh, label)
     z = vertices[faces.reshape(-1), 2]
     z_range = (float(z.min()), float(z.max()))
     cls = classify_segments(seg, adj, z_range, scale, config)
@@ -285,7 +322,7 @@ def find_roof_planes(
 
     tolerance = config.outline_tolerance_factor * scale
     min_part = config.min_area_edge_factor * scale**2  # outline parts smaller than the smallest plane are dropped
-    planes = plane_records(face_plane, p, vertices, faces, normals, areas, topo, tolerance, min_part, config, offset)
+    planes = plane_records(mesh, face_plane, p, normals, tolerance, min_part, config, offset)
     adjacent = np.zeros((p, p), dtype=bool)
     pa, pb = plane_of_segment[adj.i], plane_of_segment[adj.j]
     both = (pa >= 0) & (pb >= 0) & (pa != pb)
@@ -332,7 +369,7 @@ def find_roof_planes(
     return RoofPlanes(cls, plane_of_segment, obj_id, planes, objects, building, outlines)
 
 
-def plane_records(face_plane, p, vertices, faces, normals, areas, topo, tolerance, min_part, config: RoofConfig, offset) -> list:
+def plane_records(mesh: Mesh, face_plane, p, normals, tolerance, min_part, config: RoofConfig, offset) -> list:
     """Attributes of roof planes 0..p-1 of faces labelled ``face_plane`` (m,).
 
     id, faces, area (3D: that of the outline polygons in the plane, which
@@ -344,9 +381,10 @@ def plane_records(face_plane, p, vertices, faces, normals, areas, topo, toleranc
     """
     if p == 0:
         return []
+    vertices, faces, topo, areas = mesh.vertices, mesh.faces, mesh.topology, mesh.face_areas
     on = face_plane >= 0
     fp = face_plane[on]
-    fit = segment_planes(fp, vertices, faces[on], normals[on], areas[on])
+    fit = _fit_planes(fp, Moments.of_faces(vertices[faces[on]], areas[on]), normals[on], areas[on])
     normal, centre, rms, mesh_area = fit.normal, fit.centre, fit.rms, fit.area
     count = np.bincount(fp, minlength=p)
     zf = vertices[faces[on], 2]

@@ -12,8 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rooftops.config import IntakeConfig
-from rooftops.core.mesh import Mesh, MeshError, unique_rows
-from rooftops.core.topology import cross3
+from rooftops.core.mesh import Mesh, MeshError, face_areas, unique_rows
 
 
 @dataclass(frozen=True)
@@ -42,12 +41,22 @@ _UP_ROTATIONS = {
 }
 
 
-def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z", name: str = "mesh") -> Intake:
+def intake(
+    vertices, faces, *, merge_tolerance: float = 1e-6, min_face_area: float = 1e-10, up: str = "z", name: str = "mesh"
+) -> Intake:
     """Repair a mesh for segmentation without losing the input face order.
 
     vertices : (n, 3) world coordinates (float64 kept throughout)
     faces    : (m, 3) vertex indices
+    merge_tolerance, min_face_area : :class:`~rooftops.config.IntakeConfig`
+    up       : "z" or "y", the up axis of the input
+    name     : the mesh's name in error messages
+    Returns the repaired :class:`Mesh` (its ``median_edge_length`` that of
+    the input faces) and the maps back to the input.
     """
+    config = IntakeConfig(merge_tolerance=merge_tolerance, min_face_area=min_face_area)
+    if up not in _UP_ROTATIONS:
+        raise MeshError(f"{name}: up must be one of {sorted(_UP_ROTATIONS)}, got {up!r}")
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces)
     if vertices.ndim != 2 or vertices.shape[1] != 3:
@@ -83,10 +92,8 @@ def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z"
     f = vmap[faces]
 
     # drop degenerate faces (repeated vertex or zero area) and duplicates
-    v0 = new_vertices[f[:, 0]]
-    area2 = np.linalg.norm(cross3(new_vertices[f[:, 1]] - v0, new_vertices[f[:, 2]] - v0), axis=1)
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
-    degenerate = repeated | (area2 <= 2 * config.min_face_area * scale**2)
+    degenerate = repeated | (face_areas(new_vertices, f) <= config.min_face_area * scale**2)
     sorted_f = np.sort(f, axis=1)
     nv = len(new_vertices)
     if nv < 2_000_000:  # one int64 key per vertex triple
@@ -129,6 +136,7 @@ def intake(vertices, faces, config: IntakeConfig = IntakeConfig(), up: str = "z"
         faces=renumber[kept_faces],
         origin=origin,
         rotation=rotation,
+        scale=scale,
     )
     if len(mesh.faces) < 2:
         raise MeshError(f"{name}: a mesh of {len(mesh.faces)} triangle cannot be segmented (need at least 2)")

@@ -19,21 +19,18 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import DenoiseConfig
-from rooftops.core.topology import (
-    dihedral_angles,
-    face_normals,
-    topology,
-    vertex_face_matrix,
-)
+from rooftops.core.mesh import Mesh
+from rooftops.core.topology import dihedral_angles
 
 
-def _median_dihedral(normals, vertices, faces, topo) -> float:
+def _median_dihedral(mesh: Mesh, normals) -> float:
     """Median unsigned dihedral angle over manifold edges, in degrees."""
-    beta = np.abs(dihedral_angles(normals, vertices, faces, topo))[topo.manifold]
+    topo = mesh.topology
+    beta = np.abs(dihedral_angles(normals, mesh.vertices, mesh.faces, topo))[topo.manifold]
     return float(np.degrees(np.median(beta))) if len(beta) else 0.0
 
 
-def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
+def patch_normals(mesh: Mesh, radius: float):
     """Robust face normals (m, 3) from the most planar nearby patch, and
     vertices (n, 3) projected onto their best patch's plane.
 
@@ -47,13 +44,12 @@ def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
     averaged over the whole patch.  Projecting every vertex onto the plane of
     its best patch removes the noise across the surface the same way.
     """
-    from rooftops.config import CurvatureConfig
     from rooftops.segment.s4_curvature import neighbourhoods
 
+    vertices, faces = mesh.vertices, mesh.faces
     n = len(vertices)
-    geometric, areas = face_normals(vertices, faces)
-    vnormal = vertex_face_matrix(faces, n) @ (geometric * areas[:, None])
-    w = neighbourhoods(vertices, topo, CurvatureConfig(neighbourhood="geodesic"), radius, vnormal)
+    vnormal = mesh.vertex_face_matrix @ (mesh.face_normals * mesh.face_areas[:, None])
+    w = neighbourhoods(mesh, radius, vnormal, neighbourhood="geodesic")
     count = np.asarray(w.sum(axis=1)).reshape(-1)
     x = vertices - vertices.mean(axis=0)
     mu = (w @ x) / count[:, None]
@@ -82,17 +78,28 @@ def patch_normals(vertices: np.ndarray, faces: np.ndarray, topo, radius: float):
     return normal[pick], projected
 
 
-def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfig, scale: float, topo=None, normals=None):
-    """Geometry for the analysis: vertices (n, 3), face normals (m, 3), info dict.
+def filter_normals(
+    mesh: Mesh,
+    *,
+    mode: str = "auto",
+    auto_threshold_deg: float = 6.0,
+    patch_radius_factor: float = 4.0,
+    normal_iterations: int = 5,
+    sigma_spatial: float = 2.0,
+    sigma_normal: float = 0.2,
+) -> tuple[Mesh, np.ndarray, dict]:
+    """Geometry for the analysis: (mesh, face normals (m, 3), info dict).
 
-    The mesh as it is when it is clean (or ``mode`` is off); on a noisy mesh,
-    the vertices and normals of :func:`patch_normals`, the normals refined by
-    a few bilateral iterations.  ``topo`` and the geometric face ``normals``
-    may be passed in when the caller has them.
+    ``mesh`` itself and its geometric normals when it is clean (or ``mode``
+    is off); on a noisy mesh, ``mesh.with_vertices`` of the vertices of
+    :func:`patch_normals` and its normals refined by a few bilateral
+    iterations.  The options are those of :class:`~rooftops.config.DenoiseConfig`
+    (lengths x ``mesh.median_edge_length``).
     """
-    if normals is None:
-        normals = face_normals(vertices, faces)[0]
-    topo = topology(faces) if topo is None else topo
+    config = DenoiseConfig(mode=mode, auto_threshold_deg=auto_threshold_deg, patch_radius_factor=patch_radius_factor,
+                           normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal)
+    scale = mesh.median_edge_length
+    normals, topo = mesh.face_normals, mesh.topology
     ef = topo.edge_faces[topo.manifold]
     cos = np.einsum("ij,ij->i", normals[ef[:, 0]], normals[ef[:, 1]])
     # median angle > threshold  <=>  more than half the edges bend more than it
@@ -101,11 +108,13 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
     apply = config.mode == "on" or (config.mode == "auto" and noisy)
     info = {"applied": bool(apply), "median_dihedral_deg": med}
     if not apply:
-        return vertices, normals, info
-    areas = face_normals(vertices, faces)[1]  # of the measured faces
-    normals, vertices = patch_normals(vertices, faces, topo, config.patch_radius_factor * scale)
-    n, m = len(vertices), len(faces)
-    vf = vertex_face_matrix(faces, n)
+        return mesh, normals, info
+    areas = mesh.face_areas  # of the measured faces
+    normals, projected = patch_normals(mesh, config.patch_radius_factor * scale)
+    denoised = mesh.with_vertices(projected)
+    vertices, faces = denoised.vertices, denoised.faces
+    m = len(faces)
+    vf = denoised.vertex_face_matrix
     ff = (vf.T @ vf).tocoo()  # faces sharing at least one vertex (incl. itself)
     i, j = ff.row, ff.col
     centre = vertices[faces].mean(axis=1)
@@ -116,5 +125,5 @@ def filter_normals(vertices: np.ndarray, faces: np.ndarray, config: DenoiseConfi
         w = ws * np.exp(-dn2 / (2.0 * config.sigma_normal**2))
         normals = sp.csr_matrix((w, (i, j)), shape=(m, m)) @ normals
         normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
-    info["filtered_median_dihedral_deg"] = _median_dihedral(normals, vertices, faces, topo)
-    return vertices, normals, info
+    info["filtered_median_dihedral_deg"] = _median_dihedral(denoised, normals)
+    return denoised, normals, info

@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from rooftops.config import SharpConfig
-from rooftops.core.topology import Topology, face_normals, topology
+from rooftops.core.mesh import Mesh
 
 
 @dataclass(frozen=True)
 class Sharp:
-    """edge   : (e,) bool, sharp edges
+    """edge   : (e,) bool, sharp edges (indices of ``mesh.topology.edges``)
     vertex : (n,) bool, sharp vertices
     """
 
@@ -27,37 +27,65 @@ class Sharp:
     vertex: np.ndarray
 
 
-def sharp_features(normals: np.ndarray, topo: Topology, n_vertices: int, config: SharpConfig = SharpConfig()) -> Sharp:
-    """Sharp edges from face normals (m, 3) and the edge topology."""
+def sharp_features(mesh: Mesh, *, normals: np.ndarray | None = None, angle_deg: float = 25.0) -> Sharp:
+    """Sharp edges and vertices of ``mesh`` from face normals (m, 3) (default: the geometric ones)."""
+    config = SharpConfig(angle_deg=angle_deg)
+    topo = mesh.topology
+    normals = mesh.face_normals if normals is None else np.asarray(normals, float)
+    if normals.shape != mesh.faces.shape:
+        raise ValueError(f"sharp_features: normals must be ({len(mesh.faces)}, 3), got {normals.shape}")
     edge = ~topo.manifold
     man = np.flatnonzero(topo.manifold)
     cos = np.einsum("ij,ij->i", normals[topo.edge_faces[man, 0]], normals[topo.edge_faces[man, 1]])
     edge[man] = cos < np.cos(np.radians(config.angle_deg))
-    vertex = np.zeros(n_vertices, dtype=bool)
+    vertex = np.zeros(len(mesh.vertices), dtype=bool)
     vertex[topo.edges[edge].reshape(-1)] = True
     return Sharp(edge, vertex)
 
 
-@dataclass(frozen=True)
-class Enrichment:
-    """vertices, faces : the enriched mesh (added vertices appended)
-    parent         : (m',) the original face each enriched face comes from
-    n_added        : number of centroid vertices added
+@dataclass(frozen=True, eq=False)
+class EnrichedMesh(Mesh):
+    """A :class:`Mesh` whose sharp triangles are split at their centroid.
+
+    vertices, faces : the enriched mesh (n + n_added, 3), (m + 2 n_added, 3);
+        the centroid vertices are appended, the first sub-triangle of a split
+        face takes its place and the other two are appended
+    parent  : (m + 2 n_added,) the original face each enriched face comes from
+    n_added : number of centroid vertices added
     """
 
-    vertices: np.ndarray
-    faces: np.ndarray
-    parent: np.ndarray
-    n_added: int
+    parent: np.ndarray = None
+    n_added: int = 0
+
+    @property
+    def n_original(self) -> int:
+        """Number of faces of the mesh before enrichment."""
+        return len(self.faces) - 2 * self.n_added
+
+    def undo(self, labels: np.ndarray) -> np.ndarray:
+        """(m,) label of each original face from ``labels`` (m',) of the enriched faces (:func:`undo_enrichment`)."""
+        return undo_enrichment(labels, self.face_areas, self.parent, self.n_original)
 
 
-def enrich(vertices: np.ndarray, faces: np.ndarray, sharp_vertex: np.ndarray) -> Enrichment:
-    """Split every face whose three vertices are sharp at its centroid."""
-    split = sharp_vertex[faces].all(axis=1)
+def _unchanged(mesh: Mesh) -> EnrichedMesh:
+    """``mesh`` as an enriched mesh with nothing split (sharing its cached data)."""
+    out = EnrichedMesh(mesh.vertices, mesh.faces, mesh.origin, mesh.rotation, scale=mesh.median_edge_length,
+                       parent=np.arange(len(mesh.faces)), n_added=0)
+    out.__dict__.update({k: v for k, v in mesh.__dict__.items() if k not in ("vertices", "faces", "origin", "rotation")})
+    return out
+
+
+def enrich(mesh: Mesh, sharp_vertices: np.ndarray) -> EnrichedMesh:
+    """Split every face whose three vertices are sharp (``sharp_vertices`` (n,) bool) at its centroid.
+
+    The result keeps ``mesh``'s frame and scale.
+    """
+    vertices, faces = mesh.vertices, mesh.faces
+    split = sharp_vertices[faces].all(axis=1)
     idx = np.flatnonzero(split)
     m, n = len(faces), len(vertices)
     if len(idx) == 0:
-        return Enrichment(vertices, faces, np.arange(m), 0)
+        return _unchanged(mesh)
     centre = n + np.arange(len(idx))
     new_vertices = np.concatenate([vertices, vertices[faces[idx]].mean(axis=1)])
     a, b, c = faces[idx, 0], faces[idx, 1], faces[idx, 2]
@@ -66,7 +94,11 @@ def enrich(vertices: np.ndarray, faces: np.ndarray, sharp_vertex: np.ndarray) ->
     new_faces[idx] = np.stack([a, b, centre], axis=1)
     extra = np.concatenate([np.stack([b, c, centre], axis=1), np.stack([c, a, centre], axis=1)])
     parent = np.concatenate([np.arange(m), idx, idx])
-    return Enrichment(new_vertices, np.concatenate([new_faces, extra]), parent, len(idx))
+    return EnrichedMesh(new_vertices, np.concatenate([new_faces, extra]), mesh.origin, mesh.rotation,
+                        scale=mesh.median_edge_length, parent=parent, n_added=len(idx))
+
+
+_enrich = enrich
 
 
 def undo_enrichment(labels: np.ndarray, areas: np.ndarray, parent: np.ndarray, n_faces: int) -> np.ndarray:
@@ -88,26 +120,25 @@ def undo_enrichment(labels: np.ndarray, areas: np.ndarray, parent: np.ndarray, n
     return out
 
 
-def enriched_mesh(vertices, faces, config: SharpConfig = SharpConfig(), normals=None, topo=None, areas=None):
+def enriched_mesh(
+    mesh: Mesh, *, normals: np.ndarray | None = None, angle_deg: float = 25.0, enrich: bool = True
+) -> tuple[EnrichedMesh, np.ndarray, Sharp]:
     """Detect sharp features, enrich, and recompute them on the enriched mesh.
 
     normals : (m, 3) face normals to use (e.g. filtered ones); geometric if None.
-    topo, areas : the faces' topology and areas, if already computed.
-    Returns (Enrichment, Topology, normals, areas, Sharp) of the enriched mesh.
+    angle_deg, enrich : :class:`~rooftops.config.SharpConfig`
+    Returns the :class:`EnrichedMesh`, its face normals (m', 3) (a split
+    face's sub-triangles take its normal) and its :class:`Sharp` features.
     The centroid vertices lie on no sharp edge, so the sharp edges stay the same.
     """
-    if normals is None or areas is None:
-        geometric, areas = face_normals(vertices, faces)
-        normals = geometric if normals is None else normals
-    topo = topology(faces) if topo is None else topo
-    sharp = sharp_features(normals, topo, len(vertices), config)
-    if not config.enrich:
-        return Enrichment(vertices, faces, np.arange(len(faces)), 0), topo, normals, areas, sharp
-    enr = enrich(vertices, faces, sharp.vertex)
+    SharpConfig(angle_deg=angle_deg, enrich=enrich)
+    normals = mesh.face_normals if normals is None else normals
+    sharp = sharp_features(mesh, normals=normals, angle_deg=angle_deg)
+    if not enrich:
+        return _unchanged(mesh), normals, sharp
+    enr = _enrich(mesh, sharp.vertex)
     if enr.n_added == 0:
-        return enr, topo, normals, areas, sharp
+        return enr, normals, sharp
     normals = normals[enr.parent]  # sub-triangles are coplanar with their parent
-    areas = face_normals(enr.vertices, enr.faces)[1]
-    topo = topology(enr.faces)
-    sharp = sharp_features(normals, topo, len(enr.vertices), config)
-    return enr, topo, normals, areas, sharp
+    sharp = sharp_features(enr, normals=normals, angle_deg=angle_deg)
+    return enr, normals, sharp

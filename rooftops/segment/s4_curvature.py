@@ -21,13 +21,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
-from rooftops.core.topology import (
-    Topology,
-    cross3,
-    dihedral_angles,
-    vertex_adjacency,
-    vertex_face_matrix,
-)
+from rooftops.core.mesh import Mesh
+from rooftops.core.topology import cross3, dihedral_angles, vertex_adjacency
 
 
 @dataclass(frozen=True)
@@ -57,21 +52,21 @@ class Curvature:
         return np.stack([np.abs(self.k_min), np.abs(self.k_max)], axis=1)
 
 
-def _ball(vertices, topo, radius, vnormal):
+def _ball(mesh: Mesh, radius, vnormal):
     """Pairs (k, 2) of vertices closer than ``radius`` (KD-tree), the rows
     whose ball also catches another sheet of the surface (vertices with
     opposite normals), and those rows recomputed by the mesh walk (COO)."""
     from scipy.spatial import cKDTree
 
-    pairs = cKDTree(vertices).query_pairs(radius, output_type="ndarray")
+    pairs = cKDTree(mesh.vertices).query_pairs(radius, output_type="ndarray")
     vn = vnormal.astype(np.float32)
     other_sheet = np.einsum("ij,ij->i", vn[pairs[:, 0]], vn[pairs[:, 1]]) < 0
     suspect = np.unique(pairs[other_sheet].reshape(-1))
-    walked = _walk(vertices, topo, suspect, 64, radius).tocoo() if len(suspect) else None
+    walked = _walk(mesh, suspect, 64, radius).tocoo() if len(suspect) else None
     return pairs, suspect, walked
 
 
-def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig, radius: float, vnormal: np.ndarray) -> sp.csr_matrix:
+def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourhood: str = "geodesic", rings: int = 2) -> sp.csr_matrix:
     """Boolean-valued (n, n) matrix: row v holds the vertices of B(v).
 
     Geodesic: the vertices reached from v along mesh edges without leaving
@@ -79,12 +74,12 @@ def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig
     KD-tree) except where the ball also catches another sheet of the surface
     (a thin parapet, the far side of a steep ridge); rows whose ball holds
     vertices with opposite normals (``vnormal``, (n, 3)) are recomputed by
-    the mesh walk.
+    the mesh walk.  ``neighbourhood="ring"``: the ``rings``-ring instead.
     """
-    n = len(vertices)
-    if config.neighbourhood == "ring":
-        return _walk(vertices, topo, np.arange(n), config.rings, None)
-    pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
+    n = len(mesh.vertices)
+    if neighbourhood == "ring":
+        return _walk(mesh, np.arange(n), rings, None)
+    pairs, suspect, walked = _ball(mesh, radius, vnormal)
     keep = np.ones(n, dtype=bool)
     keep[suspect] = False
     i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
@@ -96,16 +91,18 @@ def neighbourhoods(vertices: np.ndarray, topo: Topology, config: CurvatureConfig
     return sp.csr_matrix((np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(n, n))
 
 
-def neighbourhood_sums(vertices, topo, config: CurvatureConfig, radius: float, vnormal, values: np.ndarray) -> np.ndarray:
+def neighbourhood_sums(
+    mesh: Mesh, radius: float, vnormal, values: np.ndarray, *, neighbourhood: str = "geodesic", rings: int = 2
+) -> np.ndarray:
     """Σ over u in B(v) of values[u], (n, k), for every vertex v.
 
     The same neighbourhoods as :func:`neighbourhoods`, summed straight from
     the KD-tree pairs (no n x n matrix is built on the fast path).
     """
-    n = len(vertices)
-    if config.neighbourhood == "ring":
-        return neighbourhoods(vertices, topo, config, radius, vnormal) @ values
-    pairs, suspect, walked = _ball(vertices, topo, radius, vnormal)
+    n = len(mesh.vertices)
+    if neighbourhood == "ring":
+        return neighbourhoods(mesh, radius, vnormal, neighbourhood="ring", rings=rings) @ values
+    pairs, suspect, walked = _ball(mesh, radius, vnormal)
     # R = I + U + U^T with U the upper-triangle pairs: half the matrix to build
     upper = sp.csr_matrix((np.ones(len(pairs), dtype=np.float32), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     out = values + upper @ values + upper.T @ values
@@ -114,14 +111,15 @@ def neighbourhood_sums(vertices, topo, config: CurvatureConfig, radius: float, v
     return out
 
 
-def _walk(vertices, topo, starts, steps, radius):
+def _walk(mesh: Mesh, starts, steps, radius):
     """Rows ``starts`` of the neighbourhood matrix by a breadth-first walk
     along mesh edges, each step masked to the ball of ``radius`` (or
     unmasked for n-rings, radius None).  Returns a (len(starts), n) matrix.
     """
+    vertices = mesh.vertices
     n = len(vertices)
     k = len(starts)
-    adj = vertex_adjacency(topo.edges, n).astype(np.float32)
+    adj = vertex_adjacency(mesh.topology.edges, n).astype(np.float32)
     reached = sp.csr_matrix((np.ones(k, dtype=np.float32), (np.arange(k), starts)), shape=(k, n))
     frontier = reached
     for _ in range(steps):
@@ -154,30 +152,42 @@ def _full(t6: np.ndarray) -> np.ndarray:
 
 
 def curvature_tensor(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    topo: Topology,
-    normals: np.ndarray,
-    areas: np.ndarray,
-    sharp_edge: np.ndarray,
-    config: CurvatureConfig = CurvatureConfig(),
-    scale: float = 1.0,
+    mesh: Mesh,
+    *,
+    sharp_edges: np.ndarray,
+    normals: np.ndarray | None = None,
+    neighbourhood: str = "geodesic",
+    radius_factor: float = 2.5,
+    rings: int = 2,
+    include_sharp_edges: bool = False,
 ) -> Curvature:
-    """Principal curvatures and directions of every vertex.
+    """Principal curvatures and directions of every vertex of ``mesh``.
 
-    vertices (n, 3), faces (m, 3), normals/areas of the faces (m, 3)/(m,),
-    sharp_edge (e,) bool, scale: the median edge length (radius unit).
+    sharp_edges : (e,) bool over ``mesh.topology.edges``
+    normals     : (m, 3) face normals (e.g. filtered ones); geometric if None
+    neighbourhood, radius_factor (x ``mesh.median_edge_length``), rings,
+    include_sharp_edges : :class:`~rooftops.config.CurvatureConfig`
     """
+    config = CurvatureConfig(neighbourhood=neighbourhood, radius_factor=radius_factor, rings=rings,
+                             include_sharp_edges=include_sharp_edges)
+    vertices, faces, topo = mesh.vertices, mesh.faces, mesh.topology
+    normals = mesh.face_normals if normals is None else normals
+    sharp_edge = np.asarray(sharp_edges, dtype=bool)
+    if sharp_edge.shape != (len(topo.edges),):
+        raise ValueError(f"curvature_tensor: sharp_edges must be ({len(topo.edges)},) bool, got {sharp_edge.shape}")
+    if normals.shape != faces.shape:
+        raise ValueError(f"curvature_tensor: normals must be ({len(faces)}, 3), got {normals.shape}")
+    areas = mesh.face_areas
     n = len(vertices)
-    radius = config.radius_factor * scale if config.neighbourhood == "geodesic" else np.inf
-    vf = vertex_face_matrix(faces, n)
+    radius = config.radius_factor * mesh.median_edge_length if config.neighbourhood == "geodesic" else np.inf
+    vf = mesh.vertex_face_matrix
     vnormal = vf @ (normals * areas[:, None])
     vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
 
     beta = dihedral_angles(normals, vertices, faces, topo)
-    vec = vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]]
-    unit = vec / np.maximum(np.linalg.norm(vec, axis=1), 1e-300)[:, None]
-    length = np.linalg.norm(vec, axis=1)
+    vec = mesh.edge_vectors
+    length = mesh.edge_lengths
+    unit = vec / np.maximum(length, 1e-300)[:, None]
     smooth = np.where(sharp_edge, 0.0, beta) * length
     parts = np.concatenate([_sym6(unit, smooth), _sym6(unit, beta * length - smooth)], axis=1)
     e = len(topo.edges)
@@ -186,7 +196,8 @@ def curvature_tensor(
     )
     vertex_area = (vf @ areas) / 3.0
     # one pass over the neighbourhoods: the 12 tensor sums and area(B)
-    summed = neighbourhood_sums(vertices, topo, config, radius, vnormal, np.c_[half @ parts, vertex_area])
+    summed = neighbourhood_sums(mesh, radius, vnormal, np.c_[half @ parts, vertex_area],
+                                neighbourhood=config.neighbourhood, rings=config.rings)
     area = np.maximum(summed[:, 12], 1e-300)
     t_smooth = summed[:, :6] / area[:, None]
     t_full = t_smooth + summed[:, 6:12] / area[:, None]

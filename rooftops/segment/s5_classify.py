@@ -16,18 +16,32 @@ FIT_SAMPLE = 20_000
 
 
 def classify_vertices(
-    features: np.ndarray, sharp: np.ndarray, config: ClassifyConfig = ClassifyConfig(), seed: int = 0
+    features: np.ndarray,
+    sharp_vertices: np.ndarray,
+    *,
+    clusters: int = 5,
+    merge_tolerance: float = 0.04,
+    n_init: int = 1,
+    max_iter: int = 100,
+    seed: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """K-means then cluster regularisation.
 
     features : (n, 2) dimensionless (|K_min|, |K_max|) (curvature x radius)
-    sharp    : (n,) bool, sharp vertices (left unclassified)
+    sharp_vertices : (n,) bool, sharp vertices (left unclassified)
+    clusters, merge_tolerance, n_init, max_iter : :class:`~rooftops.config.ClassifyConfig`
+    seed     : K-means random seed
     Returns cluster (n,) int64 (-1 on sharp vertices; ids ordered by the
     centres' distance from 0, so the flattest cluster is 0) and centres (k', 2).
     """
     from scipy.cluster.hierarchy import fcluster, linkage
     from sklearn.cluster import KMeans
 
+    config = ClassifyConfig(clusters=clusters, merge_tolerance=merge_tolerance, n_init=n_init, max_iter=max_iter)
+    features = np.asarray(features, dtype=float)
+    sharp = np.asarray(sharp_vertices, dtype=bool)
+    if features.ndim != 2 or features.shape[1] != 2 or sharp.shape != (len(features),):
+        raise ValueError(f"classify_vertices: features (n, 2) and sharp_vertices (n,), got {features.shape}, {sharp.shape}")
     cluster = np.full(len(features), -1, dtype=np.int64)
     idx = np.flatnonzero(~sharp)
     if len(idx) == 0:

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rooftops.config import GrowConfig
+from rooftops.core.mesh import Mesh
 from rooftops.core.topology import Topology
 
 
@@ -53,25 +55,35 @@ def opposite_vertices(faces: np.ndarray, topo: Topology) -> np.ndarray:
 
 
 def grow_regions(
-    faces: np.ndarray,
-    topo: Topology,
-    sharp_edge: np.ndarray,
-    cluster: np.ndarray,
-    normals: np.ndarray,
-    max_leftover_iterations: int = 1000,
-    max_normal_angle_deg: float = 0.0,
+    mesh: Mesh,
+    classes: np.ndarray,
+    *,
+    sharp_edges: np.ndarray,
+    normals: np.ndarray | None = None,
     seed_score: np.ndarray | None = None,
+    max_normal_angle_deg: float = 15.0,
+    leftover_max_iterations: int = 1000,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Region label per face (m,) and each region's cluster value (r,).
 
-    cluster : (n,) vertex cluster, -1 on sharp vertices
-    normals : (m, 3) face normals, to place leftovers
+    classes : (n,) vertex cluster, -1 on sharp vertices
+    sharp_edges : (e,) bool over ``mesh.topology.edges``; growth does not cross them
+    normals : (m, 3) face normals (to place leftovers and for the angle test); geometric if None
+    seed_score : (m,) optional; seeds are taken in increasing score (e.g. the
+        curvature of their vertices: flattest first), ties in face order
     max_normal_angle_deg : if > 0, a triangle also needs its normal within
         this angle of the seed triangle's normal to join (our addition; 0
         gives the thesis's rule exactly)
-    seed_score : (m,) optional; seeds are taken in increasing score (e.g. the
-        curvature of their vertices: flattest first), ties in face order
+    leftover_max_iterations : passes of the leftover assignment at most
     """
+    GrowConfig(max_normal_angle_deg=max_normal_angle_deg, leftover_max_iterations=leftover_max_iterations)
+    faces, topo = mesh.faces, mesh.topology
+    cluster = np.asarray(classes)
+    sharp_edge = np.asarray(sharp_edges, dtype=bool)
+    normals = mesh.face_normals if normals is None else normals
+    if cluster.shape != (len(mesh.vertices),) or sharp_edge.shape != (len(topo.edges),):
+        raise ValueError(f"grow_regions: classes (n,) and sharp_edges (e,), got {cluster.shape}, {sharp_edge.shape}")
+    max_leftover_iterations = leftover_max_iterations
     m = len(faces)
     nb = topo.neighbour
     opp = opposite_vertices(faces, topo)

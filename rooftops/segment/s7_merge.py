@@ -31,11 +31,12 @@ them better.
 from __future__ import annotations
 
 import heapq
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from rooftops.config import MergeConfig
+from rooftops.core.mesh import Mesh
 from rooftops.core.planes import Moments, plane_fit
 from rooftops.core.topology import Topology, region_boundaries
 
@@ -49,44 +50,66 @@ class MergeResult:
 
 
 def merge_regions(
-    label: np.ndarray,
-    value: np.ndarray,
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    topo: Topology,
-    normals: np.ndarray,
-    areas: np.ndarray,
-    boundary_value: np.ndarray,
-    scale: float,
-    config: MergeConfig = MergeConfig(),
-    measured: np.ndarray | None = None,
+    mesh: Mesh,
+    labels: np.ndarray,
+    values: np.ndarray,
+    *,
+    boundary_curvature: np.ndarray,
+    normals: np.ndarray | None = None,
+    measured_vertices: np.ndarray | None = None,
+    threshold: float = 0.25,
+    target_regions: int = 0,
+    small_area_fraction: float = 0.01,
+    guard: bool = True,
+    guard_angle_deg: float = 12.0,
+    guard_rms_factor: float = 0.35,
+    guard_rms_ratio: float = 1.5,
+    guard_min_faces: int = 30,
+    min_region_faces: int = 30,
+    min_width_factor: float = 2.0,
+    rectify_iterations: int = 24,
+    planar_fraction: float = 0.8,
+    outlier_cost: float = 9.0,
+    smoothness: float = 1.0,
+    rectify_sigma_factor: float = 0.1,
+    rectify_normal_weight: float = 0.02,
 ) -> MergeResult:
     """Greedy RAG merging, small-region clean-up and boundary rectification.
 
-    label    : (m,) region per face from growing, 0..r-1
-    value    : (r, 2) region curvature values (dimensionless)
-    vertices (n, 3), faces (m, 3), normals (m, 3) (filtered on noisy meshes), areas (m,)
-    boundary_value : (n, 2) per-vertex boundary curvature (dimensionless)
-    scale    : median edge length (unit of the guard's RMS limit)
-    measured : (n, 3) the measured vertex positions when ``vertices`` are
-        denoised ones; rectification judges faces by them (unbiased at creases)
+    labels   : (m,) region per face of ``mesh`` from growing, 0..r-1
+    values   : (r, 2) region curvature values (dimensionless)
+    boundary_curvature : (n, 2) per-vertex boundary curvature (dimensionless)
+    normals  : (m, 3) face normals (filtered on noisy meshes); geometric if None
+    measured_vertices : (n, 3) the measured vertex positions when
+        ``mesh.vertices`` are denoised ones; rectification judges faces by
+        them (unbiased at creases)
+    The other options are those of :class:`~rooftops.config.MergeConfig`;
+    lengths are factors of ``mesh.median_edge_length``.
 
     With rectification on, the merging runs twice: rectification dissolves
     the bands of bent faces that dense or noisy meshes leave along creases
     (they fit neither plane, so the guard keeps them apart), after which the
     pieces of one plane that the band separated can meet and merge.
     """
-    label = np.asarray(label, dtype=np.int64)
-    face_moments = Moments.of_faces(vertices[faces], areas)
-    lengths = np.linalg.norm(vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]], axis=1)
-    args = (lengths, topo, areas, boundary_value, scale, config, face_moments)
-    label, value, merges, refused = _greedy(label, np.asarray(value, float), *args)
+    options = locals()
+    config = MergeConfig(**{f.name: options[f.name] for f in fields(MergeConfig)})
+    label = np.asarray(labels, dtype=np.int64)
+    value = np.asarray(values, float)
+    normals = mesh.face_normals if normals is None else normals
+    if label.shape != (len(mesh.faces),) or value.ndim != 2 or value.shape[1] != 2 or len(value) <= label.max():
+        raise ValueError(f"merge_regions: labels (m,) 0..r-1 and values (r, 2), got {label.shape}, {value.shape}")
+    if boundary_curvature.shape != (len(mesh.vertices), 2):
+        raise ValueError(f"merge_regions: boundary_curvature must be ({len(mesh.vertices)}, 2), got {boundary_curvature.shape}")
+    topo, areas, scale = mesh.topology, mesh.face_areas, mesh.median_edge_length
+    face_moments = mesh.face_moments
+    args = (mesh.edge_lengths, topo, areas, boundary_curvature, scale, config, face_moments)
+    label, value, merges, refused = _greedy(label, value, *args)
     if config.rectify_iterations:
-        judged = vertices if measured is None else measured
-        label = rectify(label, judged, faces, topo, normals, face_moments, scale, config)
+        judged = mesh.vertices if measured_vertices is None else measured_vertices
+        label = rectify(label, judged, mesh.faces, topo, normals, face_moments, scale, config)
         label, value, m2, r2 = _greedy(*_compact(label, value), *args)
         merges, refused = merges + m2, refused + r2
-        label = rectify(label, judged, faces, topo, normals, face_moments, scale, config)
+        label = rectify(label, judged, mesh.faces, topo, normals, face_moments, scale, config)
     label, value = _compact(label, value)
     area = np.bincount(label, weights=areas)
     order = np.argsort(-area, kind="stable")

@@ -3,6 +3,10 @@
 Layout of DIR::
 
     images/<camera>/<exposure>.jpg   5-camera rig images, EXIF focal length + GPS
+    images/rig_config.json           the rig in COLMAP's rig-config format (image_prefix
+                                     <camera>/, nadir the reference sensor, the exact
+                                     cam_from_rig poses of gt/sparse/rigs.txt): where
+                                     `rooftops reconstruct` looks for a rig of the images
     gt/scene.ply                     scene mesh, int face properties building, kind,
                                      gt_plane (roof-plane id, -1 elsewhere), material
     gt/sparse/                       the true cameras in COLMAP's text model (cameras,
@@ -34,7 +38,7 @@ import numpy as np
 
 from rooftops import __version__
 from rooftops.config import SynthConfig, to_dict
-from rooftops.core.outputs import atomic_outdir
+from rooftops.core.outputs import atomic_output
 from rooftops.core.plyio import write_labelled_ply
 from rooftops.core.render import segment_colours
 from rooftops.synth.flight import (
@@ -57,6 +61,9 @@ CAPTURE_DATETIME = "2026:06:21 12:00:00"
 THUMB_WIDTH = 480
 #: EXIF FocalPlaneResolutionUnit for millimetres
 EXIF_UNIT_MM = 4
+#: the rig configuration beside the images (COLMAP's rig-config JSON; the name
+#: ``rooftops reconstruct`` looks for in an image folder)
+RIG_CONFIG_NAME = "rig_config.json"
 
 
 def focal_plane_tags(cam) -> dict:
@@ -94,7 +101,7 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
     roof = scene.vertices[scene.faces[scene.plane >= 0].reshape(-1)]
     best_view = contact_views(plan, cams, np.r_[fp.mean(axis=0), roof[:, 2].mean() if len(roof) else 0.0])
     gps = enu_to_wgs84(centres, origin)
-    with atomic_outdir(out) as tmp:
+    with atomic_output(out, "synth") as tmp:
         images, k = [], 0
         thumbs = {}
         for e in plan.exposures:
@@ -131,6 +138,7 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
         rig = RigModel({cam_ids[c]: rel_poses[c] for c in CAMERAS},
                        [(f + 1, by_frame[f], plan.exposures[f].poses["nadir"]) for f in sorted(by_frame)])
         write_model(tmp / "gt" / "sparse", {cam_ids[c]: cams[c] for c in CAMERAS}, entries, rig)
+        write_rig_config(tmp / "images" / RIG_CONFIG_NAME, tmp / "gt" / "sparse", {cam_ids[c]: f"{c}/" for c in CAMERAS})
         rows = building_counts(scene, name)
         with open(tmp / "manual_counts.csv", "w", newline="") as fh:
             writer = csv.DictWriter(fh, fieldnames=["model", "manual_planes", "archetype"])
@@ -141,6 +149,25 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
         (tmp / "dataset.json").write_text(json.dumps(record, indent=1))
     log(f"done: {plan.n_images} images in {time.perf_counter() - t0:.1f} s -> {out}")
     return record
+
+
+def write_rig_config(path: Path, model: Path, prefixes: dict[int, str]) -> None:
+    """The multi-camera rig of the COLMAP model ``model`` as COLMAP rig-config
+    JSON (``pycolmap.read_rig_config``): per rig, the reference sensor first,
+    then the others by camera id with their ``cam_from_rig`` pose as written
+    in rigs.txt (rotation [w, x, y, z]).  prefixes: {camera_id: image prefix}."""
+    import pycolmap
+
+    rec = pycolmap.Reconstruction(str(model))
+    configs = []
+    for r in sorted((r for r in rec.rigs.values() if r.num_sensors() > 1), key=lambda r: r.rig_id):
+        cameras = [{"image_prefix": prefixes[int(r.ref_sensor_id.id)], "ref_sensor": True}]
+        for sensor, pose in sorted(r.non_ref_sensors.items(), key=lambda kv: kv[0].id):
+            x, y, z, w = (float(v) for v in pose.rotation.quat)
+            cameras.append({"image_prefix": prefixes[int(sensor.id)], "cam_from_rig_rotation": [w, x, y, z],
+                            "cam_from_rig_translation": [float(v) for v in pose.translation]})
+        configs.append({"cameras": cameras})
+    path.write_text(json.dumps(configs, indent=2) + "\n")
 
 
 def building_counts(scene: Scene, name: str) -> list[dict]:
@@ -204,7 +231,7 @@ def dataset_record(name, scene: Scene, plan: FlightPlan, config: SynthConfig, or
         "cameras": {c: {"model": cam.model, "width": cam.width, "height": cam.height, "params": cam.params,
                         "focal_mm": cam.focal_mm} for c, cam in cams.items()},
         "images": images,
-        "files": {"images": "images/", "scene_mesh": "gt/scene.ply", "colmap_model": "gt/sparse/",
+        "files": {"images": "images/", "rig_config": f"images/{RIG_CONFIG_NAME}", "scene_mesh": "gt/scene.ply", "colmap_model": "gt/sparse/",
                   "depth_maps": "gt/depth/", "manual_counts": "manual_counts.csv", "contact_sheet": "contact.jpg"},
         "counts": rows,
     }

@@ -35,7 +35,8 @@ import time
 
 import numpy as np
 
-from rooftops.core.camera import Camera, Pose, _directions, camera_rays
+from rooftops.core.camera import Camera, Pose, camera_rays, pixel_rays
+from rooftops.core.topology import face_normals
 from rooftops.synth.texture import MATERIALS, albedo_planar
 
 #: default sun: azimuth clockwise from north and elevation above the horizon
@@ -204,10 +205,7 @@ class SceneRenderer:
         self.sun = sun_direction(sun_azimuth_deg, sun_elevation_deg).astype(np.float32)
         self.shadows = bool(shadows)
         self._o3d = o3d
-        edge1 = vertices[faces[:, 1]] - vertices[faces[:, 0]]
-        edge2 = vertices[faces[:, 2]] - vertices[faces[:, 0]]
-        normal = np.cross(edge1, edge2)
-        self._face_normal = (normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)).astype(np.float32)
+        self._face_normal = face_normals(np.asarray(vertices, np.float64), np.asarray(faces))[0].astype(np.float32)
         self._scene = o3d.t.geometry.RaycastingScene()
         self._scene.add_triangles(
             o3d.core.Tensor.from_numpy(np.ascontiguousarray((vertices - self.offset).astype(np.float32))),
@@ -261,7 +259,7 @@ class SceneRenderer:
                 pix = flagged[s : s + per_batch]
                 t0 = time.perf_counter()
                 centres = np.stack([pix % w + 0.5, pix // w + 0.5], axis=1)
-                sub = _directions(camera, (centres[:, None, :] + offsets[None]).reshape(-1, 2))
+                sub = pixel_rays(camera, (centres[:, None, :] + offsets[None]).reshape(-1, 2))
                 self._clock("rays", t0)
                 rad = self._trace(sub, R, origin, camera.fx)[0]
                 t0 = time.perf_counter()

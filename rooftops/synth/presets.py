@@ -3,12 +3,15 @@
 A scene file (YAML) holds the scene (``archetypes:`` or ``buildings:``, see
 :func:`rooftops.synth.scene.scene_from_dict`) and optionally a ``synth:``
 section with :class:`rooftops.config.SynthConfig` values.  Presets are the
-scene files of the repository's ``synthetic/presets/``.
+scene files of the package data folder ``rooftops/synth/preset_files/`` (read
+with :mod:`importlib.resources`, so an installed package has them too; the
+repository's ``synthetic/presets`` is a link to it).
 """
 
 from __future__ import annotations
 
 import re
+from importlib import resources
 from pathlib import Path
 
 import yaml
@@ -17,11 +20,18 @@ from rooftops.config import ConfigError, SynthConfig, apply_overrides, from_dict
 from rooftops.synth.buildings import ARCHETYPES
 from rooftops.synth.scene import SceneSpec, scene_from_dict
 
-PRESETS = Path(__file__).resolve().parents[2] / "synthetic" / "presets"
+#: the package data folder of the presets (an importlib.resources Traversable)
+PRESETS = resources.files("rooftops.synth").joinpath("preset_files")
 
 
 def preset_names() -> list[str]:
-    return sorted(p.stem for p in PRESETS.glob("*.yaml"))
+    return sorted(p.name[: -len(".yaml")] for p in PRESETS.iterdir() if p.name.endswith(".yaml"))
+
+
+def preset(name: str):
+    """The scene file (Traversable) of the preset ``name``; None when there is none."""
+    path = PRESETS.joinpath(f"{name}.yaml")
+    return path if "/" not in name and path.is_file() else None
 
 
 def resolve(scene: str, seed=None, images=None, size=None, gsd=None, overrides=()) -> tuple[str, SceneSpec, SynthConfig]:
@@ -29,8 +39,8 @@ def resolve(scene: str, seed=None, images=None, size=None, gsd=None, overrides=(
     if scene in ARCHETYPES:
         name, data = scene, {"archetypes": [scene]}
     else:
-        path = PRESETS / f"{scene}.yaml" if (PRESETS / f"{scene}.yaml").exists() else Path(scene)
-        if not path.exists():
+        path = preset(scene) or Path(scene)
+        if not path.is_file():
             raise ConfigError(f"{scene}: not an archetype ({', '.join(ARCHETYPES)}), a preset ({', '.join(preset_names())}) or a scene file")
         try:
             data = yaml.safe_load(path.read_text()) or {}
@@ -38,7 +48,7 @@ def resolve(scene: str, seed=None, images=None, size=None, gsd=None, overrides=(
             raise ConfigError(f"{path}: not valid YAML ({exc})") from None
         if not isinstance(data, dict):
             raise ConfigError(f"{path}: expected a mapping")
-        name = path.stem
+        name = Path(path.name).stem
     synth = dict(data.pop("synth", None) or {})
     if seed is not None:
         synth["seed"] = seed

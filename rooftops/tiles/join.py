@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from rooftops import __version__
-from rooftops.core.plyio import ply_face_data
+from rooftops.core.plyio import PlyError, read_ply
 from rooftops.tiles.split import (
     MULTIPLE,
     SOURCE_FACE,
@@ -25,6 +25,14 @@ BUILDINGS_FORMAT = "rooftops.buildings"
 BUILDINGS_FORMAT_VERSION = 1
 
 
+def read_buildings(path) -> dict:
+    """The content of a ``buildings.json`` of 'rooftops join', checked for this version's format."""
+    from rooftops.core.jsonio import check_artefact
+
+    return check_artefact(_read_json(Path(path), "missing"), path, BUILDINGS_FORMAT, BUILDINGS_FORMAT_VERSION,
+                          error=TileError, hint="run 'rooftops join' again")
+
+
 #: decimals of the WGS84 longitudes and latitudes (1e-8 degrees: about 1 mm)
 LONLAT_DECIMALS = 8
 
@@ -32,22 +40,11 @@ LONLAT_DECIMALS = 8
 def _load_ply(path: Path, names: tuple) -> tuple[np.ndarray, np.ndarray, dict]:
     """Vertices (n, 3), faces (m, 3) and the integer face properties ``names`` of a PLY
     written by rooftops (a tile or a ``segments.ply``), read once."""
-    import trimesh
-
-    if not Path(path).is_file():
-        raise TileError(f"{path}: no such file")
     try:
-        mesh, raw = ply_face_data(path)
-    except Exception as exc:  # trimesh raises many types for broken files
-        raise TileError(f"{path}: cannot be read as a mesh ({type(exc).__name__}: {exc})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise TileError(f"{path}: holds no triangle faces")
-    vertices, faces = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
-    have = () if raw is None or raw.dtype.names is None else raw.dtype.names
-    missing = [n for n in names if n not in have]
-    if missing:
-        raise TileError(f"{path}: no face property {', '.join(missing)} (has: {', '.join(k for k in have if k != 'vertex_indices') or 'none'})")
-    return vertices, faces, {n: np.asarray(raw[n]).reshape(-1).astype(np.int64) for n in names}
+        ply = read_ply(path)
+        return ply.vertices, ply.faces, {n: ply.face_label(n) for n in names}
+    except PlyError as exc:
+        raise TileError(str(exc)) from None
 
 
 def read_origin(path) -> tuple | None:
@@ -271,7 +268,7 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
 
     from rooftops.config import RenderConfig, from_dict
     from rooftops.core.mesh import MeshError, read_mesh
-    from rooftops.core.outputs import atomic_outdir
+    from rooftops.core.outputs import atomic_output
     from rooftops.core.plyio import write_labelled_ply
     from rooftops.core.render import segment_colours
     from rooftops.export.geojson import roof_features
@@ -362,7 +359,7 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
     city = merge_citymodels(city_parts, title, origin)
     local = {"type": "FeatureCollection", "name": f"{Path(index['mesh']).stem} roof planes", "features": features}
     render = (tiles[0].segments.get("parameters") or {}).get("render", {}) if tiles else {}
-    with atomic_outdir(outdir) as tmp:
+    with atomic_output(outdir, "join") as tmp:
         write_labelled_ply(tmp / "segments.ply", mesh_v, mesh_f,
                            {"segment": segment, "roof_plane": roof_plane, "building": building}, segment_colours(segment))
         (tmp / "segments.json").write_text(json.dumps(seg_json, indent=1))

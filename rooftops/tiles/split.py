@@ -47,9 +47,6 @@ segment`` OUTDIR (BUILDINGS_DIR/<name>/) and writes the scene's
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,7 +55,6 @@ import numpy as np
 
 from rooftops import __version__
 from rooftops.config import TileConfig
-from rooftops.core.plyio import ply_face_data
 
 #: ``tiles.json`` identifies itself with these
 TILES_FORMAT = "rooftops.tiles"
@@ -203,6 +199,7 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     from scipy import ndimage
 
     from rooftops.core.mesh import MeshError
+    from rooftops.core.topology import face_normals
 
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
@@ -244,9 +241,8 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     # walls: steep faces on or next to each footprint, per metre of its outline
     outline = footprint & ~ndimage.binary_erosion(footprint, np.ones((3, 3), bool), border_value=0)
     perimeter = np.bincount(comp[outline], minlength=n_comp + 1) * grid.cell
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    face_area = 0.5 * np.linalg.norm(normal, axis=1)
-    steep = np.abs(normal[:, 2]) < np.cos(np.radians(WALL_MIN_TILT_DEG)) * 2.0 * np.maximum(face_area, 1e-300)
+    unit_normal, face_area = face_normals(vertices, faces)
+    steep = np.abs(unit_normal[:, 2]) < np.cos(np.radians(WALL_MIN_TILT_DEG))
     near = ndimage.grey_dilation(comp, footprint=np.ones((3, 3), bool))  # walls stand on the footprint's edge
     wall_area = np.bincount(near.reshape(-1)[grid.index(centroid[steep, :2])], face_area[steep], minlength=n_comp + 1)
     walled = (wall_area >= config.min_wall_height * perimeter) if config.min_wall_height > 0 else np.ones(n_comp + 1, dtype=bool)
@@ -317,61 +313,43 @@ def tile_name(t: int) -> str:
 
 @contextmanager
 def _replace_dir(outdir: Path):
-    """Yield a temporary folder that replaces ``outdir`` as a whole on success.
+    """Yield a temporary folder whose tiles replace those of ``outdir`` on success.
 
     ``outdir`` must be absent, empty or an earlier tiles folder (with
-    ``tiles.json``): stale tiles of an earlier run never survive.
+    ``tiles.json``): stale tiles of an earlier run never survive, other files
+    (the user's) are kept (:func:`rooftops.core.outputs.atomic_output`).
     """
+    from rooftops.core.outputs import atomic_output
+
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise TileError(f"{outdir}: exists and is not a folder")
     if outdir.is_dir() and any(outdir.iterdir()) and not (outdir / "tiles.json").exists():
         raise TileError(f"{outdir}: not empty and not a tiles folder (no tiles.json); refusing to replace it")
-    parent = outdir.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=parent))
-    old = None
-    try:
+    with atomic_output(outdir, "tiles") as tmp:
         yield tmp
-        if outdir.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.old.", dir=parent))
-            os.replace(outdir, old / "d")
-        os.replace(tmp, outdir)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
 
 
-def _ply_face_properties(path: Path, m: int) -> dict:
-    """The integer face properties (m,) of a PLY file (none for other formats)."""
-    if Path(path).suffix.lower() != ".ply":
-        return {}
-    _, raw = ply_face_data(path)
-    if raw is None or raw.dtype.names is None:
-        return {}
-    out = {}
-    for k in raw.dtype.names:
-        col = np.asarray(raw[k])
-        if k in ("vertex_indices", SOURCE_FACE) or col.ndim != 1 or len(col) != m or not np.issubdtype(col.dtype, np.integer):
-            continue
-        if k in ("red", "green", "blue", "alpha"):
-            continue
-        out[k] = col.astype(np.int64)
-    return out
+def _integer_face_properties(ply) -> dict:
+    """The integer face properties (m,) int64 of a :class:`~rooftops.core.plyio.PlyMesh` (colours and ``source_face`` left out)."""
+    return {k: v.astype(np.int64) for k, v in ply.face_properties.items()
+            if k != SOURCE_FACE and np.issubdtype(v.dtype, np.integer)}
 
 
 def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
     """Cut the mesh file into per-building tiles in ``outdir`` (replaced atomically); returns tiles.json's content."""
     from rooftops.config import to_dict
     from rooftops.core.mesh import read_mesh
-    from rooftops.core.plyio import write_labelled_ply
+    from rooftops.core.plyio import read_ply, write_labelled_ply
     from rooftops.core.render import segment_colours
 
     mesh_path, outdir = Path(mesh_path), Path(outdir)
-    vertices, faces = read_mesh(mesh_path)
+    if mesh_path.suffix.lower() == ".ply":
+        ply = read_ply(mesh_path)
+        vertices, faces, extra = ply.vertices, ply.faces, _integer_face_properties(ply)
+    else:
+        (vertices, faces), extra = read_mesh(mesh_path), {}
     tiling = building_tiles(vertices, faces, config, name=str(mesh_path))
-    extra = _ply_face_properties(mesh_path, len(faces))
     record = {
         "format": TILES_FORMAT,
         "format_version": TILES_FORMAT_VERSION,
@@ -408,12 +386,9 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
 
 def _read_json(path: Path, missing: str):
     """The JSON content of ``path``; a TileError naming it when it is absent (``missing``) or invalid."""
-    if not path.is_file():
-        raise TileError(f"{path}: {missing}")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise TileError(f"{path}: not valid JSON ({exc})") from None
+    from rooftops.core.jsonio import read_json
+
+    return read_json(path, TileError, missing)
 
 
 def read_tiles(tiles_dir) -> dict:
@@ -421,11 +396,10 @@ def read_tiles(tiles_dir) -> dict:
     path = Path(tiles_dir) / "tiles.json"
     if not Path(tiles_dir).is_dir():
         raise TileError(f"{tiles_dir}: not a folder (expected the TILES_DIR of 'rooftops tiles')")
+    from rooftops.core.jsonio import check_artefact
+
     rec = _read_json(path, "missing (expected the TILES_DIR of 'rooftops tiles')")
-    if rec.get("format") != TILES_FORMAT or rec.get("format_version") != TILES_FORMAT_VERSION:
-        raise TileError(f"{path}: format {rec.get('format')!r} version {rec.get('format_version')!r}, "
-                        f"expected {TILES_FORMAT!r} version {TILES_FORMAT_VERSION}; run 'rooftops tiles' again")
-    return rec
+    return check_artefact(rec, path, TILES_FORMAT, TILES_FORMAT_VERSION, error=TileError, hint="run 'rooftops tiles' again")
 
 
 # --- rooftops join -----------------------------------------------------------------------------

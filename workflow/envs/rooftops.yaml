@@ -6,4 +6,6 @@ dependencies:
   - python=3.11
   - pip
   - pip:
-      - -e ../..
+      # a plain (non-editable) install of this checkout: the rules run the code as installed,
+      # presets, schemas and templates included (package data)
+      - ../..

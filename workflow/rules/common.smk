@@ -1,61 +1,105 @@
 # Shared definitions: the datasets of the configuration, where each one's inputs
 # come from, and small helpers of the rules.  No processing happens here.
-import csv
 import json
 import re
 import sys
 from pathlib import Path
 
 import jsonschema
+import pandas as pd
 import yaml
 from snakemake.exceptions import WorkflowError
+from snakemake.utils import validate
 
 # the package's command: run by the interpreter that runs this workflow (the .venv of
 # `make setup`), or by the rule's own environment with --software-deployment-method conda
 _CONDA = any(str(m).lower().endswith("conda") for m in workflow.deployment_settings.deployment_method)
 ROOFTOPS = "python -m rooftops" if _CONDA else f"{sys.executable} -m rooftops"
-SAMPLES_SCHEMA = Path(workflow.basedir) / "workflow" / "schemas" / "samples.schema.yaml"
+SAMPLES_SCHEMA = "../schemas/samples.schema.yaml"  # relative to this file (snakemake.utils.validate)
+
+#: the jobs of each rule, by their wildcards: one pattern of a job's log and benchmark files,
+#: used by the rules' log: and benchmark: and by the summary's manifest (see manifest())
+JOBS = {
+    "synth_dataset": "{dataset}",
+    "synth_building": "{archetype}",
+    "reconstruct": "{dataset}",
+    "evaluate_reconstruction": "{dataset}",
+    "tiles": "{dataset}",
+    "segment": "{dataset}/{tile}",
+    "join": "{dataset}",
+    "evaluate": "{dataset}",
+}
+LOG = {rule: f"logs/{rule}/{job}.log" for rule, job in JOBS.items()}
+BENCHMARK = {rule: f"results/benchmarks/{rule}/{job}.tsv" for rule, job in JOBS.items()}
+#: the configuration sections the rooftops commands read (`--config results/config/SECTION.yaml`)
+SECTIONS = ("reconstruct", "tiles", "segment", "evaluate")
 
 
 wildcard_constraints:
     dataset="[A-Za-z0-9][A-Za-z0-9_.-]*",
     tile="[A-Za-z0-9][A-Za-z0-9_.-]*",
     archetype="[a-z_]+",
+    section="|".join(SECTIONS),
+
+
+def _sheet_lines(sheet: Path) -> list[int]:
+    """Line numbers of the sheet's data rows (what pandas reads: no blank or comment lines, no header)."""
+    lines = sheet.read_text().splitlines()
+    return [i for i, line in enumerate(lines, start=1) if line.strip() and not line.lstrip().startswith("#")][1:]
 
 
 def read_samples(path):
-    """Rows of the sample sheet, checked: {name: {images|mesh, rig, manual_planes, labels}}."""
+    """Rows of the sample sheet, checked: {name: {images|mesh, rig, manual_planes, labels}}.
+
+    Read as the Snakemake workflow template does (tab-separated, strings, # comments, indexed
+    by name) and checked by workflow/schemas/samples.schema.yaml; messages name line and column."""
     sheet = Path(path)
     if not sheet.is_file():
         raise WorkflowError(f"config key 'samples': sample sheet {sheet} not found")
-    schema = yaml.safe_load(SAMPLES_SCHEMA.read_text())
-    rows = {}
-    with open(sheet, newline="") as fh:
-        reader = csv.DictReader(fh, delimiter="\t")
-        if "name" not in (reader.fieldnames or []):
-            raise WorkflowError(f"{sheet}: the header row needs a 'name' column (tab-separated; has: {reader.fieldnames})")
-        for line, raw in enumerate(reader, start=2):
-            row = {k.strip(): v.strip() for k, v in raw.items() if k and v and v.strip()}
-            where = f"{sheet}, line {line}"
-            if "manual_planes" in row:
+    try:
+        samples = pd.read_csv(sheet, sep="\t", dtype=str, comment="#")
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise WorkflowError(f"{sheet}: not a tab-separated sample sheet ({exc})") from None
+    samples.columns = [str(c).strip() for c in samples.columns]
+    if "name" not in samples.columns:
+        raise WorkflowError(f"{sheet}: the header row needs a 'name' column (tab-separated; has: {list(samples.columns)})")
+    samples = samples.apply(lambda col: col.str.strip()).replace("", None)
+    lines = _sheet_lines(sheet)
+    if "manual_planes" in samples.columns:
+        counts = samples["manual_planes"].astype(object)
+        for i, value in enumerate(counts):
+            if pd.notna(value):
                 try:
-                    row["manual_planes"] = int(row["manual_planes"])
+                    counts.iloc[i] = int(value)
                 except ValueError:
-                    raise WorkflowError(f"{where}, column 'manual_planes': {row['manual_planes']!r} is not a whole number") from None
+                    raise WorkflowError(f"{sheet}, line {lines[i]}, column 'manual_planes': {value!r} is not a whole number") from None
+        samples["manual_planes"] = counts
+    samples = samples.set_index("name", drop=False)
+    try:
+        validate(samples, SAMPLES_SCHEMA)
+    except WorkflowError:
+        # the first row the schema refuses, in words: line, column, what is wrong
+        schema = yaml.safe_load((Path(workflow.basedir) / "workflow" / "schemas" / "samples.schema.yaml").read_text())
+        for i, record in enumerate(samples.to_dict("records")):
+            row = {k: v for k, v in record.items() if pd.notna(v)}
             error = jsonschema.exceptions.best_match(jsonschema.Draft202012Validator(schema).iter_errors(row))
             if error is not None:
                 column = f", column '{error.path[0]}'" if error.path else ""
                 hint = " (give exactly one of the columns images and mesh)" if error.validator == "oneOf" else ""
-                raise WorkflowError(f"{where}{column}: {error.message}{hint}")
-            name = row.pop("name")
-            if name in rows:
-                raise WorkflowError(f"{where}: dataset name {name!r} is used twice")
-            for column, want_dir in (("images", True), ("mesh", False), ("rig", False), ("labels", False)):
-                if column in row and not (Path(row[column]).is_dir() if want_dir else Path(row[column]).is_file()):
-                    kind = "folder" if want_dir else "file"
-                    raise WorkflowError(f"{where} (dataset {name!r}), column '{column}': {kind} {row[column]} not found")
-            row["kind"] = "images" if "images" in row else "mesh"
-            rows[name] = row
+                raise WorkflowError(f"{sheet}, line {lines[i]}{column}: {error.message}{hint}") from None
+        raise
+    rows = {}
+    for i, (name, record) in enumerate(zip(samples.index, samples.to_dict("records"))):
+        where = f"{sheet}, line {lines[i]}"
+        row = {k: v for k, v in record.items() if pd.notna(v) and k != "name"}
+        if name in rows:
+            raise WorkflowError(f"{where}: dataset name {name!r} is used twice")
+        for column, want_dir in (("images", True), ("mesh", False), ("rig", False), ("labels", False)):
+            if column in row and not (Path(row[column]).is_dir() if want_dir else Path(row[column]).is_file()):
+                kind = "folder" if want_dir else "file"
+                raise WorkflowError(f"{where} (dataset {name!r}), column '{column}': {kind} {row[column]} not found")
+        row["kind"] = "images" if "images" in row else "mesh"
+        rows[name] = row
     return rows
 
 
@@ -117,11 +161,8 @@ def images_input(wildcards):
 
 
 def labels_input(wildcards):
-    """Ground truth of a dataset (a synthetic reconstruction's truth comes with its report)."""
-    d = dataset(wildcards)
-    if d["kind"] == "synthetic":
-        return {"report": f"results/{wildcards.dataset}/reconstruct/reconstruction.json"}
-    return {"labels": d["labels"]}
+    """Ground truth of a dataset (a synthetic one's: truth/scene.ply of rule evaluate_reconstruction)."""
+    return {"labels": dataset(wildcards)["labels"]}
 
 
 def tile_names(wildcards):
@@ -151,12 +192,44 @@ def dataset_outputs(name):
         out.append(f"results/{name}/evaluation.json")
     if reconstructed(name):
         out.append(f"results/{name}/reconstruct/reconstruction.json")
+    if DATASETS[name]["kind"] == "synthetic":
+        out.append(f"results/{name}/reconstruct/truth/truth.json")
     return out
 
 
+#: the timed stages of a dataset in pipeline order, as the summary names them: (stage, rule)
+STAGES = (
+    ("synth", "synth_dataset"),
+    ("synth", "synth_building"),
+    ("reconstruct", "reconstruct"),
+    ("truth", "evaluate_reconstruction"),
+    ("tiles", "tiles"),
+    ("segment", "segment"),
+    ("join", "join"),
+    ("evaluate", "evaluate"),
+)
+#: the format of the summary's manifest (rooftops.evaluate.manifest)
+MANIFEST_FORMAT, MANIFEST_VERSION = "rooftops.summary_manifest", 1
+
+
+def stage_rules(name):
+    """The rules that run for dataset ``name``."""
+    d = DATASETS[name]
+    return {
+        "synth_dataset": d["kind"] == "synthetic",
+        "synth_building": d["kind"] == "mesh" and bool(d.get("archetype")),
+        "reconstruct": reconstructed(name),
+        "evaluate_reconstruction": d["kind"] == "synthetic",
+        "tiles": True, "segment": True, "join": True,
+        "evaluate": bool(d.get("labels")),
+    }
+
+
 def manifest():
-    """The summary's view of every dataset (see rooftops.evaluate.summary): paths of its results,
-    logs and benchmark files, and where its manual / true roof-plane count comes from."""
+    """The summary's dataset list before the run's files are known (rooftops.evaluate.manifest's format,
+    resolved by workflow/scripts/summary.py): per dataset its results, and per stage the log and benchmark
+    file of its rule's job (LOG, BENCHMARK); the segment jobs' files have a {tile} left, with the tiles
+    folder that names them, and where the manual / true roof-plane count comes from is in counts_from."""
     rows = []
     for name, d in DATASETS.items():
         counts = None
@@ -164,27 +237,35 @@ def manifest():
             counts = {"csv": f"resources/datasets/{name}/manual_counts.csv"}
         elif d["kind"] == "mesh" and d.get("labels") and "manual_planes" not in d:
             counts = {"labels": d["labels"], "property": config["evaluate"]["label_property"]}
+        job = {"dataset": name, "archetype": d.get("archetype") or "", "tile": "{tile}"}
+        runs = stage_rules(name)
+        stages = []
+        for stage, maker in STAGES:
+            if not runs[maker]:
+                continue
+            entry = {"stage": stage, "benchmark": BENCHMARK[maker].format(**job), "log": LOG[maker].format(**job)}
+            if maker == "reconstruct":  # its report breaks it down (sparse, dense, mesh)
+                entry["parts"] = f"results/{name}/reconstruct/reconstruction.json"
+            if "{tile}" in JOBS[maker]:
+                entry["tiles"] = f"results/{name}/tiles"
+            stages.append(entry)
         rows.append({
-            "name": name, "kind": d["kind"], "archetype": d.get("archetype"),
+            "name": name, "kind": d["kind"], "status": None, "archetype": d.get("archetype"),
             "results": f"results/{name}",
             "reconstruction": f"results/{name}/reconstruct" if reconstructed(name) else None,
             "manual_planes": d.get("manual_planes"), "counts_from": counts,
-            "logs": [f"logs/{rule}/{name}.log" for rule in ("synth_dataset", "reconstruct", "tiles", "join", "evaluate")]
-                    + [f"logs/segment/{name}"],
-            "benchmarks": {rule: [f"results/benchmarks/{rule}/{name}.tsv"] for rule in ("synth_dataset", "reconstruct", "tiles", "join", "evaluate")}
-                          | {"segment": [f"results/benchmarks/segment/{name}"]},
+            "stages": stages,
         })
-    return {"datasets": rows}
+    return {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION, "datasets": rows}
 
 
-def section_config_file(section):
-    """One section of the configuration, written once per run for `rooftops ... --config`."""
-    path = Path(f".snakemake/rooftops_{section}_config.yaml")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = yaml.safe_dump({section: config.get(section, {})})
-    if not path.exists() or path.read_text() != text:
-        path.write_text(text)
-    return str(path)
+def section_config(section):
+    """The file of one section of the configuration for `rooftops ... --config` (rule section_config)."""
+    return f"results/config/{section}.yaml"
+
+
+def section_text(wildcards):
+    return yaml.safe_dump({wildcards.section: config.get(wildcards.section, {})})
 
 
 # --- rule parameters ---------------------------------------------------------------
@@ -230,6 +311,4 @@ def join_args(wildcards):
 
 def labels_path(wildcards, input):
     """The ground-truth labels `rooftops evaluate` reads."""
-    if "report" in input.keys():
-        return str(Path(input.report).parent / "truth" / "scene.ply")
     return input.labels

@@ -1,6 +1,33 @@
+# A synthetic dataset's reconstruction against its truth (`rooftops evaluate-reconstruction`):
+# camera and surface errors (truth.json / truth.md), and the true labelled scene in the
+# reconstruction's frame (truth/scene.ply).
 # Per-plane scores of a dataset's roof planes against its ground truth (`rooftops evaluate`):
-# the synthetic datasets' exact labels (brought into the reconstruction's frame by its report),
-# or the labels of the sample sheet.
+# the synthetic datasets' exact labels (that truth/scene.ply), or the labels of the sample sheet.
+
+
+rule evaluate_reconstruction:
+    input:
+        dataset="resources/datasets/{dataset}",
+        report="results/{dataset}/reconstruct/reconstruction.json",
+        mesh="results/{dataset}/reconstruct/mesh/mesh.ply",
+    output:
+        json="results/{dataset}/reconstruct/truth/truth.json",
+        md="results/{dataset}/reconstruct/truth/truth.md",
+        scene="results/{dataset}/reconstruct/truth/scene.ply",
+    params:
+        rooftops=ROOFTOPS,
+    log:
+        LOG["evaluate_reconstruction"],
+    benchmark:
+        BENCHMARK["evaluate_reconstruction"]
+    conda:
+        "../envs/rooftops.yaml"
+    resources:
+        mem_mb=4000,
+        runtime=20,
+    shell:
+        "{params.rooftops} evaluate-reconstruction results/{wildcards.dataset}/reconstruct {input.dataset}"
+        " -o results/{wildcards.dataset}/reconstruct/truth > {log} 2>&1"
 
 
 rule evaluate:
@@ -8,6 +35,7 @@ rule evaluate:
         unpack(labels_input),
         roofs="results/{dataset}/roofs.json",
         segments="results/{dataset}/segments.ply",
+        config_file=section_config("evaluate"),
     output:
         json="results/{dataset}/evaluation.json",
         md="results/{dataset}/evaluation.md",
@@ -15,12 +43,11 @@ rule evaluate:
     params:
         rooftops=ROOFTOPS,
         labels=labels_path,
-        config_file=section_config_file("evaluate"),
         settings=config["evaluate"],  # a changed section re-runs the rule (params trigger)
     log:
-        "logs/evaluate/{dataset}.log",
+        LOG["evaluate"],
     benchmark:
-        "results/benchmarks/evaluate/{dataset}.tsv"
+        BENCHMARK["evaluate"]
     conda:
         "../envs/rooftops.yaml"
     resources:
@@ -28,4 +55,4 @@ rule evaluate:
         runtime=10,
     shell:
         "{params.rooftops} evaluate results/{wildcards.dataset} --labels {params.labels}"
-        " --config {params.config_file} > {log} 2>&1"
+        " --config {input.config_file} > {log} 2>&1"

@@ -5,6 +5,7 @@
 rule reconstruct:
     input:
         unpack(images_input),
+        config_file=section_config("reconstruct"),
     output:
         mesh="results/{dataset}/reconstruct/mesh/mesh.ply",
         report="results/{dataset}/reconstruct/reconstruction.json",
@@ -12,12 +13,11 @@ rule reconstruct:
     params:
         rooftops=ROOFTOPS,
         args=reconstruct_args,
-        config_file=section_config_file("reconstruct"),
         settings=config["reconstruct"],  # a changed section re-runs the rule (params trigger)
     log:
-        "logs/reconstruct/{dataset}.log",
+        LOG["reconstruct"],
     benchmark:
-        "results/benchmarks/reconstruct/{dataset}.tsv"
+        BENCHMARK["reconstruct"]
     threads: 2
     conda:
         "../envs/rooftops.yaml"
@@ -26,4 +26,4 @@ rule reconstruct:
         runtime=120,
     shell:
         "{params.rooftops} reconstruct {params.args} -o results/{wildcards.dataset}/reconstruct"
-        " --config {params.config_file} > {log} 2>&1"
+        " --config {input.config_file} > {log} 2>&1"

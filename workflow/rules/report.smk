@@ -2,6 +2,9 @@
 # per-plane scores, reconstruction figures, timings per stage, pictures and plots.
 # After a failed run (e.g. with --keep-going) the onerror handler of the Snakefile
 # writes the same summary with the failed datasets marked.
+# The manifest (common.smk: manifest(), resolved by workflow/scripts/summary.py) lists per dataset
+# its results and its stages with the log and benchmark files of their rules (LOG, BENCHMARK):
+# `rooftops summary` itself knows no rule names.
 
 
 rule summary:

@@ -5,28 +5,29 @@
 checkpoint tiles:
     input:
         mesh=mesh_of,
+        config_file=section_config("tiles"),
     output:
         directory("results/{dataset}/tiles"),
     params:
         rooftops=ROOFTOPS,
-        config_file=section_config_file("tiles"),
         settings=config["tiles"],  # a changed section re-runs the rule (params trigger)
     log:
-        "logs/tiles/{dataset}.log",
+        LOG["tiles"],
     benchmark:
-        "results/benchmarks/tiles/{dataset}.tsv"
+        BENCHMARK["tiles"]
     conda:
         "../envs/rooftops.yaml"
     resources:
         mem_mb=4000,
         runtime=20,
     shell:
-        "{params.rooftops} tiles {input.mesh} -o {output} --config {params.config_file} > {log} 2>&1"
+        "{params.rooftops} tiles {input.mesh} -o {output} --config {input.config_file} > {log} 2>&1"
 
 
 rule segment:
     input:
         mesh="results/{dataset}/tiles/{tile}.ply",
+        config_file=section_config("segment"),
     output:
         ply="results/{dataset}/buildings/{tile}/segments.ply",
         json="results/{dataset}/buildings/{tile}/segments.json",
@@ -36,12 +37,11 @@ rule segment:
         pictures=multiext("results/{dataset}/buildings/{tile}/", "segments.png", "roofs.png"),
     params:
         rooftops=ROOFTOPS,
-        config_file=section_config_file("segment"),
         settings=config["segment"],  # a changed section re-runs the rule (params trigger)
     log:
-        "logs/segment/{dataset}/{tile}.log",
+        LOG["segment"],
     benchmark:
-        "results/benchmarks/segment/{dataset}/{tile}.tsv"
+        BENCHMARK["segment"]
     threads: 1
     conda:
         "../envs/rooftops.yaml"
@@ -50,7 +50,7 @@ rule segment:
         runtime=30,
     shell:
         "{params.rooftops} segment {input.mesh} -o results/{wildcards.dataset}/buildings/{wildcards.tile}"
-        " --config {params.config_file} > {log} 2>&1"
+        " --config {input.config_file} > {log} 2>&1"
 
 
 rule join:
@@ -69,9 +69,9 @@ rule join:
         rooftops=ROOFTOPS,
         args=join_args,
     log:
-        "logs/join/{dataset}.log",
+        LOG["join"],
     benchmark:
-        "results/benchmarks/join/{dataset}.tsv"
+        BENCHMARK["join"]
     conda:
         "../envs/rooftops.yaml"
     resources:

@@ -10,9 +10,9 @@ rule synth_dataset:
         rooftops=ROOFTOPS,
         args=synth_args,
     log:
-        "logs/synth_dataset/{dataset}.log",
+        LOG["synth_dataset"],
     benchmark:
-        "results/benchmarks/synth_dataset/{dataset}.tsv"
+        BENCHMARK["synth_dataset"]
     threads: 1
     conda:
         "../envs/rooftops.yaml"
@@ -33,9 +33,9 @@ rule synth_building:
         seed=config["buildings"]["seed"],
         noise=config["buildings"]["noise"],
     log:
-        "logs/synth_building/{archetype}.log",
+        LOG["synth_building"],
     benchmark:
-        "results/benchmarks/synth_building/{archetype}.tsv"
+        BENCHMARK["synth_building"]
     conda:
         "../envs/rooftops.yaml"
     resources:

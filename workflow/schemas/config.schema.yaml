@@ -147,8 +147,8 @@ properties:
             - string
             - 'null'
             description: 'COLMAP rig-config JSON of the camera rig (image_prefix,
-              ref_sensor, cam_from_rig_*; `--rig`); null: the rig of the synthetic
-              dataset the images belong to, if any'
+              ref_sensor, cam_from_rig_*; `--rig`); null: IMAGE_DIR/rig_config.json
+              (or that of its only sub-folder holding one), if any'
             default: null
           folder_rig:
             type: boolean

@@ -1,5 +1,7 @@
-# JSON Schema of one row of the sample sheet (config: samples), e.g. config/datasets.tsv.
-# Empty cells are absent keys; manual_planes is converted to an integer before the check.
+# JSON Schema of one row of the sample sheet (config: samples), e.g. config/datasets.tsv:
+# tab-separated, '#' starts a comment, read as strings (pandas) and checked by snakemake.utils.validate
+# in workflow/rules/common.smk.  Empty cells are absent keys; manual_planes is converted to an
+# integer before the check.
 $schema: https://json-schema.org/draft/2020-12/schema
 description: one dataset of the rooftops sample sheet
 type: object
