@@ -180,14 +180,8 @@ def write_jpeg(
     path,
     image: np.ndarray,
     *,
-    focal_mm: float,
-    focal_35mm: float | None,
-    gps=None,
-    make: str = DEFAULT_MAKE,
-    model: str = DEFAULT_MODEL_PREFIX + "camera",
-    datetime: str | None = None,
     quality: int = 92,
-    extra: dict | None = None,
+    **tags,
 ) -> Path:
     """Write an RGB image (h, w, 3) uint8 as a JPEG with drone-like EXIF.
 
@@ -197,25 +191,20 @@ def write_jpeg(
         Output file; its folder must exist.  Written atomically.
     image
         RGB pixels (h, w, 3), uint8.
-    focal_mm
-        Lens focal length (mm): ``FocalLength``.
-    focal_35mm
-        35 mm equivalent focal length (mm), rounded to whole mm:
-        ``FocalLengthIn35mmFilm``; None leaves the tag out.
-    gps
-        (lat_deg, lon_deg, alt_m) (WGS84, ellipsoidal altitude) or None.
-    make, model
-        ``Make`` and ``Model``; pass ``model="synthetic-rig-<cam>"`` with one
-        name per rig camera so that COLMAP gives each its own camera.
-    datetime
-        ``DateTimeOriginal`` as ``"YYYY:MM:DD HH:MM:SS"``, or None (no tag).
     quality
         JPEG quality (1..100).
-    extra
-        More tags, {tag id or ``ExifTags.Base`` / ``ExifTags.GPS`` name:
-        value}: GPS names go to the GPS IFD, TIFF tags (id < 0x829A) to IFD0,
-        the others to the Exif IFD (give GPS tags by name); floats are written as RATIONALs
-        (denominator <= 1e6).  They override the tags above.
+    tags
+        The EXIF content, keywords of :func:`exif_bytes`: ``focal_mm`` (lens
+        focal length, mm: ``FocalLength``), ``focal_35mm`` (35 mm equivalent,
+        rounded to whole mm, or None), ``gps`` ((lat_deg, lon_deg, alt_m)
+        WGS84 ellipsoidal, or None), ``make`` / ``model`` (pass
+        ``model="synthetic-rig-<cam>"`` with one name per rig camera so that
+        COLMAP gives each its own camera), ``datetime`` (``"YYYY:MM:DD
+        HH:MM:SS"`` or None) and ``extra`` (more tags by id or
+        ``ExifTags.Base`` / ``ExifTags.GPS`` name; GPS names go to the GPS
+        IFD, TIFF tags (id < 0x829A) to IFD0, the others to the Exif IFD;
+        floats are written as RATIONALs, denominator <= 1e6; they override
+        the tags above).
 
     Returns
     -------
@@ -228,17 +217,7 @@ def write_jpeg(
     if not 1 <= int(quality) <= 100:
         raise ValueError(f"quality must lie in [1, 100], got {quality!r}")
     h, w = img.shape[:2]
-    exif = exif_bytes(
-        w,
-        h,
-        focal_mm=focal_mm,
-        focal_35mm=focal_35mm,
-        gps=gps,
-        make=make,
-        model=model,
-        datetime=datetime,
-        extra=extra,
-    )
+    exif = exif_bytes(w, h, **tags)
     pil = Image.fromarray(np.ascontiguousarray(img))
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
