@@ -135,6 +135,23 @@ def test_no_import_cycles():
     assert not cycles, f"import cycles: {cycles}"
 
 
+def test_docs_list_every_module():
+    """docs/architecture.md names every module of the package (it stays true)."""
+    text = (PACKAGE.parent / "docs" / "architecture.md").read_text()
+    missing = []
+    for name, path in modules().items():
+        if path.name == "__init__.py" and not path.read_text().strip():
+            continue
+        section = f"**`rooftops/{path.parent.relative_to(PACKAGE).as_posix()}/`**"
+        if path.parent == PACKAGE:
+            continue
+        start = text.find(section)
+        end = text.find("**`rooftops/", start + len(section))
+        if start < 0 or f"| `{path.name}` |" not in text[start:end if end > 0 else None]:
+            missing.append(name)
+    assert not missing, f"docs/architecture.md does not list: {missing}"
+
+
 @pytest.mark.parametrize("upward", ["rooftops.synth.scene", "rooftops.evaluate.metrics"])
 def test_the_check_sees_an_upward_import(tmp_path, monkeypatch, upward):
     """The walker itself: a deferred import of a higher layer is found."""

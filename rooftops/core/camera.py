@@ -1,4 +1,4 @@
-"""Cameras of the synthetic datasets, in COLMAP's conventions.
+"""The camera model of rooftops (real and synthetic cameras alike), in COLMAP's conventions.
 
 - Intrinsics: COLMAP's ``OPENCV`` model (fx, fy, cx, cy, k1, k2, p1, p2);
   ``PINHOLE`` when there is no distortion.  Pixel coordinates put the

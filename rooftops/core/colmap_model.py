@@ -1,4 +1,4 @@
-"""Ground-truth cameras as a COLMAP model (text format), built with pycolmap.
+"""COLMAP models (cameras, posed images, rigs) written and read with pycolmap.
 
 - :func:`reconstruction`: a :class:`pycolmap.Reconstruction` holding the
   cameras, the images with their poses, and the rig and frames when given;

@@ -1,4 +1,4 @@
-"""JPEG images with the EXIF of a real drone photo (Pillow).
+"""EXIF of drone photos (Pillow): GPS read from real images, JPEGs written with drone-like tags.
 
 :func:`write_jpeg` writes an RGB image (h, w, 3) with the tags COLMAP reads
 (through OpenImageIO) when it imports images:

@@ -1,10 +1,8 @@
-"""Mesh data type, reading, and intake (repair while keeping the input order).
+"""The triangle mesh of rooftops (:class:`Mesh`, derived data cached once) and mesh reading.
 
 The reading goes through :func:`rooftops.core.plyio.read_ply` for PLY (ASCII or
-binary, float64) and through trimesh for the other formats (OBJ, OFF, STL, GLB/glTF);
-intake then merges duplicate vertices, drops zero-area and duplicate faces and
-moves the mesh to a local origin, remembering how every input face maps to a
-kept face so that outputs line up with the input file face by face.
+binary, float64) and through trimesh for the other formats (OBJ, OFF, STL,
+GLB/glTF); the repair for segmentation is :mod:`rooftops.segment.s1_intake`.
 """
 
 from __future__ import annotations
@@ -15,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rooftops.core.errors import MeshError  # noqa: F401  (defined there, used from here)
+from rooftops.core.errors import MeshError, check_input_file  # noqa: F401  (defined there, used from here)
 from rooftops.core.topology import Topology, face_normals, topology, vertex_face_matrix
 
 
@@ -146,13 +144,7 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """
     import trimesh
 
-    path = Path(path)
-    if not path.exists():
-        raise MeshError(f"{path}: no such file")
-    if path.is_dir():
-        raise MeshError(f"{path}: is a directory, expected a mesh file")
-    if path.stat().st_size == 0:
-        raise MeshError(f"{path}: the file is empty")
+    path = check_input_file(path)
     if path.suffix.lower() == ".ply":
         from rooftops.core.plyio import read_ply
 

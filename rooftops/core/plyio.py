@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from rooftops import __version__
-from rooftops.core.errors import MeshError
+from rooftops.core.errors import MeshError, check_input_file
 
 #: PLY type names -> numpy type codes (both spellings of the PLY spec)
 PLY_TYPES = {
@@ -123,13 +123,7 @@ def read_ply(path, *, require_faces: bool = True) -> PlyMesh:
     (a point cloud) gives (0, 3) faces.  Raises :class:`PlyError` naming the
     file for every problem.
     """
-    path = Path(path)
-    if not path.exists():
-        raise PlyError(f"{path}: no such file")
-    if path.is_dir():
-        raise PlyError(f"{path}: is a directory, expected a PLY file")
-    if path.stat().st_size == 0:
-        raise PlyError(f"{path}: the file is empty")
+    path = check_input_file(path, PlyError, "a PLY file")
     with open(path, "rb") as fh:
         if fh.read(3) != b"ply":
             raise PlyError(f"{path}: not a PLY file (it does not start with 'ply')")

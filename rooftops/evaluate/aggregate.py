@@ -18,13 +18,13 @@ per stage, in the stages' order of the manifest.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from datetime import datetime, timezone
 from pathlib import Path
 
 from rooftops import __version__
+from rooftops.core.jsonio import read_json
 from rooftops.evaluate.manifest import FAILED, NOT_RUN, OK, read_manifest
 from rooftops.evaluate.metrics import count_scores
 from rooftops.evaluate.reconstruction import TRUTH_DIR, TRUTH_JSON
@@ -107,12 +107,7 @@ def read_benchmark(path) -> dict:
 
 
 def _read_json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: unreadable ({exc})") from None
+    return read_json(path, ValueError, missing="unreadable (no such file)")
 
 
 def read_roofs(path: Path) -> dict:

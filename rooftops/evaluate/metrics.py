@@ -277,10 +277,8 @@ def plane_scores(
 
     Parameters
     ----------
-    truth, pred : (m,) int
-        plane id per face, -1 = not a roof plane.
-    area : (m,) float
-        face areas.
+    truth, pred, area : (m,) int, (m,) int, (m,) float
+        as for :func:`overlap_table`: plane id per face (-1 = not a roof plane), face areas.
     overlap : float in (0, 1]
         true plane g and predicted plane p *match* when their shared area is
         at least ``overlap`` x area(g) and at least ``overlap`` x area(p)

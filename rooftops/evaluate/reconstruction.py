@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from rooftops import __version__
+from rooftops.core.jsonio import read_json
 from rooftops.evaluate.surface import TAUS, tau_key
 
 #: the default output folder, under RUN_DIR
@@ -58,12 +59,7 @@ def read_dataset(dataset) -> dict:
     """dataset.json of a synthetic dataset folder, checked (with its gt/sparse and gt/scene.ply)."""
     dataset = Path(dataset)
     path = dataset / "dataset.json"
-    try:
-        record = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise _error(f"{path} not found: {dataset} is not a synthetic dataset of 'rooftops synth'") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise _error(f"{path}: cannot be read ({exc})") from None
+    record = read_json(path, _error, missing=f"not found: {dataset} is not a synthetic dataset of 'rooftops synth'")
     if not isinstance(record, dict) or record.get("format") != SYNTHETIC_FORMAT:
         raise _error(f"{path}: not a synthetic dataset (format {SYNTHETIC_FORMAT!r} expected)")
     for part in ("gt/sparse", "gt/scene.ply"):
@@ -75,12 +71,7 @@ def read_dataset(dataset) -> dict:
 def read_run(run_dir) -> dict:
     """reconstruction.json of a finished ``rooftops reconstruct`` run, checked."""
     path = Path(run_dir) / "reconstruction.json"
-    try:
-        report = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise _error(f"{path} not found: {run_dir} is not a finished run of 'rooftops reconstruct'") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise _error(f"{path}: cannot be read ({exc})") from None
+    report = read_json(path, _error, missing=f"not found: {run_dir} is not a finished run of 'rooftops reconstruct'")
     if not isinstance(report, dict) or not isinstance(report.get("sparse"), dict):
         raise _error(f"{path}: not a reconstruction report (no 'sparse')")
     if not (Path(run_dir) / "sparse" / "model").is_dir():

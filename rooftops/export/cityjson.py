@@ -1,4 +1,4 @@
-"""GIS outputs of the roof planes: CityJSON 2.0 and GeoJSON.
+"""CityJSON 2.0 of the roof planes (the GeoJSON is :mod:`rooftops.export.geojson`).
 
 - :func:`citymodel`: a CityJSON 2.0 city model with one ``Building`` whose
   LoD 2.2 ``MultiSurface`` carries ``RoofSurface`` (the roof planes'
@@ -6,9 +6,6 @@
   outlines) and ``GroundSurface`` (the union of the roof planes'
   footprints at ground level) semantics; each roof object is a
   ``BuildingInstallation`` child.
-- :func:`roof_features`: a GeoJSON FeatureCollection of the roof-plane
-  outlines projected to 2D (x, y), one Feature per plane with its
-  attributes.
 
 Coordinates are those of the z-up world frame of :mod:`rooftops.roofs`;
 there is no CRS unless the caller gives one (CityJSON ``referenceSystem``).

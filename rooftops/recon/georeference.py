@@ -80,6 +80,11 @@ def _residuals(s: float, R: np.ndarray, t: np.ndarray, src: np.ndarray, dst: np.
     return np.linalg.norm(s * src @ R.T + t - dst, axis=1)
 
 
+def _median_spread(points: np.ndarray) -> float:
+    """Median distance (float) of points (n, 3) from their coordinate-wise median: a robust size."""
+    return float(np.median(np.linalg.norm(points - np.median(points, axis=0), axis=1)))
+
+
 def robust_similarity(src: np.ndarray, dst: np.ndarray, threshold: float, seed: int = 0):
     """Similarity dst ~ s R src + t robust to outliers.
 
@@ -217,21 +222,34 @@ def align_reconstruction(rec: pycolmap.Reconstruction, image_set: ImageSet, seed
         elif spread[0] < ALIGN_MIN_SPREAD_M:
             stats["alignment_note"] = f"GPS positions spread only {spread[0]:.2f} m: not aligned to GPS"
         else:
-            s, R, t, inliers = robust_similarity(src, dst, GPS_INLIER_THRESHOLD_M, seed)
             how = "gps"
             if spread[1] < COLLINEAR_RATIO * spread[0]:
-                # one flight line: fix the roll about it with the down direction of the nadir views
+                # one flight line: the GPS leaves the roll about it open (and a
+                # similarity fit of collinear points is degenerate); the down
+                # direction of the nadir views fixes it as one more
+                # correspondence, repeated so that it weighs as much as all the
+                # cameras together.  Its model-frame length needs the scale:
+                # first a robust guess from the spreads, then the fitted one.
                 d, _ = down_direction(views)
-                span = float(np.linalg.norm(dst[inliers] - dst[inliers].mean(axis=0), axis=1).max())
-                a = np.vstack([src[inliers], src[inliers].mean(axis=0) + d * span / s])
-                b = np.vstack([dst[inliers], dst[inliers].mean(axis=0) + np.array([0.0, 0.0, -span])])
-                # the down point weighs as much as all the inliers together (repeated)
-                k = int(inliers.sum())
-                s, R, t = fit_similarity(np.vstack([a[:-1], np.repeat(a[-1:], k, axis=0)]),
-                                         np.vstack([b[:-1], np.repeat(b[-1:], k, axis=0)]))
-                s = float(s)
-                inliers = _residuals(s, R, t, src, dst) <= GPS_INLIER_THRESHOLD_M
+                scale = _median_spread(dst) / max(_median_spread(src), EPS)
+                inliers = np.ones(len(src), dtype=bool)
+                for robust in (True, False):
+                    span = float(np.linalg.norm(dst[inliers] - dst[inliers].mean(axis=0), axis=1).max())
+                    k = int(inliers.sum())
+                    a = np.vstack([src[inliers], np.repeat((src[inliers].mean(axis=0) + d * span / scale)[None], k, axis=0)])
+                    b = np.vstack([dst[inliers], np.repeat((dst[inliers].mean(axis=0) + np.array([0.0, 0.0, -span]))[None], k, axis=0)])
+                    if robust:
+                        scale, R, t, _ = robust_similarity(a, b, GPS_INLIER_THRESHOLD_M, seed)
+                    else:
+                        scale, R, t = (np.asarray(x) for x in fit_similarity(a, b))
+                        scale = float(scale)
+                    inliers = _residuals(scale, R, t, src, dst) <= GPS_INLIER_THRESHOLD_M
+                    if not inliers.any():
+                        break
+                s = scale
                 how = "gps + nadir views (GPS positions on one line)"
+            else:
+                s, R, t, inliers = robust_similarity(src, dst, GPS_INLIER_THRESHOLD_M, seed)
             if inliers.sum() >= ALIGN_MIN_INLIER_FRACTION * len(idx):
                 apply_similarity(rec, s, R, t)
                 res = _residuals(s, R, t, src, dst)

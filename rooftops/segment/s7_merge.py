@@ -38,7 +38,7 @@ import numpy as np
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
 from rooftops.core.planes import Moments, plane_fit
-from rooftops.core.topology import Topology, region_boundaries
+from rooftops.core.topology import region_boundaries
 
 
 @dataclass(frozen=True)

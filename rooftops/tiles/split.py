@@ -1,4 +1,4 @@
-"""Per-building tiles of a scene mesh: ``rooftops tiles`` and ``rooftops join``.
+"""Per-building tiles of a scene mesh: ``rooftops tiles`` (the join is :mod:`rooftops.tiles.join`).
 
 A reconstructed scene holds several buildings on a ground surface (with
 trees, cars, ...).  :func:`building_tiles` splits its faces into one tile per
