@@ -263,7 +263,7 @@ def test_damaged_files_of_one_dataset_do_not_stop_the_summary(work, tmp_path):
     folder.mkdir(parents=True)
     shutil.copy(work["dir"] / "results/gable/roofs.json", folder / "roofs.json")
     (folder / "segments.json").write_text("[]")
-    (folder / "evaluation.json").write_text(json.dumps({"kind": "labels", "scores": {
+    (folder / "evaluation.json").write_text(json.dumps({"format": "rooftops.evaluation", "format_version": 1, "kind": "labels", "scores": {
         "completeness": 1.0, "correctness": 1.0, "quality": 1.0, "n_truth": 2, "n_pred": 2, "large": "x", "relations": {}}}))
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "reconstruction.json").write_text(json.dumps({"sparse": {}, "stages": [1]}))

@@ -130,10 +130,13 @@ _SCORE_KEYS = ("n_truth", "n_pred", "tp", "fn", "fp", "completeness", "correctne
 
 def read_evaluation(path: Path) -> dict:
     """The scalar per-plane scores of a label evaluation.json (plus ``large``, ``relations``, ``parameters``)."""
-    ev = _read_json(path)
-    if not isinstance(ev, dict) or ev.get("kind") != "labels" or not isinstance(ev.get("scores"), dict):
-        what = f"kind {ev.get('kind')!r}" if isinstance(ev, dict) else f"a JSON {type(ev).__name__}, not an object"
-        raise ValueError(f"{path}: not a label evaluation of 'rooftops evaluate --labels' ({what})")
+    from rooftops.core.jsonio import check_artefact
+    from rooftops.evaluate.report import EVALUATION_FORMAT, EVALUATION_FORMAT_VERSION
+
+    ev = check_artefact(_read_json(path), path, EVALUATION_FORMAT, EVALUATION_FORMAT_VERSION, error=ValueError,
+                        hint="run 'rooftops evaluate' again")
+    if ev.get("kind") != "labels" or not isinstance(ev.get("scores"), dict):
+        raise ValueError(f"{path}: not a label evaluation of 'rooftops evaluate --labels' (kind {ev.get('kind')!r})")
     s = ev["scores"]
     missing = [k for k in ("completeness", "correctness", "quality", "n_truth", "n_pred", "large", "relations") if k not in s]
     if missing:

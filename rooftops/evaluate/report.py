@@ -35,6 +35,12 @@ def counts_markdown(ev: dict, base: Path) -> str:
     return render_template("rooftops.evaluate", "counts.md.j2", ev=ev, pct=_pct, rel=lambda p: os.path.relpath(p, base))
 
 
+#: ``evaluation.json`` identifies itself with these; its reader
+#: (:func:`rooftops.evaluate.aggregate.read_evaluation`) refuses other versions
+EVALUATION_FORMAT = "rooftops.evaluation"
+EVALUATION_FORMAT_VERSION = 1
+
+
 def write_report(ev: dict, output, render_config=None) -> list[Path]:
     """``evaluation.json``, ``evaluation.md`` (and ``evaluation.png``) into ``output``."""
     from rooftops.core.outputs import atomic_output
@@ -58,7 +64,7 @@ def write_report(ev: dict, output, render_config=None) -> list[Path]:
             text = labels_markdown(ev, picture, roofs_picture)
         else:
             text = counts_markdown(ev, output.resolve())
-        (tmp / "evaluation.json").write_text(json.dumps(ev, indent=1))
+        (tmp / "evaluation.json").write_text(json.dumps({"format": EVALUATION_FORMAT, "format_version": EVALUATION_FORMAT_VERSION, **ev}, indent=1))
         (tmp / "evaluation.md").write_text(text)
         written = sorted(p.name for p in tmp.iterdir())
     return [output / n for n in written]

@@ -211,6 +211,11 @@ def render_html(context: dict) -> str:
 # --- writing ------------------------------------------------------------------------------
 
 
+#: ``summary.json`` identifies itself with these
+SUMMARY_FORMAT = "rooftops.summary"
+SUMMARY_FORMAT_VERSION = 1
+
+
 def write_summary(summary: dict, outdir) -> list[Path]:
     """summary.json, accuracy.md, accuracy.html, accuracy.png and time_per_stage.png into ``outdir`` (atomically)."""
     from rooftops.core.outputs import atomic_output
@@ -220,7 +225,7 @@ def write_summary(summary: dict, outdir) -> list[Path]:
         plots = {"accuracy": plot_accuracy(summary, tmp / "accuracy.png"),
                  "time_per_stage": plot_times(summary, tmp / "time_per_stage.png")}
         context = report_context(summary, outdir, plots)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=1))
+        (tmp / "summary.json").write_text(json.dumps({"format": SUMMARY_FORMAT, "format_version": SUMMARY_FORMAT_VERSION, **summary}, indent=1))
         (tmp / "accuracy.md").write_text(render_markdown(context))
         (tmp / "accuracy.html").write_text(render_html(context))
         written = sorted(p.name for p in tmp.iterdir())

@@ -9,11 +9,14 @@ from shapely.geometry import Polygon
 from rooftops.export.cityjson import PLANE_ATTRIBUTES
 
 
-def roof_features(roofs, name: str = "building") -> dict:
-    """GeoJSON FeatureCollection of roof-plane outlines in (x, y), exterior rings counter-clockwise."""
-    b = roofs.building
+def roof_features(planes: list, building: dict, name: str = "building") -> dict:
+    """GeoJSON FeatureCollection of roof-plane outlines in (x, y), exterior rings counter-clockwise.
+
+    planes   : the roof-plane records of ``roofs.json`` (``RoofPlanes.planes``)
+    building : the building record (its ``roof_type`` goes into every feature)
+    """
     features = []
-    for p in roofs.planes:
+    for p in planes:
         polys = []
         for o in p["outline"]:
             outer = np.asarray(o["outer"])[:, :2]
@@ -23,7 +26,7 @@ def roof_features(roofs, name: str = "building") -> dict:
             continue
         geometry = {"type": "Polygon", "coordinates": polys[0]} if len(polys) == 1 else {"type": "MultiPolygon", "coordinates": polys}
         props = {k: p[k] for k in PLANE_ATTRIBUTES}
-        props.update(building=name, roof_type=b["roof_type"], normal=p["normal"])
+        props.update(building=name, roof_type=building["roof_type"], normal=p["normal"])
         features.append({"type": "Feature", "id": p["id"], "geometry": geometry, "properties": props})
     return {"type": "FeatureCollection", "name": f"{name} roof planes", "features": features}
 

@@ -102,7 +102,7 @@ def write_segmentation(outdir, seg, mesh_path=None, name: str | None = None) -> 
         (tmp / "roofs.json").write_text(json.dumps(roofs_record(seg, mesh_path), indent=1))
         gap = seg.params["roof"]["outline_tolerance_factor"] * seg.params["resolved"]["median_edge_length"]
         (tmp / "roofs.city.json").write_text(json.dumps(citymodel(seg.roofs, name, gap=gap), separators=(",", ":")))
-        (tmp / "roofs.geojson").write_text(json.dumps(roof_features(seg.roofs, name)))
+        (tmp / "roofs.geojson").write_text(json.dumps(roof_features(seg.roofs.planes, seg.roofs.building, name)))
         if render.get("enabled", True):
             from rooftops.config import RenderConfig, from_dict
 

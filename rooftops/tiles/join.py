@@ -264,8 +264,6 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
     Segment and roof-plane ids are renumbered tile after tile; faces in no
     tile get segment, roof_plane and building -1.  Returns the written paths.
     """
-    from types import SimpleNamespace
-
     from rooftops.config import RenderConfig, from_dict
     from rooftops.core.mesh import MeshError, read_mesh
     from rooftops.core.outputs import atomic_output
@@ -327,7 +325,7 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
                 raise TileError(f"{city}: missing") from None
             except json.JSONDecodeError as exc:
                 raise TileError(f"{city}: not valid JSON ({exc})") from None
-            features += roof_features(SimpleNamespace(planes=tile_planes, building=b), name)["features"]
+            features += roof_features(tile_planes, b, name)["features"]
         so += len(r["segments"])
         po += len(r["planes"])
         oo += len(r["objects"])
