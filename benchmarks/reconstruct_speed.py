@@ -2,7 +2,7 @@
 
 Renders the gable preset with --images N [N ...] at --size (default 30 and 60 at 1600x1200), reconstructs
 it with the default configuration, prints each stage's seconds and peak memory and the
-ground-truth scores of the report.  Target: 60 images to a mesh in <= 15 min, <= 8 GiB.
+ground-truth scores of ``rooftops evaluate-reconstruction``.  Target: 60 images to a mesh in <= 15 min, <= 8 GiB.
 
     .venv/bin/python benchmarks/reconstruct_speed.py [--images 30 60] [--size 1600x1200] [--keep DIR]
 """
@@ -31,7 +31,9 @@ def bench(scene: str, images: int, size: str, work: Path) -> None:
     print(f"  total   {total:7.1f} s  (target for 60 images: <= 900 s, <= 8 GiB)")
     sfm = s.get("seconds", {})
     print("  sparse steps: " + ", ".join(f"{k} {v:.0f} s" for k, v in sfm.items()))
-    t = r.get("truth", {})
+    # the truth comparison is an evaluation step of its own (RUN/truth/truth.json)
+    assert main(["evaluate-reconstruction", str(run), str(data), "--quiet"]) == 0
+    t = json.loads((run / "truth" / "truth.json").read_text())
     if "cameras" in t:
         c = t["cameras"]
         print(f"  cameras: max position error {c['position_error_m']['max']:.3f} m "

@@ -118,36 +118,29 @@ def test_inf_only_where_declared():
             x: float = 1.0
 
 
-def test_config_files_refused_naming_the_file_and_the_problem(tmp_path):
-    typo = tmp_path / "typo.yaml"
-    typo.write_text("segmnet:\n  merge:\n    threshold: 0.3\n")
-    with pytest.raises(ConfigError, match=r"typo.yaml: unknown section 'segmnet' \(did you mean 'segment'"):
-        load_config(typo)
-    typo.write_text("segment:\n  seed: 1\nevaluat:\n  overlap: 0.5\n")
-    with pytest.raises(ConfigError, match=r"typo.yaml: unknown section 'evaluat' \(did you mean 'evaluate'"):
-        load_config(typo)
-    wrong = tmp_path / "wrong.yaml"
-    wrong.write_text("segment: 5\n")
-    with pytest.raises(ConfigError, match=r"wrong.yaml: section 'segment' must be a mapping"):
-        load_config(wrong)
-    wrong.write_text("segment:\n  merge: 0.3\n")
-    with pytest.raises(ConfigError, match=r"wrong.yaml: segment.merge: expected a mapping"):
-        load_config(wrong)
-    wrong.write_text("- a\n- b\n")
-    with pytest.raises(ConfigError, match=r"wrong.yaml: expected a mapping at the top level"):
-        load_config(wrong)
-    wrong.write_text("segment: {merge: {threshold: 1\n")
-    with pytest.raises(ConfigError, match=r"wrong.yaml: not valid YAML"):
-        load_config(wrong)
-    wrong.write_text("segment:\n  merge:\n    threshold: .nan\n")
-    with pytest.raises(ConfigError, match=r"wrong.yaml: segment.merge.threshold: nan is not allowed"):
-        load_config(wrong)
+BAD_FILES = [
+    ("typo.yaml", "segmnet:\n  merge:\n    threshold: 0.3\n", r"typo.yaml: unknown section 'segmnet' \(did you mean 'segment'"),
+    ("typo.yaml", "segment:\n  seed: 1\nevaluat:\n  overlap: 0.5\n", r"typo.yaml: unknown section 'evaluat' \(did you mean 'evaluate'"),
+    ("wrong.yaml", "segment: 5\n", r"wrong.yaml: section 'segment' must be a mapping"),
+    ("wrong.yaml", "segment:\n  merge: 0.3\n", r"wrong.yaml: segment.merge: expected a mapping"),
+    ("wrong.yaml", "- a\n- b\n", r"wrong.yaml: expected a mapping at the top level"),
+    ("wrong.yaml", "segment: {merge: {threshold: 1\n", r"wrong.yaml: not valid YAML"),
+    ("wrong.yaml", "segment:\n  merge:\n    threshold: .nan\n", r"wrong.yaml: segment.merge.threshold: nan is not allowed"),
+    ("mesh.ply", b"ply\nformat binary_little_endian 1.0\n\x00\x01\x02\xff\xfe", r"mesh.ply: not a YAML configuration file \(binary"),
+]
+
+
+@pytest.mark.parametrize(("name", "content", "message"), BAD_FILES)
+def test_config_files_refused_naming_the_file_and_the_problem(tmp_path, name, content, message):
+    path = tmp_path / name
+    (path.write_bytes if isinstance(content, bytes) else path.write_text)(content)
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
+
+
+def test_a_folder_as_config_is_refused(tmp_path):
     with pytest.raises(ConfigError, match=r"is a folder"):
         load_config(tmp_path)
-    binary = tmp_path / "mesh.ply"
-    binary.write_bytes(b"ply\nformat binary_little_endian 1.0\n\x00\x01\x02\xff\xfe")
-    with pytest.raises(ConfigError, match=r"mesh.ply: not a YAML configuration file \(binary"):
-        load_config(binary)
     # the other sections of a workflow config are accepted (and a missing one gives the defaults)
     ok = tmp_path / "ok.yaml"
     ok.write_text(yaml.safe_dump({"synthetic": {"presets": []}, "segment": {"seed": 2}, "tiles": {"margin": 3}}))
