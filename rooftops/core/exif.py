@@ -30,20 +30,20 @@ What COLMAP (pycolmap 4.2) does with them:
 
 The output is deterministic (same inputs -> byte-identical file: no
 timestamps, thumbnails or software tags are added) and written atomically
-(temporary file in the same folder, then :func:`os.replace`).
+(through :func:`rooftops.core.outputs.atomic_file`).
 """
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
 from PIL import ExifTags, Image
 from PIL.TiffImagePlugin import IFDRational
+
+from rooftops.core.outputs import atomic_file
 
 #: denominator of the GPS seconds of arc (1e-6 s = 0.03 mm on the ground)
 GPS_SECONDS_DENOMINATOR = 1_000_000
@@ -65,8 +65,6 @@ DEFAULT_MODEL_PREFIX = "synthetic-rig-"
 DATETIME_PATTERN = re.compile(r"^\d{4}:\d{2}:\d{2} \d{2}:\d{2}:\d{2}$")
 #: tags below this id (TIFF tags, Copyright included) belong to IFD0; the others of ``extra`` to the Exif IFD
 EXIF_IFD_FIRST_TAG = 0x829A
-#: permissions of the written files (mkstemp makes them 0600)
-FILE_MODE = 0o644
 #: JPEG chroma subsampling (Pillow: 0 = 4:4:4, 2 = 4:2:0 as in camera JPEGs)
 JPEG_SUBSAMPLING = 2
 
@@ -219,15 +217,8 @@ def write_jpeg(
     h, w = img.shape[:2]
     exif = exif_bytes(w, h, **tags)
     pil = Image.fromarray(np.ascontiguousarray(img))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            pil.save(f, format="JPEG", quality=int(quality), subsampling=JPEG_SUBSAMPLING, exif=exif, optimize=False)
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        pil.save(tmp, format="JPEG", quality=int(quality), subsampling=JPEG_SUBSAMPLING, exif=exif, optimize=False)
     return path
 
 

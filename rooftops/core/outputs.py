@@ -101,13 +101,6 @@ def _signals_held():
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
-def _remove(path: Path) -> None:
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        path.unlink(missing_ok=True)
-
-
 def own_patterns(command: str | None) -> tuple[str, ...]:
     """Name patterns of ``command``'s own outputs (and of the outputs its new result makes stale)."""
     if command is None:
@@ -157,10 +150,6 @@ def atomic_output(target, command: str | None = None, own=()):
         shutil.rmtree(tmp, ignore_errors=True)
         if trash is not None:
             shutil.rmtree(trash, ignore_errors=True)
-
-
-#: the name used by the first version of this module
-atomic_outdir = atomic_output
 
 
 @contextmanager

@@ -24,7 +24,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from rooftops import __version__
-from rooftops.core.jsonio import read_json
+from rooftops.core.jsonio import read_artefact, read_json
 from rooftops.evaluate.manifest import FAILED, NOT_RUN, OK, read_manifest
 from rooftops.evaluate.metrics import count_scores
 from rooftops.evaluate.reconstruction import TRUTH_DIR, TRUTH_JSON
@@ -106,16 +106,19 @@ def read_benchmark(path) -> dict:
     }
 
 
+#: the message of a missing file (the manifest names files that should exist)
+NO_FILE = "unreadable (no such file)"
+
+
 def _read_json(path: Path):
-    return read_json(path, ValueError, missing="unreadable (no such file)")
+    return read_json(path, ValueError, missing=NO_FILE)
 
 
 def read_roofs(path: Path) -> dict:
     """``detected_planes`` and ``roof_type`` from a roofs.json; ValueError naming the file when unreadable."""
-    from rooftops.core.jsonio import check_artefact
-    from rooftops.export.segmentation import ROOFS_FORMAT, ROOFS_FORMAT_VERSION
+    from rooftops.export.segmentation import read_roofs as read_roofs_json
 
-    roofs = check_artefact(_read_json(path), path, ROOFS_FORMAT, ROOFS_FORMAT_VERSION, error=ValueError)
+    roofs = read_roofs_json(path, ValueError, missing=NO_FILE)
     b = roofs.get("building")
     count = b.get("roof_plane_count") if isinstance(b, dict) else None
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
@@ -130,11 +133,10 @@ _SCORE_KEYS = ("n_truth", "n_pred", "tp", "fn", "fp", "completeness", "correctne
 
 def read_evaluation(path: Path) -> dict:
     """The scalar per-plane scores of a label evaluation.json (plus ``large``, ``relations``, ``parameters``)."""
-    from rooftops.core.jsonio import check_artefact
     from rooftops.evaluate.report import EVALUATION_FORMAT, EVALUATION_FORMAT_VERSION
 
-    ev = check_artefact(_read_json(path), path, EVALUATION_FORMAT, EVALUATION_FORMAT_VERSION, error=ValueError,
-                        hint="run 'rooftops evaluate' again")
+    ev = read_artefact(path, EVALUATION_FORMAT, EVALUATION_FORMAT_VERSION, error=ValueError,
+                       hint="run 'rooftops evaluate' again", missing=NO_FILE)
     if ev.get("kind") != "labels" or not isinstance(ev.get("scores"), dict):
         raise ValueError(f"{path}: not a label evaluation of 'rooftops evaluate --labels' (kind {ev.get('kind')!r})")
     s = ev["scores"]

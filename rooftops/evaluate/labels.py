@@ -33,6 +33,7 @@ from rooftops.core.topology import face_normals
 from rooftops.evaluate.metrics import plane_scores, rand_index
 from rooftops.export.segmentation import ResultsError, read_outdir_roofs
 
+
 class EvaluationError(ValueError):
     """The inputs of an evaluation are missing or inconsistent; the message names the file."""
 

@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 from rooftops import __version__
-from rooftops.core.jsonio import check_artefact, load_schema, read_json
+from rooftops.core.jsonio import load_schema, read_artefact
 from rooftops.core.outputs import atomic_output
 from rooftops.core.plyio import write_labelled_ply
 from rooftops.core.render import segment_colours
@@ -123,8 +123,8 @@ def read_outdir_roofs(folder: Path) -> dict:
     return read_roofs(path, ResultsError, hint="run 'rooftops segment' again", schema=True)
 
 
-def read_roofs(path, error=ResultsError, hint: str | None = None, schema: bool = False) -> dict:
+def read_roofs(path, error=ResultsError, hint: str | None = None, schema: bool = False, missing: str = "missing") -> dict:
     """The content of a ``roofs.json`` (of segment or join), checked for this version's format
     (and, with ``schema``, against ``rooftops/schemas/roofs.schema.json``)."""
-    return check_artefact(read_json(path, error), path, ROOFS_FORMAT, ROOFS_FORMAT_VERSION,
-                          schema="roofs" if schema else None, error=error, hint=hint)
+    return read_artefact(path, ROOFS_FORMAT, ROOFS_FORMAT_VERSION, schema="roofs" if schema else None,
+                         error=error, hint=hint, missing=missing)

@@ -27,8 +27,6 @@ than through floating-point summation order.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +35,17 @@ import cv2
 import numpy as np
 
 from rooftops.config import MeshConfig
-from rooftops.core.camera import Camera, Pose, affine, camera_rays, fit_camera, project, to_camera, to_world
+from rooftops.core.camera import (
+    Camera,
+    Pose,
+    affine,
+    camera_rays,
+    fit_camera,
+    project,
+    to_camera,
+    to_world,
+)
+from rooftops.core.outputs import atomic_file
 from rooftops.core.plyio import write_ply
 
 #: relative depth agreement |d_j - z_j| / z_j for a view j to confirm a point: twice
@@ -423,18 +431,9 @@ def estimate_normals(points: np.ndarray, voxel_size: float) -> np.ndarray:
 
 def _atomic_write(path, write: Callable) -> Path:
     """Call ``write(file_handle)`` on a temporary file beside ``path``, then rename it onto ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    with atomic_file(path) as tmp, open(tmp, "wb") as fh:
+        write(fh)
+    return Path(path)
 
 
 def write_mesh(path_ply, path_obj, vertices, faces, colours=None) -> list[Path]:

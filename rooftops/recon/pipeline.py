@@ -41,13 +41,13 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     from rooftops.core.colmap_model import read_model
     from rooftops.recon.depthio import read_depth_maps, write_depth_maps
     from rooftops.recon.fusion import fuse_depth_maps, write_mesh, write_point_cloud
+    from rooftops.recon.images import scan_images
     from rooftops.recon.meshing import poisson_mesh
+    from rooftops.recon.rig import RIG_CONFIG_NAME, resolve_rig, write_rig_config
+    from rooftops.recon.sfm import run_sfm
     from rooftops.recon.sources import select_sources
     from rooftops.recon.stereo import depth_maps
     from rooftops.recon.views import load_views
-    from rooftops.recon.images import scan_images
-    from rooftops.recon.rig import RIG_CONFIG_NAME, resolve_rig, write_rig_config
-    from rooftops.recon.sfm import run_sfm
 
     image_dir, run_dir = Path(image_dir), Path(run_dir)
     runner = StageRunner(run_dir, quiet)

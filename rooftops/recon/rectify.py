@@ -25,7 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from rooftops.core.camera import affine, pixel_rays
-from rooftops.recon.sources import MIN_BASELINE_AXIS_ANGLE_DEG, MIN_SHARED_POINTS, MIN_TRIANGULATION_DEG
+from rooftops.recon.sources import (
+    MIN_BASELINE_AXIS_ANGLE_DEG,
+    MIN_SHARED_POINTS,
+    MIN_TRIANGULATION_DEG,
+)
 from rooftops.recon.views import PIXEL_CENTRE, View, optical_axis
 
 #: the rectified reference grid has at most this times the reference image's area
