@@ -73,6 +73,13 @@ reconstruct:
     crop_margin: 5.0  # crop to the sparse points' extent plus this margin; 0 disables
     max_hole_area: 4.0  # holes the trimming cuts into the surface (no depth there: shadowed or grazing parts) up to this area keep the Poisson surface; 0 disables [m²]
     target_faces: 200000  # decimate to at most this many faces (0: no decimation)
+  georeference:  # the output CRS: ground control points, GPS, or a known scale
+    gcp: null  # ground control points in OpenDroneMap's gcp_list.txt format (`--gcp`); null: a gcp_list.txt in IMAGE_DIR or its parent, if any. GCPs override GPS
+    crs: auto  # output CRS (EPSG:<code> or a PROJ string, projected, metres); "auto": the GCP file's CRS with GCPs, the site's WGS84 UTM zone with GPS only
+    scale: null  # without GPS and GCPs: metres per model unit (known from a measured distance); null: the scale stays unknown and the metric stages refuse the model [m/unit]
+    gps_accuracy_m: 5.0  # accuracy of the images' GPS positions: a registered camera further than this from its GPS position after the fit disagrees with it (the run stops, naming the images)
+    gcp_accuracy_m: 0.5  # a GCP further than this from its surveyed position after the fit is an outlier of the robust similarity (reported, not used)
+    gcp_max_reprojection_px: 4.0  # GCP observations reprojecting worse than this after triangulation are dropped (a mis-clicked marker) [px]
 
 # Per-building tiles of a mesh (`rooftops tiles`, rooftops.config.TileConfig): each tile is segmented as its own job.
 tiles:

@@ -40,6 +40,7 @@ from .reconstruct import (
     ImagesConfig,
     MappingConfig,
     MatchingConfig,
+    GeoreferenceConfig,
     MeshConfig,
     ReconstructConfig,
 )
@@ -73,5 +74,5 @@ __all__ = [
     "IntakeConfig", "DenoiseConfig", "SharpConfig", "CurvatureConfig", "ClassifyConfig", "GrowConfig", "MergeConfig",
     "RoofConfig", "SegmentConfig", "RenderConfig", "EvaluateConfig", "TileConfig",
     "RigConfig", "FlightConfig", "ImagingConfig", "SceneConfig", "SynthConfig",
-    "ImagesConfig", "FeaturesConfig", "MatchingConfig", "MappingConfig", "DenseConfig", "MeshConfig", "ReconstructConfig",
+    "ImagesConfig", "FeaturesConfig", "MatchingConfig", "MappingConfig", "DenseConfig", "MeshConfig", "GeoreferenceConfig", "ReconstructConfig",
 ]

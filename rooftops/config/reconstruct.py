@@ -80,6 +80,29 @@ class MeshConfig:
 
 
 @config_class
+class GeoreferenceConfig:
+    gcp: str | None = param(None,
+                            doc="ground control points in OpenDroneMap's gcp_list.txt format (`--gcp`); null: a "
+                                "gcp_list.txt in IMAGE_DIR or its parent, if any. GCPs override GPS")
+    crs: str = param("auto",
+                     doc='output CRS (EPSG:<code> or a PROJ string, projected, metres); "auto": the GCP file\'s '
+                         "CRS with GCPs, the site's WGS84 UTM zone with GPS only")
+    scale: float | None = param(None, min=0, exclusive_min=True, unit="m/unit",
+                                doc="without GPS and GCPs: metres per model unit (known from a measured distance); "
+                                    "null: the scale stays unknown and the metric stages refuse the model")
+    gps_accuracy_m: float = param(5.0, min=0, exclusive_min=True, unit="m",
+                                  doc="accuracy of the images' GPS positions: a registered camera further than this "
+                                      "from its GPS position after the fit disagrees with it (the run stops, "
+                                      "naming the images)")
+    gcp_accuracy_m: float = param(0.5, min=0, exclusive_min=True, unit="m",
+                                  doc="a GCP further than this from its surveyed position after the fit is an "
+                                      "outlier of the robust similarity (reported, not used)")
+    gcp_max_reprojection_px: float = param(4.0, min=0, exclusive_min=True, unit="px",
+                                           doc="GCP observations reprojecting worse than this after "
+                                               "triangulation are dropped (a mis-clicked marker)")
+
+
+@config_class
 class ReconstructConfig:
     seed: int = param(0, min=0, doc="random seed")
     images: ImagesConfig = section(ImagesConfig, doc="the images read")
@@ -88,6 +111,8 @@ class ReconstructConfig:
     mapping: MappingConfig = section(MappingConfig, doc="structure from motion")
     dense: DenseConfig = section(DenseConfig, doc="depth maps")
     mesh: MeshConfig = section(MeshConfig, doc="fusion and meshing")
+    georeference: GeoreferenceConfig = section(GeoreferenceConfig,
+                                               doc="the output CRS: ground control points, GPS, or a known scale")
 
 
 register_section("reconstruct", ReconstructConfig)

@@ -332,6 +332,57 @@ properties:
             minimum: 0
             description: 'decimate to at most this many faces (0: no decimation)'
             default: 200000
+      georeference:
+        description: 'the output CRS: ground control points, GPS, or a known scale'
+        type: object
+        additionalProperties: false
+        properties:
+          gcp:
+            type:
+            - string
+            - 'null'
+            description: 'ground control points in OpenDroneMap''s gcp_list.txt format
+              (`--gcp`); null: a gcp_list.txt in IMAGE_DIR or its parent, if any.
+              GCPs override GPS'
+            default: null
+          crs:
+            type: string
+            description: 'output CRS (EPSG:<code> or a PROJ string, projected, metres);
+              "auto": the GCP file''s CRS with GCPs, the site''s WGS84 UTM zone with
+              GPS only'
+            default: auto
+          scale:
+            type:
+            - number
+            - 'null'
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: 'without GPS and GCPs: metres per model unit (known from
+              a measured distance); null: the scale stays unknown and the metric stages
+              refuse the model [m/unit]'
+            default: null
+          gps_accuracy_m:
+            type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: 'accuracy of the images'' GPS positions: a registered camera
+              further than this from its GPS position after the fit disagrees with
+              it (the run stops, naming the images)'
+            default: 5.0
+          gcp_accuracy_m:
+            type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: a GCP further than this from its surveyed position after
+              the fit is an outlier of the robust similarity (reported, not used)
+            default: 0.5
+          gcp_max_reprojection_px:
+            type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: GCP observations reprojecting worse than this after triangulation
+              are dropped (a mis-clicked marker) [px]
+            default: 4.0
   tiles:
     type: object
     additionalProperties: false
