@@ -35,7 +35,8 @@ def test_report_meets_the_bars(run):
     report = json.loads((run / "run" / "reconstruction.json").read_text())
     s = report["sparse"]
     assert s["registered_fraction"] >= 0.95 and s["mean_reprojection_error_px"] <= 1.0
-    assert s["frame"] == "enu" and s["origin"] is not None
+    g = report["georeference"]
+    assert g["method"] == "gps" and g["crs"] == "EPSG:32631" and g["disagreeing"] == [] and report["status"] == "ok"
     assert "truth" not in report  # the reconstruction's own report: no ground truth
     truth = json.loads((run / "run" / "truth" / "truth.json").read_text())
     cams = truth["cameras"]
@@ -139,3 +140,24 @@ def test_bad_rig_file(tmp_path, run, capsys):
     assert str(tmp_path / "none.json") in err and "not found" in err
     for r in ("r4", "r5", "r6"):
         assert not (tmp_path / r / "sparse").exists() and not (tmp_path / r / "rig_config.json").exists()
+
+
+def test_a_model_that_disagrees_with_its_gps_is_refused(tmp_path, run, capsys):
+    """The sparse stage found images far from their GPS positions (a block
+    glued one texture period away): the run stops with exit 2 naming them,
+    the report marks them, and no dense model or mesh is made."""
+    work = tmp_path / "run"
+    work.mkdir()
+    shutil.copytree(run / "run" / "sparse", work / "sparse")
+    record = json.loads((work / "sparse" / "stage.json").read_text())
+    bad = [{"name": "left/0002.jpg", "residual_m": 74.61}, {"name": "nadir/0002.jpg", "residual_m": 74.58}]
+    record["stats"]["disagreeing"] = bad
+    (work / "sparse" / "stage.json").write_text(json.dumps(record))
+    err = _error(capsys, _args(run / "tiny" / "images", work))
+    assert "disagrees with the GPS" in err and "left/0002.jpg (74.61 m)" in err and "nadir/0002.jpg" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (work / "mesh").exists() and not (work / "dense").exists()
+    report = json.loads((work / "reconstruction.json").read_text())
+    assert report["status"].startswith("refused") and report["georeference"]["disagreeing"] == bad
+    md = (work / "reconstruction.md").read_text()
+    assert "Refused" in md and "| ✗ `left/0002.jpg` | 74.6 m |" in md

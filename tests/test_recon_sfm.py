@@ -33,7 +33,7 @@ from rooftops.config import (
 )
 from rooftops.core.colmap_model import read_model
 from rooftops.core.exif import write_jpeg
-from rooftops.core.geodesy import enu_to_wgs84, wgs84_to_enu
+from rooftops.core.geodesy import enu_to_wgs84
 from rooftops.recon import sfm
 from rooftops.recon.images import ImageSet, ReconstructError, camera_group, scan_images
 from rooftops.recon.rig import (
@@ -41,9 +41,9 @@ from rooftops.recon.rig import (
     rig_from_file,
     rig_from_folders,
 )
+from rooftops.config import GeoreferenceConfig
+from rooftops.core.georef import Georeference
 from rooftops.recon.georeference import (
-    FRAME_ARBITRARY_UP,
-    FRAME_ENU,
     align_reconstruction,
     down_direction,
     level_transform,
@@ -367,13 +367,13 @@ def tiny_sparse(tiny, tmp_path_factory):
     return images, work, run_sfm(images, tiny / "images", work, _config())
 
 
-def _true_centres(tiny, origin) -> dict[str, np.ndarray]:
-    """{name: true camera centre (3,)} in the ENU frame about ``origin``."""
+def _true_centres(tiny, georef: Georeference) -> dict[str, np.ndarray]:
+    """{name: true camera centre (3,)} in the model frame of ``georef``."""
     record = json.loads((tiny / "dataset.json").read_text())
     o = record["origin"]
     centres = np.array([im["centre"] for im in record["images"]])
-    enu = wgs84_to_enu(enu_to_wgs84(centres, (o["latitude"], o["longitude"], o["altitude"])), origin)
-    return dict(zip((im["name"] for im in record["images"]), enu))
+    model = georef.from_wgs84(enu_to_wgs84(centres, (o["latitude"], o["longitude"], o["altitude"])))
+    return dict(zip((im["name"] for im in record["images"]), model))
 
 
 def _centre_errors(rec: pycolmap.Reconstruction, true: dict) -> np.ndarray:
@@ -387,7 +387,10 @@ def test_tiny_sfm_matches_ground_truth(tiny, tiny_sparse):
     record = json.loads((tiny / "dataset.json").read_text())
     altitude = record["flight"]["altitude"]
     print(f"\ntiny: {json.dumps({k: v for k, v in st.items() if k != 'cameras'})}")
-    assert sp.frame == FRAME_ENU and st["frame"] == FRAME_ENU
+    # the site's UTM zone (Delft: 31N), the offset the median camera position rounded to 100 m
+    assert sp.georeference.method == "gps" and sp.georeference.crs == "EPSG:32631"
+    assert st["georeference"] == sp.georeference.to_dict() and st["disagreeing"] == []
+    assert sp.georeference.offset[2] == 0 and np.all(sp.georeference.offset % 100 == 0)
     assert st["images_given"] == len(images) == len(record["images"])
     assert st["registered_fraction"] >= TINY_MIN_REGISTERED
     assert st["registered"] == len(images) - len(sp.unregistered)
@@ -395,11 +398,11 @@ def test_tiny_sfm_matches_ground_truth(tiny, tiny_sparse):
     assert st["matching_mode"] == "spatial" and st["pose_priors"] == len(images)
     assert set(st["cameras"]) == {"nadir", "forward", "backward", "left", "right"}
     assert set(st["seconds"]) == {"features", "matching", "mapping", "alignment", "write"}
-    # origin: the mean GPS position
     gps = np.array([im.gps for im in images.images])
-    assert np.allclose(sp.origin, gps.mean(axis=0))
+    model_gps = sp.georeference.from_wgs84(gps)
+    assert np.abs(np.median(model_gps[:, :2], axis=0)).max() <= 50.0  # small model coordinates
 
-    errors = _centre_errors(sp.reconstruction, _true_centres(tiny, sp.origin))
+    errors = _centre_errors(sp.reconstruction, _true_centres(tiny, sp.georeference))
     print(f"tiny: centre errors median {np.median(errors):.3f} m, max {errors.max():.3f} m (altitude {altitude:.1f} m)")
     assert errors.max() <= TINY_MAX_CENTRE_FRACTION * altitude
     assert st["gps_residual_max_m"] <= TINY_MAX_CENTRE_FRACTION * altitude
@@ -417,7 +420,7 @@ def test_tiny_sfm_matches_ground_truth(tiny, tiny_sparse):
     # the aligned model on disk, and the database
     again = pycolmap.Reconstruction(work / "model")
     assert again.num_reg_images() == st["registered"] and again.num_points3D() == st["points3d"]
-    assert _centre_errors(again, _true_centres(tiny, sp.origin)).max() <= TINY_MAX_CENTRE_FRACTION * altitude
+    assert _centre_errors(again, _true_centres(tiny, sp.georeference)).max() <= TINY_MAX_CENTRE_FRACTION * altitude
     assert (work / "database.db").is_file()
     assert not list(work.glob(".mapper-*"))
 
@@ -443,8 +446,8 @@ def test_tiny_alignment_without_gps_and_on_one_line(tiny, tiny_sparse):
 
     # no GPS: z up (the nadir camera looks straight down), scale arbitrary
     rec = _scrambled(work, 1)
-    origin, frame, stats = align_reconstruction(rec, _without_gps(images), seed=0)
-    assert origin is None and frame == FRAME_ARBITRARY_UP and "arbitrary" in stats["alignment"]
+    georef, stats = align_reconstruction(rec, _without_gps(images), GeoreferenceConfig(), seed=0)
+    assert georef.method == "none" and not georef.metric and "scale and north unknown" in stats["alignment"]
     nadir = [im for im in rec.images.values() if im.has_pose and im.name.startswith("nadir/")]
     for im in nadir:
         assert np.degrees(np.arccos(-im.viewing_direction()[2])) < 1.0
@@ -455,10 +458,43 @@ def test_tiny_alignment_without_gps_and_on_one_line(tiny, tiny_sparse):
     # GPS on one flight line only (collinear positions): the nadir views fix the roll
     line0 = {im["name"] for im in record["images"] if im["line"] == 0}
     rec = _scrambled(work, 2)
-    origin, frame, stats = align_reconstruction(rec, _without_gps(images, keep=lambda n: n in line0), seed=0)
-    assert frame == FRAME_ENU and "one line" in stats["alignment"]
-    errors = _centre_errors(rec, _true_centres(tiny, origin))
+    georef, stats = align_reconstruction(rec, _without_gps(images, keep=lambda n: n in line0), GeoreferenceConfig(),
+                                         seed=0)
+    assert georef.method == "gps" and "one line" in stats["alignment"]
+    errors = _centre_errors(rec, _true_centres(tiny, georef))
     assert errors.max() <= TINY_MAX_CENTRE_FRACTION * altitude
+
+    # no GPS, a known scale: metric, levelled, no CRS
+    rec = _scrambled(work, 3)
+    ref = pycolmap.Reconstruction(work / "model")
+    georef, stats = align_reconstruction(rec, _without_gps(images), GeoreferenceConfig(scale=2.0 / 0.37), seed=0)
+    assert georef.method == "scale" and georef.metric and georef.crs is None
+    ids = sorted(i for i, im in ref.images.items() if im.has_pose)[:2]
+    d_ref = np.linalg.norm(ref.images[ids[0]].projection_center() - ref.images[ids[1]].projection_center())
+    d_new = np.linalg.norm(rec.images[ids[0]].projection_center() - rec.images[ids[1]].projection_center())
+    assert d_new == pytest.approx(2.0 * d_ref, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_tiny_block_glued_in_the_wrong_place_is_refused(tiny, tiny_sparse):
+    """A model in which a block of exposures sits one texture period (74.6 m)
+    from where it belongs, as repeated texture glues it: the GPS fit keeps the
+    majority, and every image of the block is named as disagreeing."""
+    images, work, _ = tiny_sparse
+    rec = pycolmap.Reconstruction(work / "model")
+    frames = sorted(fid for fid, f in rec.frames.items() if f.has_pose())
+    moved_frames = set(frames[: max(1, len(frames) // 4)])
+    moved = set()
+    for fid in moved_frames:
+        frame = rec.frames[fid]
+        shift = pycolmap.Rigid3d(pycolmap.Rotation3d(), [74.6, 0.0, 0.0])  # world shift of the rig
+        frame.rig_from_world = frame.rig_from_world * shift.inverse()
+        moved |= {rec.images[d.id].name for d in frame.data_ids if d.sensor_id.type == pycolmap.SensorType.CAMERA}
+    georef, stats = align_reconstruction(rec, images, GeoreferenceConfig(), seed=0)
+    assert georef.method == "gps"
+    named = {d["name"] for d in stats["disagreeing"]}
+    assert named == moved
+    assert all(d["residual_m"] > 50 for d in stats["disagreeing"])
 
 
 @pytest.mark.slow
@@ -550,7 +586,8 @@ def test_brighton_sfm(brighton, tmp_path):
     )
     assert st["registered_fraction"] >= BRIGHTON_MIN_REGISTERED
     assert st["mean_reprojection_error_px"] <= BRIGHTON_MAX_REPROJ_PX
-    assert sp.frame == FRAME_ENU
+    assert sp.georeference.method == "gps" and sp.georeference.crs == "EPSG:32630"  # Brighton: UTM 30N
+    assert sp.stats["disagreeing"] == []
     # the ground lies below the cameras: z is up
     points = np.array([p.xyz for p in sp.reconstruction.points3D.values()])
     centres = np.array([im.projection_center() for im in sp.reconstruction.images.values() if im.has_pose])
@@ -576,7 +613,12 @@ def test_brighton_every_stage(brighton, tmp_path):
     assert s["images_given"] == s["images_usable"] == 18
     assert s["registered_fraction"] >= BRIGHTON_ALL_MIN_REGISTERED
     assert s["mean_reprojection_error_px"] <= BRIGHTON_ALL_MAX_REPROJ_PX
-    assert s["frame"] == FRAME_ENU and s["origin"] is not None
+    g = report["georeference"]
+    assert g["method"] == "gps" and g["crs"] == "EPSG:32630" and "disagreeing" in g and not g["disagreeing"]
+    assert report["status"] == "ok"
+    from rooftops.core.plyio import read_ply
+    assert Georeference.from_ply_comments(read_ply(run / "mesh" / "mesh.ply").comments).to_dict() == {
+        k: g[k] for k in ("method", "crs", "offset", "vertical")}
     assert s["gps_residual_median_m"] < BRIGHTON_ALL_MAX_GPS_MEDIAN_M
     assert s["rig"]["used"] is False  # one camera: no rig
     mesh = report["stages"]["mesh"]["stats"]
@@ -605,3 +647,37 @@ def test_choose_matching():
     assert mode == "exhaustive" and "no GPS" in why
     assert choose_matching(image_set(10, 10), MatchingConfig(mode="sequential"))[0] == "sequential"
     assert choose_matching(image_set(100, 100), MatchingConfig(mode="exhaustive"))[0] == "exhaustive"
+
+
+@pytest.mark.slow
+def test_tiny_block_glued_in_the_wrong_place_is_placed_by_its_gps(tiny, tiny_sparse, tmp_path):
+    """A block of two exposures (nadir and left cameras) glued 74.6 m east: it
+    is split off, mapped on its own from the same database and placed by its
+    GPS; what the sub-model registers lands near its true position, what it
+    cannot is named (the pipeline then refuses the model), the rest stays put."""
+    from rooftops.recon.blocks import place_disagreeing
+
+    images, work, sp = tiny_sparse
+    altitude = json.loads((tiny / "dataset.json").read_text())["flight"]["altitude"]
+    rec = pycolmap.Reconstruction(work / "model")
+    block = {f"{c}/{e:04d}.jpg" for c in ("nadir", "left") for e in (0, 1)}
+    for im in rec.images.values():
+        if im.has_pose and im.name in block:
+            frame = rec.frames[im.frame_id]
+            frame.rig_from_world = frame.rig_from_world * pycolmap.Rigid3d(pycolmap.Rotation3d(), [-74.6, 0.0, 0.0])
+    georef, stats = align_reconstruction(rec, images, GeoreferenceConfig(), seed=0)
+    assert {d["name"] for d in stats["disagreeing"]} == block
+    gps_names, gps = images.gps_array()
+    gps_model = dict(zip(gps_names, georef.from_wgs84(gps)))
+    rec, repair = place_disagreeing(rec, work / "database.db", tiny / "images", tmp_path, sorted(block), gps_model,
+                                    _config(), 5.0)
+    print(f"\nrepair: {repair}")
+    assert set(repair["tried"]) == block and set(repair["placed"]) | set(repair["not_placed"]) == block
+    assert {"nadir/0000.jpg", "nadir/0001.jpg"} <= set(repair["placed"]) and repair["blocks"] == 1
+    true = _true_centres(tiny, georef)
+    for im in rec.images.values():
+        if im.name in repair["not_placed"]:
+            assert not im.has_pose
+        else:
+            limit = 0.05 if im.name in block else TINY_MAX_CENTRE_FRACTION  # a block: as good as its own GPS fit
+            assert np.linalg.norm(im.projection_center() - true[im.name]) <= limit * altitude, im.name

@@ -228,3 +228,115 @@ def test_gps_exif_read_by_pycolmap_as_pose_priors(tiny, tmp_path):
         assert camera.focal_length == pytest.approx(record["cameras"][img["camera"]]["params"][0], rel=1e-6)
     # one COLMAP camera per rig sensor (make, model, focal and size group the images)
     assert len({im.camera_id for im in by_name.values()}) == len(CAMERAS)
+
+
+# --- real-flight cases: EXIF orientation, no GPS, ground control points (issue 12) -------------
+
+
+def test_tiny_has_gps_and_no_orientation_tag(tiny):
+    from rooftops.core.exif import read_gps, read_orientation
+
+    p = tiny / "a" / "images" / "nadir" / "0000.jpg"
+    assert read_orientation(p) == 1 and read_gps(p) is not None
+    assert "gcps" not in json.loads((tiny / "a" / "dataset.json").read_text())
+    assert not (tiny / "a" / "gcp_list.txt").exists()
+
+
+@pytest.fixture(scope="module")
+def gcp_set(tmp_path_factory):
+    d = tmp_path_factory.mktemp("synth_gcp")
+    assert main(["synth", "gcp", "--size", "320x240", "-o", str(d / "a"), "--quiet"]) == 0
+    return d
+
+
+def test_gcp_preset_orientation_and_no_gps(gcp_set):
+    from rooftops.core.exif import read_gps, read_orientation
+    from rooftops.recon.images import read_image
+
+    d = gcp_set / "a"
+    record = json.loads((d / "dataset.json").read_text())
+    assert record["flight"]["gps_exif"] is False and record["flight"]["exif_orientation"] == 6
+    for img in record["images"][:5]:
+        p = d / "images" / img["name"]
+        assert read_orientation(p) == 6 and read_gps(p) is None
+        assert read_image(p).shape == (240, 320, 3)  # the sensor's pixels, unturned
+        assert cv2.imread(str(p)).shape == (320, 240, 3)  # what a tag-applying reader makes of them
+        assert len(img["gps"]) == 3 and len(img["centre"]) == 3  # the truth is still recorded
+
+
+def test_gcp_list_reprojects_and_marker_is_visible(gcp_set):
+    from rooftops.core.camera import project
+    from rooftops.core.colmap_model import read_model
+    from rooftops.core.geodesy import wgs84_to_enu
+    from rooftops.core.georef import crs_to_wgs84, parse_crs, utm_crs
+    from rooftops.recon.images import read_image
+    from rooftops.synth.markers import read_gcp_list
+
+    d = gcp_set / "a"
+    record = json.loads((d / "dataset.json").read_text())
+    cfg = record["config"]["scene"]
+    gcps = {g["name"]: g for g in record["gcps"]}
+    assert len(gcps) == 5 == cfg["gcps"]
+    lines = (d / "gcp_list.txt").read_text().splitlines()
+    assert lines[0] == record["gcp_list"]["crs"] and lines[0].startswith("EPSG:")
+    assert parse_crs(lines[0]).to_epsg() == utm_crs(record["origin"]["latitude"], record["origin"]["longitude"]).to_epsg()
+    assert all(len(ln.split()) == 7 for ln in lines[1:])
+    crs, rows = read_gcp_list(d / "gcp_list.txt")
+    assert len(rows) == record["gcp_list"]["observations"] >= 10
+    assert {r["name"] for r in rows} == set(gcps)  # every marker is observed
+    # spread: not collinear (the plan positions span an area)
+    enu = np.array([g["enu"] for g in gcps.values()])
+    assert np.linalg.svd(enu[:, :2] - enu[:, :2].mean(axis=0), compute_uv=False)[1] > 3.0
+    origin = (record["origin"]["latitude"], record["origin"]["longitude"], record["origin"]["altitude"])
+    model = read_model(d / "gt" / "sparse")
+    poses = {name: (cam_id, pose) for _, cam_id, name, pose in model.images}
+    h = 0.5 * cfg["gcp_size_m"]
+    errors = []
+    for r in rows:
+        g = gcps[r["name"]]
+        # the CRS coordinates go back to the marker's true ENU position
+        back = wgs84_to_enu(crs_to_wgs84(r["geo"], parse_crs(crs)), origin)
+        assert np.allclose(back, g["enu"], atol=2e-3)
+        cam_id, pose = poses[r["image"]]
+        cam = model.cameras[cam_id]
+        quads = np.array(g["enu"]) + 0.5 * h * np.array([[0, 0, 0], [1, 1, 0], [-1, -1, 0], [-1, 1, 0], [1, -1, 0]])
+        z, uv, inside = project(cam, pose, quads)
+        assert inside.all()
+        errors.append(r["pixel"] + 0.5 - uv[0])  # ODM pixel + 0.5 = COLMAP coordinate
+        # the rendered image shows the checkerboard there: the quadrants around the listed
+        # pixel are white (north-east, south-west) and black (north-west, south-east)
+        grey = cv2.cvtColor(read_image(d / "images" / r["image"]), cv2.COLOR_RGB2GRAY).astype(float)
+        at = r["pixel"] + (uv[1:] - uv[0])  # quadrant centres in ODM pixels = array indices
+        ij = np.rint(at).astype(int)
+        value = grey[ij[:, 1], ij[:, 0]]
+        assert value[:2].min() > 2.0 * value[2:].max() + 20.0, (r["image"], r["name"], value)
+    errors = np.array(errors)
+    noise = cfg["gcp_pixel_noise_px"]
+    assert np.abs(errors).max() < 5.0 * noise
+    assert 0.3 * noise < np.sqrt((errors**2).mean()) < 2.0 * noise
+
+
+def test_gcp_dataset_deterministic(gcp_set):
+    assert main(["synth", "gcp", "--size", "320x240", "-o", str(gcp_set / "b"), "--quiet"]) == 0
+    a, b = _hashes(gcp_set / "a"), _hashes(gcp_set / "b")
+    assert a == b and "gcp_list.txt" in a
+
+
+def test_paint_markers_checkerboard_and_placement_clearance():
+    from rooftops.synth.markers import CLEARANCE_M, place_markers
+    from rooftops.synth.texture import MARKER_BLACK, MARKER_WHITE, paint_markers
+
+    # a 1 m marker at (2, 3): north-east and south-west white, the others black, grass outside
+    pts = np.array([[2.25, 3.25, 0], [1.75, 2.75, 0], [1.75, 3.25, 0], [2.25, 2.75, 0], [3.0, 3.0, 0], [2.25, 3.25, 1.0]], np.float32).T
+    nrm = np.tile(np.array([[0], [0], [1]], np.float32), (1, pts.shape[1]))
+    colour = np.full((3, pts.shape[1]), 0.3, np.float32)
+    paint_markers(colour, pts, nrm, np.full(pts.shape[1], 0.01, np.float32), [[2.0, 3.0]], 1.0)
+    assert np.allclose(colour[:, :2], MARKER_WHITE) and np.allclose(colour[:, 2:4], MARKER_BLACK)
+    assert np.allclose(colour[:, 4:], 0.3)  # outside the square, and off the ground (z = 1 m)
+    # placement: deterministic, clear of everything standing on the ground
+    _, spec, cfg = resolve("tiny")
+    scene = build_scene(spec, cfg.scene.edge_length)
+    a = place_markers(scene, (-10, -10), (20, 15), 6, 1.0, seed=4)
+    assert np.array_equal(a, place_markers(scene, (-10, -10), (20, 15), 6, 1.0, seed=4)) and a.shape == (6, 3)
+    solid = scene.vertices[scene.faces[scene.kind != 0].reshape(-1), :2]
+    assert np.linalg.norm(solid[:, None] - a[None, :, :2], axis=2).min() > CLEARANCE_M

@@ -40,6 +40,8 @@ class FlightConfig:
     attitude_noise_deg: float = param(0.0, min=0, max=90, unit="deg", doc="Gaussian noise of the exposure attitudes")
     images: int = param(0, min=0, unit="images",
                         doc="images wanted (0: as the overlaps give); the spacings scale to come closest")
+    gps: bool = param(True, doc="write the exposure positions as GPS EXIF (false: a flight without GPS; "
+                                "dataset.json still records the true positions)")
 
 
 @config_class
@@ -50,6 +52,9 @@ class ImagingConfig:
     shadows: bool = param(True, doc="cast shadows")
     jpeg_quality: int = param(92, min=1, max=100, doc="JPEG quality of the images")
     depth_views: int = param(3, min=0, doc="depth maps are written for this many views (spread over the flight)")
+    exif_orientation: int = param(1, choices=(1, 3, 6, 8),
+                                  doc="EXIF Orientation tag of the images (6, 8: a camera held portrait, 3: upside "
+                                      "down); the pixels are the sensor's, unchanged; 1 writes no tag")
 
 
 @config_class
@@ -64,6 +69,15 @@ class SceneConfig:
     longitude: float = param(4.3571, min=-180, max=180, unit="deg", doc="geographic origin of the local frame: longitude")
     altitude: float = param(0.0, min=-1000, max=10000, unit="m",
                             doc="geographic origin of the local frame: ellipsoidal height")
+    gcps: int = param(0, min=0, max=50, unit="markers",
+                      doc="ground control points: checkerboard markers painted on open ground (near the corners "
+                          "and the centre of the flown area), with DIR/gcp_list.txt (OpenDroneMap's format); 0: none")
+    gcp_size_m: float = param(1.0, min=0.1, max=10, unit="m",
+                              doc="side of a marker: a 2 x 2 black-and-white checkerboard whose centre is the point")
+    gcp_pixel_noise_px: float = param(0.5, min=0, max=20, unit="px",
+                                      doc="Gaussian noise (per axis) of the marker pixel positions in gcp_list.txt")
+    gcp_max_views: int = param(6, min=1, max=100, unit="images",
+                               doc="observations per marker in gcp_list.txt at most (nadir views first)")
 
 
 @config_class

@@ -25,8 +25,12 @@ What COLMAP (pycolmap 4.2) does with them:
   alone only helps for cameras in COLMAP's sensor database.
 - ``Make``, ``Model``, the focal length and the image size form the key that
   groups images into one camera (``CameraMode.AUTO``).
-- ``Orientation`` (not written by default) turns into a gravity prior of
-  (0, 1, 0) in the camera frame — wrong for nadir and oblique views.
+- ``Orientation`` (not written by default; ``orientation=1..8``) turns into
+  a gravity prior of (0, 1, 0) in the camera frame — wrong for nadir and
+  oblique views.  COLMAP does *not* rotate the pixels by it (nor does
+  rooftops: :func:`rooftops.recon.images.read_image`); Pillow's ``size`` is
+  the stored size too, while ``cv2.imread`` rotates unless given
+  ``cv2.IMREAD_IGNORE_ORIENTATION``.
 
 The output is deterministic (same inputs -> byte-identical file: no
 timestamps, thumbnails or software tags are added) and written atomically
@@ -65,6 +69,8 @@ DEFAULT_MODEL_PREFIX = "synthetic-rig-"
 DATETIME_PATTERN = re.compile(r"^\d{4}:\d{2}:\d{2} \d{2}:\d{2}:\d{2}$")
 #: tags below this id (TIFF tags, Copyright included) belong to IFD0; the others of ``extra`` to the Exif IFD
 EXIF_IFD_FIRST_TAG = 0x829A
+#: valid values of the EXIF Orientation tag (1 = as stored; 3 = 180 deg; 6, 8 = 90 deg portrait)
+ORIENTATIONS = range(1, 9)
 #: JPEG chroma subsampling (Pillow: 0 = 4:4:4, 2 = 4:2:0 as in camera JPEGs)
 JPEG_SUBSAMPLING = 2
 
@@ -138,15 +144,21 @@ def exif_bytes(
     make: str = DEFAULT_MAKE,
     model: str = DEFAULT_MODEL_PREFIX + "camera",
     datetime: str | None = None,
+    orientation: int | None = None,
     extra: dict | None = None,
 ) -> bytes:
     """The EXIF block (APP1 payload) of :func:`write_jpeg` for a width x height image."""
+    if orientation is not None and (isinstance(orientation, bool) or int(orientation) != orientation
+                                    or int(orientation) not in ORIENTATIONS):
+        raise ValueError(f"orientation must be an EXIF Orientation 1..8, got {orientation!r}")
     if not (np.isfinite(focal_mm) and focal_mm > 0):
         raise ValueError(f"focal_mm must be positive, got {focal_mm!r}")
     B = ExifTags.Base
     exif = Image.Exif()
     exif[B.Make] = str(make)
     exif[B.Model] = str(model)
+    if orientation is not None:
+        exif[B.Orientation] = int(orientation)
     sub = exif.get_ifd(ExifTags.IFD.Exif)
     if datetime is not None:
         if not DATETIME_PATTERN.match(datetime):
@@ -198,7 +210,9 @@ def write_jpeg(
         WGS84 ellipsoidal, or None), ``make`` / ``model`` (pass
         ``model="synthetic-rig-<cam>"`` with one name per rig camera so that
         COLMAP gives each its own camera), ``datetime`` (``"YYYY:MM:DD
-        HH:MM:SS"`` or None) and ``extra`` (more tags by id or
+        HH:MM:SS"`` or None), ``orientation`` (EXIF ``Orientation`` 1..8
+        in IFD0, or None for no tag: the pixels are written as given, the
+        tag only says how a viewer should turn them) and ``extra`` (more tags by id or
         ``ExifTags.Base`` / ``ExifTags.GPS`` name; GPS names go to the GPS
         IFD, TIFF tags (id < 0x829A) to IFD0, the others to the Exif IFD;
         floats are written as RATIONALs, denominator <= 1e6; they override
@@ -225,6 +239,17 @@ def write_jpeg(
 def _from_dms(values, ref: str, negative: str) -> float:
     d, m, s = (float(v) for v in values)
     return (-1.0 if ref.strip().upper() == negative else 1.0) * (d + m / 60.0 + s / 3600.0)
+
+
+def read_orientation(path) -> int:
+    """EXIF ``Orientation`` of an image (1..8; 1 when absent or invalid)."""
+    with Image.open(path) as im:
+        value = im.getexif().get(ExifTags.Base.Orientation, 1)
+    try:
+        value = int(value)
+    except (TypeError, ValueError):
+        return 1
+    return value if value in ORIENTATIONS else 1
 
 
 def read_gps(path) -> tuple[float, float, float] | None:

@@ -436,8 +436,11 @@ def _atomic_write(path, write: Callable) -> Path:
     return Path(path)
 
 
-def write_mesh(path_ply, path_obj, vertices, faces, colours=None) -> list[Path]:
+def write_mesh(path_ply, path_obj, vertices, faces, colours=None, comments: list[str] | None = None) -> list[Path]:
     """Write a triangle mesh as binary PLY and/or OBJ (either path may be None).
+
+    ``comments``: header lines of both files (e.g. the model frame's
+    :meth:`~rooftops.core.georef.Georeference.ply_comments`).
 
     vertices (n, 3) float (written as double in the PLY, OBJ_DECIMALS
     decimals in the OBJ), faces (m, 3) int, colours (n, 3) uint8 per vertex
@@ -454,11 +457,13 @@ def write_mesh(path_ply, path_obj, vertices, faces, colours=None) -> list[Path]:
             raise ValueError(f"{len(colours)} colours for {len(vertices)} vertices")
     written = []
     if path_ply is not None:
-        written.append(_atomic_write(path_ply, lambda fh: write_ply(fh, vertices, faces, vertex_colours=colours)))
+        written.append(_atomic_write(path_ply, lambda fh: write_ply(fh, vertices, faces, vertex_colours=colours,
+                                                                    comments=comments)))
     if path_obj is not None:
 
         def obj(fh):
             fh.write(b"# rooftops fused mesh\n")
+            fh.write("".join(f"# {c}\n" for c in comments or ()).encode())
             if colours is None:
                 np.savetxt(fh, vertices, fmt=f"v %.{OBJ_DECIMALS}f %.{OBJ_DECIMALS}f %.{OBJ_DECIMALS}f")
             else:
@@ -470,10 +475,11 @@ def write_mesh(path_ply, path_obj, vertices, faces, colours=None) -> list[Path]:
     return written
 
 
-def write_point_cloud(path, cloud: PointCloud) -> Path:
+def write_point_cloud(path, cloud: PointCloud, comments: list[str] | None = None) -> Path:
     """Binary PLY of a :class:`PointCloud`: double x y z, float nx ny nz, uchar
-    red green blue, int support; written atomically."""
+    red green blue, int support, header ``comments``; written atomically."""
     n = len(cloud)
     return _atomic_write(path, lambda fh: write_ply(
         fh, np.asarray(cloud.points, np.float64).reshape(n, 3), normals=np.asarray(cloud.normals, np.float32).reshape(n, 3),
-        vertex_colours=np.asarray(cloud.colours, np.uint8).reshape(n, 3), vertex_properties={"support": cloud.support}))
+        vertex_colours=np.asarray(cloud.colours, np.uint8).reshape(n, 3), vertex_properties={"support": cloud.support},
+        comments=comments))

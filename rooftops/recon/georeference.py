@@ -1,14 +1,25 @@
 """Stage 3 of ``rooftops reconstruct``, last step: the sparse model
-georeferenced (:func:`align_reconstruction`).
+georeferenced (:func:`align_reconstruction`) into a model frame of a real CRS
+(:class:`rooftops.core.georef.Georeference`: CRS coordinates minus an offset).
 
-With GPS: the similarity transform from the registered camera centres to
-their GPS positions in a local ENU frame about the mean GPS position
-(:func:`robust_similarity`: COLMAP's LO-RANSAC over similarity fits,
-``pycolmap.estimate_sim3d_robust``, with the inlier threshold in metres, then
-least squares on the inliers, ``pycolmap.estimate_sim3d``), so the model is
-in metres, x east, y north, z up.  Without GPS: :func:`level_transform` turns
-the mean viewing direction of the most nadir-looking images down (z up);
-scale and heading stay arbitrary (``frame = "arbitrary-up"``).
+- **GCPs** (a ``gcp_list.txt``, :mod:`rooftops.recon.gcp`): each GCP is
+  triangulated from its observations, and the robust similarity from the
+  model to the GCP CRS places the model (``method = "gcp"``).  GCPs override
+  GPS; with both, the GPS positions are compared with the cameras after the
+  GCP fit (``gps_after_gcp``).
+- **GPS** only: the similarity from the registered camera centres to their GPS
+  positions in the site's UTM zone (or the configured CRS)
+  (:func:`robust_similarity`: COLMAP's LO-RANSAC over similarity fits,
+  ``pycolmap.estimate_sim3d_robust``, with the inlier threshold in metres, then
+  least squares on the inliers, ``pycolmap.estimate_sim3d``); ``method = "gps"``.
+- **Neither**: :func:`level_transform` turns the mean viewing direction of the
+  most nadir-looking images down (z up); with ``georeference.scale`` the model
+  is scaled to metres (``"scale"``), else its scale is unknown (``"none"``).
+
+A model that disagrees with its GPS (registered cameras further than
+``georeference.gps_accuracy_m`` from their GPS positions after the fit: a block
+of images glued in the wrong place, as repeated texture does) is recorded in
+``disagreeing`` (:func:`gps_disagreement`); the pipeline refuses it.
 
 pycolmap 4.2: ``Reconstruction.transform(Sim3d(scale, Rotation3d(R), t))``
 maps every pose and point by x -> scale R x + t; ``Image.projection_center()``
@@ -22,17 +33,15 @@ import cv2  # noqa: F401  # isort: skip
 import numpy as np
 import pycolmap
 
-from rooftops.core.geodesy import wgs84_to_enu
+from rooftops.core.georef import Georeference, crs_name, local_offset, parse_crs, utm_crs, wgs84_to_crs
 from rooftops.recon.colmap import registered_images
+from rooftops.recon.errors import ReconstructError
 from rooftops.recon.images import ImageSet
 
-#: frame of a model aligned to GPS: local ENU about ``Sparse.origin`` (m)
-FRAME_ENU = "enu"
-#: frame of a model without GPS: z up, scale and heading arbitrary
-FRAME_ARBITRARY_UP = "arbitrary-up"
-#: GPS alignment: a camera centre is an inlier when within this of its GPS
-#: position after alignment (m; consumer GNSS is good to a few metres)
-GPS_INLIER_THRESHOLD_M = 5.0
+#: the heights of a GPS-referenced model
+VERTICAL_GPS = "GPS altitude (as the images' EXIF gives it)"
+#: the heights of a GCP-referenced model
+VERTICAL_GCP = "GCP heights (as the GCP file gives them)"
 #: GPS alignment needs at least this many registered images with GPS
 ALIGN_MIN_IMAGES = 3
 #: ... whose positions spread at least this far (RMS about their mean, m)
@@ -186,95 +195,161 @@ def apply_similarity(rec: pycolmap.Reconstruction, s: float, R: np.ndarray, t: n
     rec.transform(pycolmap.Sim3d(float(s), pycolmap.Rotation3d(np.asarray(R, dtype=np.float64)), np.asarray(t)))
 
 
-def align_reconstruction(rec: pycolmap.Reconstruction, image_set: ImageSet, seed: int = 0) -> tuple[tuple | None, str, dict]:
-    """Align ``rec`` in place.
+def fit_to_gps(src: np.ndarray, dst: np.ndarray, views: np.ndarray, threshold: float, seed: int = 0):
+    """Similarity dst ~ s R src + t from camera centres src (n, 3) to their GPS
+    positions dst (n, 3) in the model frame, robust (:func:`robust_similarity`,
+    inliers within ``threshold``).
+
+    GPS positions on one line (second principal spread below
+    :data:`COLLINEAR_RATIO` of the first) leave the roll about it open: the
+    down direction of the viewing directions ``views`` (k, 3) fixes it.
+
+    Returns s, R (3, 3), t (3,), inliers (n,) bool, how (str).
+    """
+    spread = np.linalg.svd(dst - dst.mean(axis=0), compute_uv=False) / np.sqrt(max(len(dst), 1))
+    if spread[1] >= COLLINEAR_RATIO * spread[0]:
+        s, R, t, inliers = robust_similarity(src, dst, threshold, seed)
+        return s, R, t, inliers, "gps"
+    # one flight line: the GPS leaves the roll about it open (and a similarity
+    # fit of collinear points is degenerate); the down direction of the nadir
+    # views fixes it as one more correspondence, repeated so that it weighs as
+    # much as all the cameras together.  Its model-frame length needs the
+    # scale: first a robust guess from the spreads, then the fitted one.
+    d, _ = down_direction(views)
+    scale = _median_spread(dst) / max(_median_spread(src), EPS)
+    inliers = np.ones(len(src), dtype=bool)
+    for robust in (True, False):
+        span = float(np.linalg.norm(dst[inliers] - dst[inliers].mean(axis=0), axis=1).max())
+        k = int(inliers.sum())
+        a = np.vstack([src[inliers], np.repeat((src[inliers].mean(axis=0) + d * span / scale)[None], k, axis=0)])
+        b = np.vstack([dst[inliers], np.repeat((dst[inliers].mean(axis=0) + np.array([0.0, 0.0, -span]))[None], k, axis=0)])
+        if robust:
+            scale, R, t, _ = robust_similarity(a, b, threshold, seed)
+        else:
+            scale, R, t = (np.asarray(x) for x in fit_similarity(a, b))
+            scale = float(scale)
+        inliers = _residuals(scale, R, t, src, dst) <= threshold
+        if not inliers.any():
+            break
+    return scale, R, t, inliers, "gps + nadir views (GPS positions on one line)"
+
+
+def target_crs(config, default):
+    """The output CRS: ``config.crs`` unless "auto", else ``default`` (pyproj CRS)."""
+    if config.crs == "auto":
+        return default
+    try:
+        return parse_crs(config.crs)
+    except ValueError as exc:
+        raise ReconstructError(f"reconstruct.georeference.crs: {exc}") from None
+
+
+def residual_stats(res: np.ndarray, prefix: str) -> dict:
+    return {f"{prefix}_median_m": float(np.median(res)), f"{prefix}_max_m": float(res.max()),
+            f"{prefix}_rms_m": float(np.sqrt(np.mean(res**2)))}
+
+
+def gps_disagreement(names: list[str], centres: np.ndarray, gps_model: np.ndarray, accuracy_m: float,
+                     remove_vertical_bias: bool = False) -> tuple[np.ndarray, list[dict]]:
+    """Distances (n,) of camera centres (n, 3) from their GPS positions (n, 3),
+    both in the model frame, and the images further than ``accuracy_m``
+    ([{name, residual_m}], worst first).  ``remove_vertical_bias``: the median
+    height difference is removed first (GPS altitudes often carry a constant
+    datum offset; the GCPs fix the heights)."""
+    d = np.asarray(gps_model, np.float64) - np.asarray(centres, np.float64)
+    if remove_vertical_bias and len(d):
+        d[:, 2] -= np.median(d[:, 2])
+    res = np.linalg.norm(d, axis=1)
+    bad = np.flatnonzero(res > accuracy_m)
+    bad = bad[np.argsort(-res[bad])]
+    return res, [{"name": names[i], "residual_m": round(float(res[i]), 3)} for i in bad]
+
+
+def centres_of(rec: pycolmap.Reconstruction, names: list[str]) -> np.ndarray:
+    """Camera centres (n, 3) of the registered images ``names`` of ``rec``."""
+    ims = {im.name: im for im in registered_images(rec)}
+    return np.array([ims[n].projection_center() for n in names]).reshape(-1, 3)
+
+
+def registered_gps(rec: pycolmap.Reconstruction, image_set: ImageSet) -> tuple[list[str], list[int], np.ndarray]:
+    """The registered images of ``rec`` with GPS: names, their indices in
+    ``image_set.gps_array()``, and their GPS (n, 3) (lat, lon, alt)."""
+    registered = {im.name for im in registered_images(rec)}
+    gps_names, gps = image_set.gps_array()
+    keep = [i for i, n in enumerate(gps_names) if n in registered]
+    return [gps_names[i] for i in keep], keep, np.asarray(gps, np.float64).reshape(-1, 3)[keep]
+
+
+def align_reconstruction(rec: pycolmap.Reconstruction, image_set: ImageSet, config, seed: int = 0) -> tuple[Georeference, dict]:
+    """Georeference ``rec`` in place (see the module docstring).
+
+    Parameters
+    ----------
+    rec : the sparse model; image_set : the images (their GPS);
+    config : :class:`~rooftops.config.GeoreferenceConfig`.  With ground
+    control points :func:`rooftops.recon.gcp.align_to_gcps` is used instead.
 
     With GPS (at least :data:`ALIGN_MIN_IMAGES` registered images with GPS,
     spread at least :data:`ALIGN_MIN_SPREAD_M`, and at least
-    :data:`ALIGN_MIN_INLIER_FRACTION` of them within
-    :data:`GPS_INLIER_THRESHOLD_M` after the fit): the similarity of
-    :func:`robust_similarity` from the camera centres (n, 3) to their GPS
-    positions in ENU about the mean GPS position of ``image_set``.  GPS
-    positions on one line leave the roll about it open: the down direction of
-    the nadir views then fixes it.  Otherwise :func:`level_transform`.
+    :data:`ALIGN_MIN_INLIER_FRACTION` of them within ``gps_accuracy_m`` after
+    the fit): the similarity of :func:`robust_similarity` from the camera
+    centres (n, 3) to their GPS positions in the output CRS minus the offset.
+    GPS positions on one line leave the roll about it open: the down direction
+    of the nadir views then fixes it.  Without GPS: :func:`level_transform`.
 
     Returns
     -------
-    origin (lat_deg, lon_deg, alt_m) or None, frame (:data:`FRAME_ENU` or
-    :data:`FRAME_ARBITRARY_UP`), stats (alignment, GPS residuals (m), ...).
+    :class:`~rooftops.core.georef.Georeference`, stats (alignment, GPS or GCP
+    residuals (m), ``disagreeing`` images, ...).
     """
     registered = registered_images(rec)
-    centres = np.array([im.projection_center() for im in registered]).reshape(-1, 3)  # (n, 3)
+    names, keep, gps_lla = registered_gps(rec, image_set)
+    gps = np.asarray(image_set.gps_array()[1], np.float64).reshape(-1, 3)
+    gps_names = names
+
+    centres = centres_of(rec, [im.name for im in registered])  # (n, 3)
     views = np.array([im.viewing_direction() for im in registered]).reshape(-1, 3)
-    gps_names, gps = image_set.gps_array()
     stats: dict = {}
-    origin = None
+    threshold = float(config.gps_accuracy_m)
     if len(gps_names):
-        origin = tuple(float(v) for v in gps.mean(axis=0))
-        enu = wgs84_to_enu(gps, origin).reshape(-1, 3)
-        prior = dict(zip(gps_names, enu))
-        idx = [i for i, im in enumerate(registered) if im.name in prior]
-        src = centres[idx]
-        dst = np.array([prior[registered[i].name] for i in idx]).reshape(-1, 3)
+        mean = np.asarray(gps, np.float64).reshape(-1, 3).mean(axis=0)
+        crs = target_crs(config, utm_crs(mean[0], mean[1]))
+        crs_points = wgs84_to_crs(np.asarray(gps, np.float64).reshape(-1, 3), crs)
+        offset = local_offset(crs_points)
+        src = centres_of(rec, names)
+        dst = crs_points[keep] - offset
         spread = np.linalg.svd(dst - dst.mean(axis=0), compute_uv=False) / np.sqrt(max(len(dst), 1))
-        if len(idx) < ALIGN_MIN_IMAGES:
-            stats["alignment_note"] = f"only {len(idx)} registered images with GPS: not aligned to GPS"
+        if len(names) < ALIGN_MIN_IMAGES:
+            stats["alignment_note"] = f"only {len(names)} registered images with GPS: not aligned to GPS"
         elif spread[0] < ALIGN_MIN_SPREAD_M:
             stats["alignment_note"] = f"GPS positions spread only {spread[0]:.2f} m: not aligned to GPS"
         else:
-            how = "gps"
-            if spread[1] < COLLINEAR_RATIO * spread[0]:
-                # one flight line: the GPS leaves the roll about it open (and a
-                # similarity fit of collinear points is degenerate); the down
-                # direction of the nadir views fixes it as one more
-                # correspondence, repeated so that it weighs as much as all the
-                # cameras together.  Its model-frame length needs the scale:
-                # first a robust guess from the spreads, then the fitted one.
-                d, _ = down_direction(views)
-                scale = _median_spread(dst) / max(_median_spread(src), EPS)
-                inliers = np.ones(len(src), dtype=bool)
-                for robust in (True, False):
-                    span = float(np.linalg.norm(dst[inliers] - dst[inliers].mean(axis=0), axis=1).max())
-                    k = int(inliers.sum())
-                    a = np.vstack([src[inliers], np.repeat((src[inliers].mean(axis=0) + d * span / scale)[None], k, axis=0)])
-                    b = np.vstack([dst[inliers], np.repeat((dst[inliers].mean(axis=0) + np.array([0.0, 0.0, -span]))[None], k, axis=0)])
-                    if robust:
-                        scale, R, t, _ = robust_similarity(a, b, GPS_INLIER_THRESHOLD_M, seed)
-                    else:
-                        scale, R, t = (np.asarray(x) for x in fit_similarity(a, b))
-                        scale = float(scale)
-                    inliers = _residuals(scale, R, t, src, dst) <= GPS_INLIER_THRESHOLD_M
-                    if not inliers.any():
-                        break
-                s = scale
-                how = "gps + nadir views (GPS positions on one line)"
-            else:
-                s, R, t, inliers = robust_similarity(src, dst, GPS_INLIER_THRESHOLD_M, seed)
-            if inliers.sum() >= ALIGN_MIN_INLIER_FRACTION * len(idx):
+            s, R, t, inliers, how = fit_to_gps(src, dst, views, threshold, seed)
+            if inliers.sum() >= ALIGN_MIN_INLIER_FRACTION * len(names):
                 apply_similarity(rec, s, R, t)
-                res = _residuals(s, R, t, src, dst)
-                stats.update(
-                    alignment=how,
-                    alignment_scale=float(s),
-                    gps_images=len(idx),
-                    gps_inliers=int(inliers.sum()),
-                    gps_residual_median_m=float(np.median(res)),
-                    gps_residual_max_m=float(res.max()),
-                    gps_residual_rms_m=float(np.sqrt(np.mean(res**2))),
-                )
-                registered = registered_images(rec)
-                views = np.array([im.viewing_direction() for im in registered]).reshape(-1, 3)
+                res, bad = gps_disagreement(names, centres_of(rec, names), dst, threshold)
+                stats.update(alignment=how, alignment_scale=float(s), gps_images=len(names),
+                             gps_inliers=int(inliers.sum()), **residual_stats(res, "gps_residual"),
+                             disagreeing=bad)
+                views = np.array([im.viewing_direction() for im in registered_images(rec)]).reshape(-1, 3)
                 d, used = down_direction(views)
                 stats["nadir_views"] = used
                 stats["nadir_tilt_deg"] = float(np.degrees(np.arccos(np.clip(-d[2], -1.0, 1.0))))
-                return origin, FRAME_ENU, stats
-            else:
-                stats["alignment_note"] = (
-                    f"only {int(inliers.sum())} of {len(idx)} camera centres within "
-                    f"{GPS_INLIER_THRESHOLD_M} m of their GPS positions: not aligned to GPS"
-                )
+                return Georeference("gps", crs_name(crs), offset, VERTICAL_GPS), stats
+            stats["alignment_note"] = (
+                f"only {int(inliers.sum())} of {len(names)} camera centres within "
+                f"{threshold} m of their GPS positions: not aligned to GPS"
+            )
+            stats["disagreeing"] = [{"name": n, "residual_m": None} for n in names]
     points = np.array([p.xyz for p in rec.points3D.values()]).reshape(-1, 3)
     s, R, t, used = level_transform(centres, views, points)
+    if config.scale is not None:
+        s = float(config.scale)
+        t = s * t
     apply_similarity(rec, s, R, t)
-    stats.update(alignment="levelled by the nadir views (no usable GPS): scale and heading arbitrary", nadir_views=used)
-    return None, FRAME_ARBITRARY_UP, stats
+    if config.scale is not None:
+        stats.update(alignment=f"levelled by the nadir views, scaled by reconstruct.georeference.scale = {s:g} m per "
+                               f"unit: metric, position and heading arbitrary", nadir_views=used)
+        return Georeference("scale", None, np.zeros(3)), stats
+    stats.update(alignment="levelled by the nadir views (no GPS, no GCPs): scale and north unknown", nadir_views=used)
+    return Georeference("none", None, np.zeros(3)), stats

@@ -15,6 +15,14 @@ Files with other extensions are ignored silently.  A folder that is missing,
 empty, holds no images or fewer than :data:`MIN_IMAGES` usable ones raises
 :class:`ReconstructError` naming the folder and what was found.
 
+Pixels are read as stored, exactly as COLMAP reads them: an EXIF
+``Orientation`` tag is recorded (:attr:`ImageInfo.orientation`) but never
+applied.  :func:`read_image` is the one function through which every stage
+reads pixels (``cv2.imread`` alone would turn them by the tag, and a
+portrait-tagged 4608x3456 image would come out 3456x4608, no longer the size
+of its COLMAP camera); Pillow's ``Image.size`` is the stored size as long as
+``ImageOps.exif_transpose`` is not applied.
+
 Camera groups (:attr:`ImageInfo.camera`) decide which images share intrinsics
 in the reconstruction: the first folder level of the image's relative path
 (``nadir/0001.jpg`` -> ``nadir``); for images directly in the folder the file
@@ -39,7 +47,7 @@ import cv2  # isort: skip
 import numpy as np
 from PIL import ExifTags, Image, UnidentifiedImageError
 
-from rooftops.core.exif import read_gps
+from rooftops.core.exif import read_gps, read_orientation
 
 try:  # the package's shared error class (the CLI turns it into exit code 2)
     from rooftops.recon.errors import ReconstructError
@@ -65,6 +73,11 @@ _PREFIX_UNDERSCORE = re.compile(r"^(.*)_[^_]*$")
 _PREFIX_DIGITS = re.compile(r"^(.*?)\d+$")
 #: characters stripped from the ends of a camera prefix
 _PREFIX_STRIP = "_-. "
+#: cv2.imread flags of :func:`read_image`: never apply the EXIF orientation (COLMAP does not)
+READ_COLOUR = cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION
+READ_GREY = cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION
+#: EXIF Orientation of an image whose pixels need no turning
+ORIENTATION_AS_STORED = 1
 
 
 @dataclass
@@ -77,6 +90,8 @@ class ImageInfo:
     camera    : camera group (images of one group share intrinsics)
     gps       : (lat_deg, lon_deg, alt_m) from the EXIF GPS tags, or None
     focal_mm  : EXIF ``FocalLength`` (mm), or None
+    orientation : EXIF ``Orientation`` (1..8; 1 when absent): recorded only,
+                the pixels are read as stored (as COLMAP does)
     status    : :data:`STATUS_OK`, or why the image is skipped
     """
 
@@ -87,11 +102,18 @@ class ImageInfo:
     camera: str = DEFAULT_CAMERA
     gps: tuple[float, float, float] | None = None
     focal_mm: float | None = None
+    orientation: int = ORIENTATION_AS_STORED
     status: str = STATUS_OK
 
     @property
     def ok(self) -> bool:
         return self.status == STATUS_OK
+
+    def row(self) -> dict:
+        """The image's row of ``images.json``."""
+        return {"name": self.name, "width": self.width, "height": self.height, "camera": self.camera,
+                "gps": list(self.gps) if self.gps else None, "focal_mm": self.focal_mm,
+                "orientation": self.orientation, "status": self.status}
 
 
 @dataclass
@@ -135,6 +157,17 @@ class ImageSet:
         gps = np.array([im.gps for im in with_gps], dtype=np.float64).reshape(-1, 3)
         return [im.name for im in with_gps], gps
 
+    def orientation_note(self) -> str | None:
+        """A note for the log when usable images carry an EXIF Orientation other
+        than 1 (None when none does): the pixels are read as stored."""
+        turned = [im for im in self.images if im.orientation != ORIENTATION_AS_STORED]
+        if not turned:
+            return None
+        tags = ", ".join(f"{t} ({n} image(s))" for t, n in sorted(Counter(im.orientation for im in turned).items()))
+        return (f"note: {len(turned)} of {len(self.images)} images carry an EXIF Orientation other than 1 "
+                f"({tags}; e.g. {format_names([im.name for im in turned][:3])}): pixels read as stored, "
+                "as COLMAP does; the tag is ignored")
+
     @property
     def gps_fraction(self) -> float:
         """Share of the usable images with a GPS position (0 when there are none)."""
@@ -169,6 +202,22 @@ def format_names(names: list[str]) -> str:
     return shown + (f" and {more} more" if more > 0 else "")
 
 
+def read_image(path, colour: bool = True) -> np.ndarray:
+    """The pixels of an image file exactly as COLMAP reads them: as stored,
+    the EXIF ``Orientation`` tag ignored.  The one pixel reader of the package.
+
+    path   : image file
+    colour : True -> (h, w, 3) uint8 RGB; False -> (h, w) uint8 grey
+    (h, w) is the stored size (the one :func:`scan_images` reports).
+
+    Raises :class:`ReconstructError` naming the file when it cannot be decoded.
+    """
+    pixels = cv2.imread(str(path), READ_COLOUR if colour else READ_GREY)
+    if pixels is None or pixels.size == 0:
+        raise ReconstructError(f"{path}: cannot be read as an image")
+    return cv2.cvtColor(pixels, cv2.COLOR_BGR2RGB) if colour else pixels
+
+
 def _file_hash(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -179,7 +228,8 @@ def _file_hash(path: Path) -> str:
 
 def _decode(path: Path) -> tuple[int, int, str | None]:
     """(width, height, problem) of an image file, decoding all its pixels;
-    problem is None when it decodes.
+    problem is None when it decodes.  The size is the stored one (the EXIF
+    orientation is not applied, as in COLMAP).
 
     Pillow decodes first (it refuses truncated data); formats that Pillow does
     not know are tried with OpenCV.
@@ -192,8 +242,9 @@ def _decode(path: Path) -> tuple[int, int, str | None]:
         pass  # not a format Pillow reads: try OpenCV
     except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as exc:
         return 0, 0, f"unreadable or corrupt image ({exc})"
-    pixels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if pixels is None or pixels.size == 0:
+    try:
+        pixels = read_image(path, colour=False)
+    except ReconstructError:
         return 0, 0, "not a readable image (neither Pillow nor OpenCV can decode it)"
     return int(pixels.shape[1]), int(pixels.shape[0]), None
 
@@ -207,6 +258,14 @@ def _focal_mm(path: Path) -> float | None:
     except (OSError, SyntaxError, ValueError, TypeError, ZeroDivisionError):
         return None
     return focal if focal is not None and np.isfinite(focal) and focal > 0 else None
+
+
+def _orientation(path: Path) -> int:
+    """EXIF Orientation (1..8) of an image; 1 when absent or unreadable."""
+    try:
+        return read_orientation(path)
+    except (OSError, SyntaxError, ValueError, TypeError):
+        return ORIENTATION_AS_STORED
 
 
 def _gps(path: Path) -> tuple[float, float, float] | None:
@@ -242,6 +301,7 @@ def _inspect(path: Path, name: str, min_size: int) -> tuple[ImageInfo, str | Non
         return info, digest
     info.gps = _gps(path)
     info.focal_mm = _focal_mm(path)
+    info.orientation = _orientation(path)
     return info, digest
 
 

@@ -6,7 +6,8 @@ Stages (one module each, outputs under RUN_DIR, resumable — see
 1. ``images``  (:mod:`.images`, :mod:`.rig`): scan and check the images, read
    EXIF; the camera rig, when known (``--rig``, or a ``rig_config.json`` in
    IMAGE_DIR), as ``rig_config.json`` (COLMAP's format)
-2. ``sparse``  (:mod:`.sfm`): SIFT, matching, mapping, alignment to a local ENU frame
+2. ``sparse``  (:mod:`.sfm`): SIFT, matching, mapping, georeference (:mod:`.georeference`,
+   :mod:`.gcp`: GCPs, else GPS, into a real CRS; a model that disagrees with its GPS is refused)
 3. ``dense``   (:mod:`.dense`): depth and normal maps on CPU (PatchMatch with CUDA)
 4. ``mesh``    (:mod:`.fusion`): fused points, screened Poisson mesh → ``mesh.ply`` / ``mesh.obj``
 5. report: ``reconstruction.json`` / ``reconstruction.md`` (+ pictures): the
@@ -25,6 +26,7 @@ import numpy as np
 
 from rooftops import __version__
 from rooftops.config import ReconstructConfig, RenderConfig, to_dict
+from rooftops.core.georef import SCALE_REMEDY, Georeference
 from rooftops.recon.errors import ReconstructError
 from rooftops.recon.stages import StageRunner
 
@@ -56,24 +58,46 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     for name, reason in image_set.skipped:
         runner.log(f"warning: skipped {name}: {reason}")
     runner.log(f"{len(image_set.images)} usable images in {image_dir} ({len(image_set.skipped)} skipped)")
+    if image_set.orientation_note():
+        runner.log(image_set.orientation_note())
     write_image_list(run_dir / "images.json", image_set)
     rig, rig_note = resolve_rig(image_set, image_dir, config.images)
     write_rig_config(run_dir / RIG_CONFIG_NAME, rig)
     runner.log(rig_note + (f" -> {run_dir / RIG_CONFIG_NAME}" if rig is not None else ""))
 
-    key = _key(image_dir, config, "images", "features", "matching", "mapping")
+    gcps, gcp_note = resolve_gcps(image_dir, config)
+    runner.log(gcp_note)
+    key = _key(image_dir, config, "images", "features", "matching", "mapping", "georeference")
     key["rig"] = rig.configs if rig is not None else None
+    key["gcp_list"] = gcps.path.read_text() if gcps is not None else None
     if runner.done("sparse", key) is None:
         with runner.stage("sparse", key) as (tmp, stats):
             from rooftops.core.progress import Progress
 
-            sparse = run_sfm(image_set, image_dir, tmp, config, progress=Progress(quiet), rig=rig)
+            sparse = run_sfm(image_set, image_dir, tmp, config, progress=Progress(quiet), rig=rig, gcps=gcps)
             stats.update(sparse.stats)
             stats["rig"] = {**stats.get("rig", {}), "how": rig_note}
-            stats.update(origin=sparse.origin, frame=sparse.frame, unregistered=sparse.unregistered,
+            stats.update(unregistered=sparse.unregistered,
                          skipped=[list(s) for s in image_set.skipped], images_usable=len(image_set.images),
                          images_given=len(image_set.images) + len(image_set.skipped))
     sparse_record = json.loads((run_dir / "sparse" / "stage.json").read_text())
+    georef = Georeference.from_dict(sparse_record["stats"]["georeference"], str(run_dir / "sparse" / "stage.json"))
+    disagreeing = sparse_record["stats"].get("disagreeing") or []
+    if disagreeing:
+        write_report(run_dir, image_dir, runner, sparse_record, config)
+        worst = ", ".join(f"{d['name']} ({d['residual_m']} m)" if d.get("residual_m") is not None else d["name"]
+                          for d in disagreeing[:8])
+        raise ReconstructError(
+            f"{image_dir}: the model disagrees with the GPS: {len(disagreeing)} of "
+            f"{sparse_record['stats'].get('registered', '?')} registered images lie further than "
+            f"reconstruct.georeference.gps_accuracy_m = {config.georeference.gps_accuracy_m:g} m from their GPS "
+            f"positions ({worst}{', ...' if len(disagreeing) > 8 else ''}): a block of images was probably joined in "
+            f"the wrong place (repeated texture, a gap in overlap); see {run_dir / 'reconstruction.md'}. Remedies: "
+            f"smaller matching.spatial_max_distance, more overlap, ground control points, or a larger gps_accuracy_m "
+            f"if the GPS is that poor")
+    if not georef.metric:
+        runner.log("warning: no GPS and no ground control points: the model's scale and north are unknown; "
+                   "tiles and segment will refuse it. " + SCALE_REMEDY)
     rec = pycolmap.Reconstruction(str(run_dir / "sparse" / "model"))
 
     cameras, images, _ = read_model(run_dir / "sparse" / "model")
@@ -99,21 +123,36 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
             aoi = area_of_interest(images, points, config.mesh.crop_margin)
             cloud = fuse_depth_maps([maps[v.name].depth for v in views], [v.image for v in views], [v.camera for v in views],
                                     [v.pose for v in views], config.mesh, normals=[maps[v.name].normal for v in views], aoi=aoi)
-            write_point_cloud(tmp / "fused.ply", cloud)
+            write_point_cloud(tmp / "fused.ply", cloud, comments=georef.ply_comments())
             if len(cloud) == 0:
                 raise ReconstructError(f"{run_dir / 'dense'}: the depth maps hold no consistent depth; nothing to mesh")
             vertices, faces = poisson_mesh(cloud, config.mesh, aoi)
-            write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces)
+            write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces, comments=georef.ply_comments())
             stats.update(points=int(len(cloud.points)), vertices=int(len(vertices)), faces=int(len(faces)))
 
     return write_report(run_dir, image_dir, runner, sparse_record, config)
 
 
+def resolve_gcps(image_dir: Path, config: ReconstructConfig):
+    """The ground control points of a run (:class:`~rooftops.recon.gcp.GcpFile`
+    or None) and a line saying where they came from: ``georeference.gcp``
+    (``--gcp``), else a ``gcp_list.txt`` in IMAGE_DIR or its parent."""
+    from rooftops.recon.gcp import find_gcp_file, read_gcp_file
+
+    given = config.georeference.gcp
+    path = Path(given) if given else find_gcp_file(image_dir)
+    if path is None:
+        return None, "ground control points: none (no gcp_list.txt in the image folder or its parent)"
+    if not path.is_file():
+        raise ReconstructError(f"{path}: ground-control-point file not found (reconstruct.georeference.gcp / --gcp)")
+    gcps = read_gcp_file(path)
+    return gcps, (f"ground control points: {len(gcps.points)} GCPs, {len(gcps.observations)} observations, "
+                  f"{gcps.crs_name} ({path}{'' if given else ', found beside the images'})")
+
+
 def write_image_list(path: Path, image_set) -> None:
     """Stage 1's output: every scanned image with its size, camera group, EXIF and status."""
-    rows = [{"name": im.name, "width": im.width, "height": im.height, "camera": im.camera,
-             "gps": list(im.gps) if im.gps else None, "focal_mm": im.focal_mm, "status": im.status}
-            for im in (image_set.scanned or image_set.images)]
+    rows = [im.row() for im in (image_set.scanned or image_set.images)]
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps({"images": rows, "skipped": [list(x) for x in image_set.skipped],
                                "rig_groups": image_set.rig_groups()}, indent=1))
@@ -142,11 +181,20 @@ def write_report(run_dir: Path, image_dir: Path, runner: StageRunner, sparse_rec
     from rooftops.recon.report import report_markdown
 
     stages = {s: json.loads((run_dir / s / "stage.json").read_text()) for s in ("sparse", "dense", "mesh") if (run_dir / s / "stage.json").exists()}
+    st = sparse_record["stats"]
+    georeference = {**st["georeference"],
+                    **{k: st[k] for k in ("alignment", "gcp_file", "gcps", "gcp_rms_m", "gcp_loo_rms_m", "gps_after_gcp",
+                                          "gps_residual_median_m", "gps_residual_rms_m", "gps_residual_max_m",
+                                          "disagreeing") if k in st}}
+    if st["georeference"]["method"] == "none":
+        georeference["note"] = "scale and north unknown (no GPS, no ground control points): " + SCALE_REMEDY
     report = {
         "rooftops_version": __version__,
         "images": str(image_dir),
         "run": str(run_dir),
-        "sparse": sparse_record["stats"],
+        "georeference": georeference,
+        "status": "refused: the model disagrees with its GPS" if st.get("disagreeing") else "ok",
+        "sparse": st,
         "stages": {s: {"seconds": r["seconds"], "peak_rss_gib": r["peak_rss_gib"], **({"stats": r["stats"]} if s != "sparse" else {})}
                    for s, r in stages.items()},
         "mesh": {"ply": "mesh/mesh.ply", "obj": "mesh/mesh.obj"},

@@ -14,8 +14,8 @@ and returns a :class:`Sparse` model:
 3. **mapping** (:mod:`rooftops.recon.mapping`) — incremental (or global) SfM;
    the model with the most registered images is kept.  A rig with unknown
    sensor poses is applied only now (:func:`~rooftops.recon.mapping.estimate_rig`).
-4. **alignment** (:mod:`rooftops.recon.georeference`) — to a local ENU frame
-   with GPS, levelled without.
+4. **alignment** (:mod:`rooftops.recon.georeference`) — into a real CRS with
+   GCPs or GPS (CRS minus an offset), levelled without.
 5. the aligned model is written as a COLMAP binary model to ``work_dir/model``.
 """
 
@@ -33,7 +33,9 @@ import pycolmap
 
 from rooftops.recon.colmap import colmap_log_level, registered_images
 from rooftops.recon.features import extract_features, reset_database
-from rooftops.recon.georeference import FRAME_ENU, align_reconstruction
+from rooftops.core.georef import Georeference
+from rooftops.recon.gcp import align_to_gcps
+from rooftops.recon.georeference import align_reconstruction
 from rooftops.recon.images import ImageSet, ReconstructError, format_names
 from rooftops.recon.mapping import apply_rig, estimate_rig, map_images, rig_stats
 from rooftops.recon.matching import choose_matching, match_images
@@ -50,19 +52,16 @@ STATS_DECIMALS = 4
 class Sparse:
     """The sparse model of :func:`run_sfm`.
 
-    reconstruction : the registered cameras and 3D points; in a local ENU frame
-                     (metres, x east, y north, z up, about ``origin``) when the
-                     images have GPS, else z up with arbitrary scale and heading
-    origin         : (lat_deg, lon_deg, alt_m) of the ENU origin (mean GPS
-                     position), or None without GPS
-    frame          : :data:`FRAME_ENU` or :data:`FRAME_ARBITRARY_UP`
+    reconstruction : the registered cameras and 3D points in the model frame
+                     of ``georeference`` (CRS coordinates minus an offset with
+                     GCPs or GPS; z up, scale and heading arbitrary without)
+    georeference   : :class:`~rooftops.core.georef.Georeference`
     stats          : figures of the run (see :func:`run_sfm`)
     unregistered   : names of the usable images that are not in the model
     """
 
     reconstruction: pycolmap.Reconstruction
-    origin: tuple[float, float, float] | None
-    frame: str
+    georeference: Georeference
     stats: dict = field(default_factory=dict)
     unregistered: list[str] = field(default_factory=list)
 
@@ -92,7 +91,34 @@ def _round(value):
     return value
 
 
-def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig: Rig | None = None) -> Sparse:
+def _place_disagreeing(rec, database, image_dir, work_dir, image_set, georef, config, align_stats):
+    """:func:`~rooftops.recon.blocks.place_disagreeing`, then the GPS residuals
+    of the repaired model; the images still disagreeing are those the repair
+    could not place plus any now further than ``gps_accuracy_m``."""
+    from rooftops.recon.blocks import place_disagreeing
+    from rooftops.recon.georeference import gps_disagreement
+
+    accuracy = float(config.georeference.gps_accuracy_m)
+    gps_names, gps = image_set.gps_array()
+    gps_model = dict(zip(gps_names, georef.from_wgs84(np.asarray(gps, np.float64).reshape(-1, 3))))
+    before = {d["name"]: d for d in align_stats["disagreeing"]}
+    rec, repair = place_disagreeing(rec, database, image_dir, work_dir, list(before), gps_model, config, accuracy,
+                                    int(config.seed))
+    ims = [im for im in registered_images(rec) if im.name in gps_model]
+    names = [im.name for im in ims]
+    res, bad = gps_disagreement(names, np.array([im.projection_center() for im in ims]).reshape(-1, 3),
+                                np.array([gps_model[n] for n in names]).reshape(-1, 3), accuracy)
+    still = bad + [before.get(n, {"name": n, "residual_m": None}) for n in repair["not_placed"]]
+    out = {**align_stats, "repair": repair, "disagreeing": still,
+           "gps_residual_median_m": float(np.median(res)), "gps_residual_max_m": float(res.max()),
+           "gps_residual_rms_m": float(np.sqrt(np.mean(res**2))),
+           "alignment": align_stats["alignment"] + f"; {len(repair['placed'])} disagreeing images re-mapped on "
+                                                  f"their own and placed by their GPS"}
+    return rec, out
+
+
+def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig: Rig | None = None,
+            gcps=None) -> Sparse:
     """Features, matching, mapping and alignment of ``image_set``.
 
     Parameters
@@ -113,6 +139,9 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig
     rig
         Optional :class:`~rooftops.recon.rig.Rig` (:func:`~rooftops.recon.rig.resolve_rig`);
         used unless ``mapping.use_rig`` is false.
+    gcps
+        Optional :class:`~rooftops.recon.gcp.GcpFile`: ground control points
+        (they override the GPS).
 
     Returns
     -------
@@ -120,8 +149,9 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig
     registered_fraction, mean_reprojection_error_px, mean_track_length,
     points3d, mean_observations_per_image, keypoints_per_image_mean,
     matching_mode / matching_reason, pairs_matched, pairs_verified, mapper,
-    models, cameras ({group: {model, params}}), frame, alignment,
-    gps_residual_median_m / gps_residual_max_m (with GPS), nadir_tilt_deg,
+    models, cameras ({group: {model, params}}), georeference, alignment,
+    gps_residual_median_m / gps_residual_max_m (with GPS), gcps / gcp_rms_m /
+    gcp_loo_rms_m / gps_after_gcp (with GCPs), disagreeing, nadir_tilt_deg,
     rig ({used, and with a rig: source, poses ("given" / "estimated"),
     refined, rigs, sensors, frames, images_in_frames, sensor_from_rig}),
     seconds ({features, matching, mapping, alignment, write}, and rig with
@@ -225,14 +255,29 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig
                 )
 
             t0 = step("alignment")
-            origin, frame, align_stats = align_reconstruction(rec, image_set, int(config.seed))
+            if gcps is not None:
+                georef, align_stats = align_to_gcps(rec, image_set, gcps, config.georeference, int(config.seed))
+            else:
+                georef, align_stats = align_reconstruction(rec, image_set, config.georeference, int(config.seed))
             seconds["alignment"] = time.perf_counter() - t0
-            note = (
-                f"(GPS residuals median {align_stats['gps_residual_median_m']:.2f} m)"
-                if frame == FRAME_ENU
-                else "(no GPS: z up, arbitrary scale)"
-            )
+            note = {"gps": lambda: f"(GPS, {georef.crs}: residuals median {align_stats['gps_residual_median_m']:.2f} m)",
+                    "gcp": lambda: f"(GCPs, {georef.crs}: RMS {align_stats['gcp_rms_m']:.3f} m)",
+                    "scale": lambda: "(no GPS or GCPs: scaled as configured, position and heading arbitrary)",
+                    "none": lambda: "(no GPS or GCPs: z up, scale and north unknown)"}[georef.method]()
+            if align_stats.get("disagreeing"):
+                note += f"; {len(align_stats['disagreeing'])} images disagree with their GPS"
             progress.done(note)
+            if align_stats.get("disagreeing") and georef.method == "gps":
+                t0 = step(f"re-mapping the {len(align_stats['disagreeing'])} images that disagree with their GPS")
+                rec, align_stats = _place_disagreeing(rec, database, image_dir, work_dir, image_set, georef,
+                                                      config, align_stats)
+                seconds["re-mapping"] = time.perf_counter() - t0
+                registered = {im.name for im in registered_images(rec)}
+                unregistered = [n for n in names if n not in registered]
+                fraction = len(registered) / len(names)
+                r = align_stats["repair"]
+                progress.done(f"({len(r['placed'])} of {len(r['tried'])} placed by their GPS; "
+                              f"{len(align_stats['disagreeing'])} still disagree)")
 
             t0 = step("writing the model")
             model_dir = work_dir / MODEL_NAME
@@ -261,8 +306,8 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig
         cameras=dict(sorted(by_camera.items())),
         rig={**rig_record, **(rig_stats(rec, [c["image_prefix"] for r in rig.configs for c in r["cameras"]])
                               if rig_record["used"] else {})},
-        frame=frame,
+        georeference=georef.to_dict(),
         **align_stats,
         seconds=seconds,
     )
-    return Sparse(reconstruction=rec, origin=origin, frame=frame, stats=_round(stats), unregistered=unregistered)
+    return Sparse(reconstruction=rec, georeference=georef, stats=_round(stats), unregistered=unregistered)

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from rooftops.core.camera import Camera, Pose, fit_camera, pixel_rays, to_world
+from rooftops.recon.images import read_image
 
 #: Camera coordinate of the centre of pixel 0 (OpenCV image functions put it at 0)
 PIXEL_CENTRE = 0.5
@@ -58,6 +59,9 @@ def load_views(cameras: dict[int, Camera], images: Sequence, image_dir, max_imag
     image_dir      : folder the names are relative to
     max_image_size : longest side (px) of the returned images (never upscaled)
 
+    Pixels are read by :func:`rooftops.recon.images.read_image`: as stored,
+    the EXIF orientation ignored, as COLMAP read them for the cameras.
+
     Returns one :class:`View` per image, in order.  The undistorted camera keeps
     the focal lengths and principal point; downscaling by (sx, sy) = (w'/w, h'/h)
     scales them (pixel-corner origin, so ``cx' = cx * sx``).
@@ -68,12 +72,9 @@ def load_views(cameras: dict[int, Camera], images: Sequence, image_dir, max_imag
     for _, camera_id, name, pose in images:
         cam = cameras[camera_id]
         path = image_dir / name
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise FileNotFoundError(f"{path}: cannot be read as an image")
-        if bgr.shape[:2] != (cam.height, cam.width):
-            raise ValueError(f"{path}: image is {bgr.shape[1]}x{bgr.shape[0]}, camera {camera_id} is {cam.width}x{cam.height}")
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        rgb = read_image(path)  # as stored, EXIF orientation ignored (as COLMAP reads it)
+        if rgb.shape[:2] != (cam.height, cam.width):
+            raise ValueError(f"{path}: image is {rgb.shape[1]}x{rgb.shape[0]}, camera {camera_id} is {cam.width}x{cam.height}")
         mask = None
         if cam.model != "PINHOLE":
             if camera_id not in maps:

@@ -2,7 +2,9 @@
 
 Layout of DIR::
 
-    images/<camera>/<exposure>.jpg   5-camera rig images, EXIF focal length + GPS
+    images/<camera>/<exposure>.jpg   5-camera rig images, EXIF focal length + GPS (unless
+                                     flight.gps is false) + Orientation (imaging.exif_orientation
+                                     other than 1; the pixels are the sensor's either way)
     images/rig_config.json           the rig in COLMAP's rig-config format (image_prefix
                                      <camera>/, nadir the reference sensor, the exact
                                      cam_from_rig poses of gt/sparse/rigs.txt): where
@@ -12,6 +14,11 @@ Layout of DIR::
     gt/sparse/                       the true cameras in COLMAP's text model (cameras,
                                      images, rigs, frames; same local frame)
     gt/depth/<camera>_<exposure>.npy depth maps (float32, along the optical axis, 0 = sky)
+    gcp_list.txt                     with scene.gcps > 0: the ground markers' observations in
+                                     OpenDroneMap's format (EPSG line, then per observation
+                                     "geo_x geo_y geo_z pixel_x pixel_y image_name gcp_name";
+                                     UTM zone of the origin; ODM pixels = COLMAP coordinates
+                                     - 0.5; see rooftops.synth.markers)
     manual_counts.csv                roof planes per building, for `rooftops evaluate --counts`
     contact.jpg                      contact sheet: each camera's view nearest the buildings
     dataset.json                     everything above: generator version, seed, configuration,
@@ -64,6 +71,8 @@ EXIF_UNIT_MM = 4
 #: the rig configuration beside the images (COLMAP's rig-config JSON; the name
 #: ``rooftops reconstruct`` looks for in an image folder)
 RIG_CONFIG_NAME = "rig_config.json"
+#: OpenDroneMap's ground-control-point file, beside images/ (the image folder's parent)
+GCP_LIST_NAME = "gcp_list.txt"
 
 
 def focal_plane_tags(cam) -> dict:
@@ -83,6 +92,7 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
     from rooftops.core.exif import write_jpeg
     from rooftops.core.geodesy import enu_to_wgs84
     from rooftops.synth.imaging import SceneRenderer
+    from rooftops.synth.markers import marker_observations, write_gcp_list
 
     log = (lambda msg: print(f"[rooftops synth] {msg}", file=sys.stderr, flush=True)) if progress else (lambda msg: None)
     t0 = time.perf_counter()
@@ -94,8 +104,11 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
     log(f"{name}: {len(scene.faces)} faces, {len(scene_spec.buildings)} building(s), {plan.n_images} images "
         f"({len(plan.exposures)} exposures x {len(CAMERAS)} cameras) at {plan.altitude:.1f} m")
     im = config.imaging
+    markers = dataset_markers(scene, plan, config)
     renderer = SceneRenderer(scene.vertices, scene.faces, scene.material, config.seed,
-                             sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows)
+                             sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows,
+                             markers=markers[:, :2], marker_size=config.scene.gcp_size_m)
+    orientation = im.exif_orientation if im.exif_orientation != 1 else None
     depth_at = set(np.linspace(0, plan.n_images - 1, im.depth_views).round().astype(int).tolist()) if im.depth_views else set()
     centres = np.array([e.centre for e in plan.exposures])
     roof = scene.vertices[scene.faces[scene.plane >= 0].reshape(-1)]
@@ -111,8 +124,9 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
                 rel = image_name(cam_name, e.index)
                 (tmp / "images" / cam_name).mkdir(parents=True, exist_ok=True)
                 write_jpeg(tmp / "images" / rel, image, focal_mm=cam.focal_mm, focal_35mm=None,
-                           gps=tuple(float(x) for x in gps[e.index]), model=f"synthetic-rig-{cam_name}",
-                           datetime=CAPTURE_DATETIME, quality=im.jpeg_quality, extra=focal_plane_tags(cam))
+                           gps=tuple(float(x) for x in gps[e.index]) if config.flight.gps else None,
+                           model=f"synthetic-rig-{cam_name}", datetime=CAPTURE_DATETIME, quality=im.jpeg_quality,
+                           orientation=orientation, extra=focal_plane_tags(cam))
                 if k in depth_at:
                     (tmp / "gt" / "depth").mkdir(parents=True, exist_ok=True)
                     np.save(tmp / "gt" / "depth" / f"{cam_name}_{e.index:04d}.npy", depth)
@@ -145,10 +159,59 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
             writer.writeheader()
             writer.writerows(rows)
         write_contact_sheet(tmp / "contact.jpg", thumbs)
-        record = dataset_record(name, scene, plan, config, origin, images, rows, cams)
+        gcps = None
+        if len(markers):
+            views = [(img["name"], img["camera"], cams[img["camera"]], plan.exposures[img["exposure"]].poses[img["camera"]])
+                     for img in images]
+            sc = config.scene
+            obs = marker_observations(renderer, views, markers, sc.gcp_size_m, sc.gcp_max_views, sc.gcp_pixel_noise_px,
+                                      config.seed)
+            gcps = gcp_record(markers, origin, obs)
+            write_gcp_list(tmp / GCP_LIST_NAME, gcps["gcp_list"]["crs"], np.array([g["crs_xyz"] for g in gcps["gcps"]]),
+                           [g["name"] for g in gcps["gcps"]], obs)
+            few = [g["name"] for g in gcps["gcps"] if g["observations"] < 2]
+            log(f"{len(markers)} ground control points, {len(obs)} observations -> {GCP_LIST_NAME}"
+                + (f" (seen in fewer than 2 images: {', '.join(few)})" if few else ""))
+        record = dataset_record(name, scene, plan, config, origin, images, rows, cams, gcps)
         (tmp / "dataset.json").write_text(json.dumps(record, indent=1))
     log(f"done: {plan.n_images} images in {time.perf_counter() - t0:.1f} s -> {out}")
     return record
+
+
+def dataset_markers(scene: Scene, plan: FlightPlan, config: SynthConfig) -> np.ndarray:
+    """(g, 3) ENU centres of the ground-control markers (``scene.gcps`` of them;
+    (0, 3) when none), placed over the flown area (the exposure centres' extent)."""
+    from rooftops.synth.markers import place_markers
+
+    if config.scene.gcps <= 0:
+        return np.zeros((0, 3))
+    centres = np.array([e.centre for e in plan.exposures])
+    return place_markers(scene, centres[:, :2].min(axis=0), centres[:, :2].max(axis=0), config.scene.gcps,
+                         config.scene.gcp_size_m, config.seed)
+
+
+def gcp_record(markers: np.ndarray, origin, observations) -> dict:
+    """dataset.json's ``gcps`` (per marker: ``name``, ``enu`` (3,) m, ``wgs84`` (lat,
+    lon deg, ellipsoidal height m), ``crs`` (the UTM zone of the origin,
+    ``EPSG:<code>``), ``crs_xyz`` (easting, northing, height m) and its number of
+    ``observations``) and ``gcp_list`` (file, crs, pixel convention, observations)."""
+    from rooftops.core.geodesy import enu_to_wgs84
+    from rooftops.core.georef import crs_name, utm_crs, wgs84_to_crs
+    from rooftops.synth.markers import ODM_PIXEL_SHIFT, marker_names
+
+    crs = utm_crs(origin[0], origin[1])
+    name = crs_name(crs)
+    lla = enu_to_wgs84(markers, origin).reshape(-1, 3)
+    geo = wgs84_to_crs(lla, crs).reshape(-1, 3)
+    counts = np.bincount(np.array([o.marker for o in observations], dtype=int), minlength=len(markers))
+    return {
+        "gcps": [{"name": n, "enu": [float(v) for v in markers[i]], "wgs84": [float(v) for v in lla[i]], "crs": name,
+                  "crs_xyz": [float(v) for v in geo[i]], "observations": int(counts[i])}
+                 for i, n in enumerate(marker_names(len(markers)))],
+        "gcp_list": {"file": GCP_LIST_NAME, "crs": name, "observations": len(observations),
+                     "pixel_convention": f"OpenDroneMap/OpenSfM: COLMAP image coordinates - {ODM_PIXEL_SHIFT} "
+                                         "(pixel (0, 0) is the centre of the top-left pixel)"},
+    }
 
 
 def write_rig_config(path: Path, model: Path, prefixes: dict[int, str]) -> None:
@@ -207,8 +270,12 @@ def write_contact_sheet(path: Path, thumbs: dict) -> None:
         cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 88])
 
 
-def dataset_record(name, scene: Scene, plan: FlightPlan, config: SynthConfig, origin, images, rows, cams) -> dict:
-    return {
+def dataset_record(name, scene: Scene, plan: FlightPlan, config: SynthConfig, origin, images, rows, cams, gcps=None) -> dict:
+    files = {"images": "images/", "rig_config": f"images/{RIG_CONFIG_NAME}", "scene_mesh": "gt/scene.ply", "colmap_model": "gt/sparse/",
+             "depth_maps": "gt/depth/", "manual_counts": "manual_counts.csv", "contact_sheet": "contact.jpg"}
+    if gcps is not None:
+        files["gcp_list"] = GCP_LIST_NAME
+    record = {
         "format": "rooftops.synthetic",
         "format_version": 1,
         "generator": f"rooftops {__version__}",
@@ -227,14 +294,17 @@ def dataset_record(name, scene: Scene, plan: FlightPlan, config: SynthConfig, or
             "altitude": plan.altitude, "along_spacing": plan.along_spacing, "line_spacing": plan.line_spacing,
             "front_overlap": plan.front_overlap, "side_overlap": plan.side_overlap,
             "exposures": len(plan.exposures), "images": plan.n_images,
+            "gps_exif": bool(config.flight.gps), "exif_orientation": int(config.imaging.exif_orientation),
         },
         "cameras": {c: {"model": cam.model, "width": cam.width, "height": cam.height, "params": cam.params,
                         "focal_mm": cam.focal_mm} for c, cam in cams.items()},
         "images": images,
-        "files": {"images": "images/", "rig_config": f"images/{RIG_CONFIG_NAME}", "scene_mesh": "gt/scene.ply", "colmap_model": "gt/sparse/",
-                  "depth_maps": "gt/depth/", "manual_counts": "manual_counts.csv", "contact_sheet": "contact.jpg"},
+        "files": files,
         "counts": rows,
     }
+    if gcps is not None:
+        record.update(gcps)
+    return record
 
 
 def _jsonable(x):
@@ -256,8 +326,10 @@ def render_contact_sheet(path, scene_spec: SceneSpec, config: SynthConfig = Synt
     plan = flight_plan(fp.min(axis=0), fp.max(axis=0), config.rig, config.flight, config.seed)
     cams = rig_cameras(config.rig)
     im = config.imaging
+    markers = dataset_markers(scene, plan, config)
     renderer = SceneRenderer(scene.vertices, scene.faces, scene.material, config.seed,
-                             sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows)
+                             sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows,
+                             markers=markers[:, :2], marker_size=config.scene.gcp_size_m)
     roof = scene.vertices[scene.faces[scene.plane >= 0].reshape(-1)]
     views = contact_views(plan, cams, np.r_[fp.mean(axis=0), roof[:, 2].mean() if len(roof) else 0.0])
     thumbs = {c: renderer.render(cams[c], plan.exposures[views[c]].poses[c], im.samples)[0] for c in CAMERAS}

@@ -37,7 +37,7 @@ import numpy as np
 
 from rooftops.core.camera import Camera, Pose, camera_rays, pixel_rays
 from rooftops.core.topology import face_normals
-from rooftops.synth.texture import MATERIALS, albedo_planar
+from rooftops.synth.texture import MATERIALS, albedo_planar, paint_markers
 
 #: default sun: azimuth clockwise from north and elevation above the horizon
 SUN_AZIMUTH_DEG = 145.0
@@ -160,6 +160,9 @@ class SceneRenderer:
     seed          : texture seed (same seed, same scene -> byte-identical renders)
     sun_azimuth_deg, sun_elevation_deg : sun position (azimuth clockwise from north)
     shadows       : cast shadow rays (hard shadows); off: sun term without occlusion
+    markers       : (g, 2) float ground-control markers (x, y centres, m) painted on
+                    the level ground as 2 x 2 checkerboards of side ``marker_size`` (m)
+                    (:func:`rooftops.synth.texture.paint_markers`); None: none
 
     Cars (material "car") get one body colour per connected component (its
     centroid is the texture's anchor).  Texture coordinates are float32 world
@@ -181,6 +184,8 @@ class SceneRenderer:
         sun_azimuth_deg: float = SUN_AZIMUTH_DEG,
         sun_elevation_deg: float = SUN_ELEVATION_DEG,
         shadows: bool = True,
+        markers=None,
+        marker_size: float = 1.0,
     ):
         import open3d as o3d
 
@@ -204,6 +209,8 @@ class SceneRenderer:
         self.seed = int(seed)
         self.sun = sun_direction(sun_azimuth_deg, sun_elevation_deg).astype(np.float32)
         self.shadows = bool(shadows)
+        self.markers = None if markers is None or not len(markers) else np.asarray(markers, np.float64).reshape(-1, 2)
+        self.marker_size = float(marker_size)
         self._o3d = o3d
         self._face_normal = face_normals(np.asarray(vertices, np.float64), np.asarray(faces))[0].astype(np.float32)
         self._scene = o3d.t.geometry.RaycastingScene()
@@ -276,6 +283,20 @@ class SceneRenderer:
         self.timings["total"] = time.perf_counter() - start
         return image, depth
 
+    def visible(self, centre, points, tolerance: float = 0.05) -> np.ndarray:
+        """(k,) bool: world points (k, 3) seen from ``centre`` (3,): the ray
+        towards each point hits nothing nearer than ``tolerance`` (m) before it."""
+        o3d = self._o3d
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        origin = np.asarray(centre, np.float64) - self.offset
+        d = points - np.asarray(centre, np.float64)
+        dist = np.linalg.norm(d, axis=1)
+        rays = np.empty((len(points), 6), dtype=np.float32)
+        rays[:, :3] = origin
+        rays[:, 3:] = d / np.maximum(dist, 1e-12)[:, None]
+        t = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))["t_hit"].numpy()
+        return t >= dist - tolerance
+
     def _clock(self, stage: str, since: float) -> None:
         self.timings[stage] += time.perf_counter() - since
 
@@ -340,6 +361,8 @@ class SceneRenderer:
         if self._face_anchor is not None and (mat == MATERIALS.index("car")).any():
             anchor = np.take(self._face_anchor, np.take(prim, idx), axis=0).T
         colour = albedo_planar(mat, world, nrm, self.seed, footprint, anchor)
+        if self.markers is not None:
+            paint_markers(colour, world, nrm, footprint, self.markers, self.marker_size)
         self._clock("texture", t0)
 
         t0 = time.perf_counter()

@@ -496,6 +496,51 @@ def albedo(material, points, normals, seed: int, footprint=None, anchor=None) ->
     return np.ascontiguousarray(albedo_planar(material, points.T, normals.T, seed, footprint, anchor_t).T)
 
 
+#: albedo of the black and the white squares of a ground marker (matt paint)
+MARKER_BLACK, MARKER_WHITE = np.float32(0.04), np.float32(0.92)
+#: a point belongs to the ground (where markers are painted) when its height is below
+#: this (m) and its normal's z component above MARKER_LEVEL_NZ
+MARKER_GROUND_Z, MARKER_LEVEL_NZ = 0.02, 0.99
+
+
+def paint_markers(colour: np.ndarray, points_t: np.ndarray, normals_t: np.ndarray, footprint, centres, size: float) -> np.ndarray:
+    """Paint ground-control markers into albedo, in place: 2 x 2 black-and-white
+    checkerboards of side ``size`` (m), axis-aligned, on the level ground (z = 0).
+
+    colour    : (3, k) float32 albedo (modified and returned)
+    points_t  : (3, k) float32 world points; normals_t (3, k) unit normals (camera side)
+    footprint : (k,) pixel footprint on the surface (m) or None (sharp edges)
+    centres   : (m, 2) marker centres (x, y) in metres: the checkerboard's
+                middle corner, where the quadrants meet (the north-east and
+                south-west quadrants are white)
+
+    The squares are box-filtered over the footprint (anti-aliased, like the
+    rest of the texture), so a marker's centre is sharp at any scale.
+    """
+    centres = np.asarray(centres, dtype=np.float32).reshape(-1, 2)
+    if not len(centres) or not points_t.shape[1]:
+        return colour
+    h = np.float32(0.5 * size)
+    ground = np.flatnonzero((np.abs(points_t[2]) < MARKER_GROUND_Z) & (normals_t[2] > MARKER_LEVEL_NZ))
+    if not len(ground):
+        return colour
+    x, y = np.take(points_t[0], ground), np.take(points_t[1], ground)
+    f = np.full(len(ground), np.float32(1e-4)) if footprint is None else np.maximum(np.take(footprint, ground), np.float32(1e-4))
+    for cx, cy in centres:
+        near = np.flatnonzero((np.abs(x - cx) < h + f) & (np.abs(y - cy) < h + f))
+        if not len(near):
+            continue
+        dx, dy, fn = np.take(x, near) - cx, np.take(y, near) - cy, np.take(f, near)
+        cover = np.clip((h - np.abs(dx)) / fn + 0.5, 0.0, 1.0) * np.clip((h - np.abs(dy)) / fn + 0.5, 0.0, 1.0)
+        white = 0.5 + 0.5 * np.clip(2.0 * dx / fn, -1.0, 1.0) * np.clip(2.0 * dy / fn, -1.0, 1.0)
+        paint = MARKER_BLACK + (MARKER_WHITE - MARKER_BLACK) * white
+        at = ground[near]
+        for a in range(3):
+            c = np.take(colour[a], at)
+            colour[a, at] = c + (paint - c) * cover
+    return colour
+
+
 def luminance(rgb: np.ndarray) -> np.ndarray:
     """(..., 3) RGB -> (...) Rec. 601 luminance."""
     return np.asarray(rgb, dtype=np.float32) @ LUMA
