@@ -29,6 +29,8 @@ image_folders: []
 #   images         a folder of images (nadir + obliques, GPS EXIF used)  } exactly one
 #   mesh           a ready mesh (PLY/OBJ/OFF/STL/glTF): no reconstruction } of the two
 #   rig            optional: COLMAP rig configuration (JSON) of the images
+#   gcp            optional: ground control points (OpenDroneMap's gcp_list.txt) of the
+#                  images; empty: a gcp_list.txt in the images folder or its parent
 #   manual_planes  optional: manually counted roof planes (the count table)
 #   labels         optional: ground truth, a PLY with an integer face property
 #                  (evaluate.label_property) in the frame of the mesh / reconstruction

@@ -70,17 +70,17 @@ def _check(path, kind: str = "dir") -> None:
 
 def _segment(args) -> int:
     from rooftops.config import load_config
-    from rooftops.core.mesh import read_mesh
+    from rooftops.core.mesh import read_georeferenced_mesh
     from rooftops.core.progress import Progress
     from rooftops.export.segmentation import write_segmentation
     from rooftops.segment.pipeline import segment_mesh
 
     _check(args.output)
     config = load_config(args.config, args.set, up=args.up, seed=args.seed)
-    vertices, faces = read_mesh(args.mesh)
+    vertices, faces, georeference = read_georeferenced_mesh(args.mesh)
     progress = Progress(quiet=args.quiet)
     try:
-        seg = segment_mesh(vertices, faces, config, progress, name=str(args.mesh))
+        seg = segment_mesh(vertices, faces, config, progress, name=str(args.mesh), georeference=georeference)
         paths = write_segmentation(args.output, seg, args.mesh)
     except BaseException:
         progress.fail()
@@ -190,6 +190,10 @@ def _reconstruct(args) -> int:
         import dataclasses
 
         config = dataclasses.replace(config, images=dataclasses.replace(config.images, rig=str(args.rig)))
+    if args.gcp is not None:
+        import dataclasses
+
+        config = dataclasses.replace(config, georeference=dataclasses.replace(config.georeference, gcp=str(args.gcp)))
     report = reconstruct(args.images, args.output, config, quiet=args.quiet)
     if not args.quiet:
         s = report["sparse"]
@@ -289,8 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     jn.add_argument("tiles", type=Path, help="tiles folder of 'rooftops tiles'")
     jn.add_argument("buildings", type=Path, help="folder of the tiles' 'rooftops segment' OUTDIRs, one per tile name")
     jn.add_argument("-o", "--output", type=Path, required=True, help="output folder (the scene's segments.ply, roofs.json, ...)")
-    jn.add_argument("--reconstruction", type=Path, help="reconstruction.json of 'rooftops reconstruct' (or a synthetic "
-                    "dataset.json): its origin puts roofs.geojson in WGS84 longitude/latitude")
+    jn.add_argument("--reconstruction", type=Path, help="reconstruction.json of 'rooftops reconstruct' (its georeference; "
+                    "the mesh's own PLY comments serve without it) or a synthetic dataset.json (its ENU origin): "
+                    "roofs.geojson in WGS84 longitude/latitude")
     jn.add_argument("--mesh", type=Path, help="the mesh the tiles were cut from (default: the one tiles.json names)")
     jn.set_defaults(func=_join)
 
@@ -300,6 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("-o", "--output", type=Path, required=True, help="run folder (finished stages are reused)")
     rc.add_argument("--rig", type=Path, metavar="RIG.json",
                     help="camera rig in COLMAP's rig_config.json format (images.rig; default: IMAGES/rig_config.json if there is one)")
+    rc.add_argument("--gcp", type=Path, metavar="FILE",
+                    help="ground control points in OpenDroneMap's gcp_list.txt format (georeference.gcp; default: a "
+                         "gcp_list.txt in IMAGES or its parent, if any)")
     rc.set_defaults(func=_reconstruct)
 
     sy = sub.add_parser("synth", help="render a synthetic oblique UAV dataset with exact ground truth", parents=[_options(
@@ -326,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from rooftops.config import ConfigError
+    from rooftops.core.georef import CRSError, ScaleUnknownError
     from rooftops.core.jsonio import ArtefactError
     from rooftops.core.mesh import MeshError
     from rooftops.core.outputs import OutputError
@@ -344,7 +353,7 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except (MeshError, ConfigError, EvaluationError, ReconstructError, SummaryError, TileError, OutputError,
-            ArtefactError) as exc:
+            ArtefactError, ScaleUnknownError, CRSError) as exc:
         print(f"rooftops: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as exc:

@@ -78,7 +78,16 @@ def _bad_inputs(tmp):
     trimesh.PointCloud(np.random.default_rng(0).random((100, 3))).export(cloud)
     garbage = tmp / "garbage.stl"
     garbage.write_bytes(b"\x00\x01 this is not a mesh" * 10)
+    from rooftops.core.georef import Georeference
+    from rooftops.core.plyio import write_ply
+
+    unscaled = tmp / "unscaled.ply"  # reconstructed without GPS or GCPs
+    write_ply(unscaled, b.vertices, b.faces, comments=Georeference("none").ply_comments())
+    badgeo = tmp / "badgeo.ply"
+    write_ply(badgeo, b.vertices, b.faces, comments=["rooftops-georeference method gps", "rooftops-georeference offset 1 2 3"])
     return {
+        "arbitrary scale": (unscaled, "unscaled.ply: the model's scale and north are unknown"),
+        "bad georeference": (badgeo, "badgeo.ply: bad rooftops-georeference comments"),
         "empty": (empty, "empty"),
         "truncated": (truncated, "truncated.ply"),
         "nan": (nan, "NaN"),
@@ -89,7 +98,8 @@ def _bad_inputs(tmp):
     }
 
 
-@pytest.mark.parametrize("case", ["empty", "truncated", "nan", "one triangle", "point cloud", "missing", "garbage"])
+@pytest.mark.parametrize("case", ["empty", "truncated", "nan", "one triangle", "point cloud", "missing", "garbage",
+                                  "arbitrary scale", "bad georeference"])
 def test_bad_input_exits_2_and_writes_nothing(tmp_path, case):
     path, message = _bad_inputs(tmp_path)[case]
     out = tmp_path / "out"
@@ -111,3 +121,22 @@ def test_bad_config_exits_2(tmp_path, small_building):
         capture_output=True, text=True,
     )
     assert proc.returncode == 2 and "unknown configuration key 'merge.nope'" in proc.stderr
+
+
+def test_reconstruct_gcp_option(tmp_path, monkeypatch):
+    """`rooftops reconstruct --gcp FILE` sets reconstruct.georeference.gcp (over the config file's)."""
+    import rooftops.recon.pipeline as pipeline
+
+    seen = {}
+
+    def fake(images, output, config, quiet=False):
+        seen["config"] = config
+        return {"sparse": {"registered": 0, "images_usable": 0, "mean_reprojection_error_px": 0.0}}
+
+    monkeypatch.setattr(pipeline, "reconstruct", fake)
+    (tmp_path / "images").mkdir()
+    gcp = tmp_path / "gcp_list.txt"
+    args = ["reconstruct", str(tmp_path / "images"), "-o", str(tmp_path / "run"), "--quiet"]
+    assert main(args + ["--gcp", str(gcp), "--set", "georeference.gcp=other.txt"]) == 0
+    assert seen["config"].georeference.gcp == str(gcp)
+    assert main(args) == 0 and seen["config"].georeference.gcp is None

@@ -143,3 +143,106 @@ def test_outdir_from_an_older_version(hip, tmp_path, capsys):
     err = _error(capsys, ["evaluate", str(old), "--labels", str(hip / "clean.ply")])
     assert "version 0" in err and "rooftops segment" in err
     assert not (old / "evaluation.json").exists()  # nothing half-written
+
+
+# --- `rooftops evaluate-reconstruction`: the synthetic truth in a georeferenced run's frame ----------------
+
+#: the synthetic dataset's ENU origin (lat, lon, ellipsoidal height): 1.4 degrees east of UTM 31's central meridian
+TRUTH_ORIGIN = (52.0116, 4.3571, 31.5)
+
+
+def _fake_run(tmp_path, georeference):
+    """A synthetic dataset (ENU truth: cameras, a labelled scene) and a perfect run in ``georeference``'s frame:
+    its cameras and mesh are the truth mapped point by point (ENU -> WGS84 -> CRS - offset, pyproj)."""
+    from rooftops.core.camera import Camera, Pose
+    from rooftops.core.colmap_model import write_model
+    from rooftops.core.geodesy import enu_to_wgs84
+    from rooftops.core.georef import georeference_comments
+
+    dataset, run = tmp_path / "dataset", tmp_path / "run"
+    b = building_mesh("gable", target_faces=3000, seed=1)
+    (dataset / "gt").mkdir(parents=True)
+    (dataset / "dataset.json").write_text(json.dumps({
+        "format": "rooftops.synthetic", "flight": {"altitude": 40.0},
+        "origin": dict(zip(("latitude", "longitude", "altitude"), TRUTH_ORIGIN))}))
+    labels = {"gt_plane": b.plane, "building": np.where(b.kind > 0, 0, -1), "kind": b.kind}
+    write_labelled_ply(dataset / "gt" / "scene.ply", b.vertices, b.faces, labels)
+    cam = {1: Camera(640, 480, 500.0, 500.0, 320.0, 240.0)}
+    centres = [(-30.0, -20.0, 40.0), (30.0, -20.0, 40.0), (0.0, 25.0, 42.0), (5.0, 0.0, 45.0)]
+    true = [Pose.look_at(np.array(c), -np.array(c) + [0, 0, 5.0]) for c in centres]
+    write_model(dataset / "gt" / "sparse", cam, [(i + 1, 1, f"im{i}.jpg", p) for i, p in enumerate(true)])
+    run.mkdir()
+    (run / "reconstruction.json").write_text(json.dumps({"sparse": {}, "georeference": georeference.to_dict()}))
+    if georeference.crs:
+        def mapped(points):  # independent of rooftops.evaluate.reconstruction: pyproj directly
+            import pyproj
+
+            lla = enu_to_wgs84(np.asarray(points, float).reshape(-1, 3), TRUTH_ORIGIN)
+            x, y = pyproj.Transformer.from_crs("EPSG:4326", georeference.crs, always_xy=True).transform(lla[:, 1], lla[:, 0])
+            return np.c_[x, y, lla[:, 2]] - georeference.offset
+
+        poses = []
+        for p in true:  # each camera's own axes mapped (1 m steps), re-orthonormalised
+            c = mapped(p.centre)[0]
+            axes = mapped(p.centre + p.R) - c  # rows: the camera's x, y, z axes in the run's frame
+            u, _, vt = np.linalg.svd(axes)
+            r = u @ vt
+            poses.append(Pose(r, -r @ c))
+        (run / "mesh").mkdir()
+        write_labelled_ply(run / "mesh" / "mesh.ply", mapped(b.vertices), b.faces, {}, comments=georeference_comments(georeference))
+    else:
+        poses = true
+    write_model(run / "sparse" / "model", cam, [(i + 1, 1, f"im{i}.jpg", p) for i, p in enumerate(poses)])
+    return run, dataset
+
+
+def test_evaluate_reconstruction_in_a_crs(tmp_path):
+    from rooftops.core.georef import Georeference, read_georeference, wgs84_to_crs
+
+    utm = wgs84_to_crs(np.array(TRUTH_ORIGIN), "EPSG:32631")
+    g = Georeference("gps", "EPSG:32631", np.round(utm) + [3.25, -7.5, 0.0], "GPS altitude")
+    run, dataset = _fake_run(tmp_path, g)
+    assert main(["evaluate-reconstruction", str(run), str(dataset), "--quiet"]) == 0
+    truth = json.loads((run / "truth" / "truth.json").read_text())
+    c = truth["cameras"]
+    assert c["compared"] == 4
+    assert c["position_error_m"]["max"] < 1e-6
+    assert c["rotation_error_deg"]["max"] < 1e-3  # one rotation for the scene vs each camera's own: same to 1e-3 deg
+    assert truth["surface"]["roofs"]["fscore"]["0.05"] == pytest.approx(1.0)
+    assert truth["georeference"]["crs"] == "EPSG:32631" and "EPSG:32631" in truth["frame"]
+    assert read_georeference(run / "truth" / "scene.ply").to_dict() == g.to_dict()
+
+
+def test_evaluate_reconstruction_rotation_is_not_the_identity():
+    """The run's grid north is not the ENU frame's north (meridian convergence, ~1.07 degrees here)."""
+    from rooftops.core.georef import Georeference, wgs84_to_crs
+    from rooftops.evaluate.reconstruction import local_rotation, truth_to_run
+
+    g = Georeference("gps", "EPSG:32631", wgs84_to_crs(np.array(TRUTH_ORIGIN), "EPSG:32631"))
+    assert np.abs(truth_to_run(np.zeros((1, 3)), TRUTH_ORIGIN, g)).max() < 1e-6  # the origin onto the offset
+    r = local_rotation(np.zeros(3), TRUTH_ORIGIN, g)
+    angle = np.degrees(np.arctan2(r[1, 0], r[0, 0]))
+    expected = (TRUTH_ORIGIN[1] - 3.0) * np.sin(np.radians(TRUTH_ORIGIN[0]))  # convergence, first order
+    assert angle == pytest.approx(expected, abs=0.01) and abs(angle) > 1.0
+
+
+@pytest.mark.parametrize("method", ["none", "scale"])
+def test_evaluate_reconstruction_without_a_crs(tmp_path, method, capsys):
+    from rooftops.core.georef import Georeference
+
+    run, dataset = _fake_run(tmp_path, Georeference(method))
+    (run / "truth").mkdir()
+    (run / "truth" / "scene.ply").write_text("stale")
+    assert main(["evaluate-reconstruction", str(run), str(dataset)]) == 0
+    truth = json.loads((run / "truth" / "truth.json").read_text())
+    assert "cameras" not in truth and "surface" not in truth and not (run / "truth" / "scene.ply").exists()
+    assert "cannot be placed on the earth" in truth["note"] and "cannot be placed" in capsys.readouterr().err
+
+
+def test_evaluate_reconstruction_of_an_older_run(tmp_path, capsys):
+    from rooftops.core.georef import Georeference
+
+    run, dataset = _fake_run(tmp_path, Georeference("none"))
+    (run / "reconstruction.json").write_text(json.dumps({"sparse": {"origin": None, "frame": "enu"}}))
+    assert main(["evaluate-reconstruction", str(run), str(dataset)]) == 2
+    assert "no 'georeference' section" in capsys.readouterr().err

@@ -42,14 +42,16 @@ def _run_all(tmp, scene, reconstruction=None):
 
 @pytest.fixture(scope="module")
 def street(tmp_path_factory):
-    """The `street` preset (six buildings, eight trees, four cars), georeferenced by a fake reconstruction."""
+    """The `street` preset (six buildings, eight trees, four cars), georeferenced as a synthetic dataset is:
+    a local ENU frame about dataset.json's origin."""
     from rooftops.synth.presets import resolve
 
     tmp = tmp_path_factory.mktemp("street")
     _, spec, cfg = resolve("street")
     scene = build_scene(spec, cfg.scene.edge_length)
-    rec = tmp / "reconstruction.json"
-    rec.write_text(json.dumps({"sparse": {"origin": list(ORIGIN), "frame": "enu"}}))
+    rec = tmp / "dataset.json"
+    rec.write_text(json.dumps({"format": "rooftops.synthetic",
+                               "origin": dict(zip(("latitude", "longitude", "altitude"), ORIGIN))}))
     index, out = _run_all(tmp, scene, rec)
     label = np.full(len(scene.faces), -1)
     for t in index["tiles"]:
@@ -287,9 +289,13 @@ def test_bad_input(tmp_path, capsys):
     bad.write_text("{not json")
     fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o"), "--reconstruction", str(bad)],
           "reconstruction.json: not valid JSON")
-    bad.write_text(json.dumps({"sparse": {"origin": None}}))  # no GPS: local coordinates only
+    bad.write_text(json.dumps({"sparse": {"origin": None}}))  # an older rooftops' report
+    fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o"), "--reconstruction", str(bad)],
+          "no 'georeference' section (a reconstruction.json of an older rooftops); run 'rooftops reconstruct' again")
+    bad.write_text(json.dumps({"sparse": {}, "georeference": {"method": "scale", "crs": None, "offset": [0, 0, 0]}}))
     assert main(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o"), "--reconstruction", str(bad), "--quiet"]) == 0
-    assert not (tmp_path / "o" / "roofs_local.geojson").exists()
+    assert not (tmp_path / "o" / "roofs_local.geojson").exists()  # a scale, no CRS: local coordinates only
+    assert json.loads((tmp_path / "o" / "roofs.geojson").read_text())["rooftops_frame"]["wgs84"] is False
     # the mesh changed after tiling
     write_labelled_ply(tmp_path / "house.ply", b.vertices + 1.0, b.faces, {})
     fails(["join", str(tiles), str(tmp_path / "buildings"), "-o", str(tmp_path / "o")], "not those of the mesh")
@@ -311,3 +317,68 @@ def test_raised_terrain_without_walls_is_no_building():
 
     b = building_mesh("gable", target_faces=15_000, seed=1)
     assert len(building_tiles(b.vertices, b.faces, walls).tiles) == 1
+
+
+#: a georeferenced run's frame: UTM 31N minus an offset near Delft
+GPS = {"method": "gps", "crs": "EPSG:32631", "offset": [600000.0, 5760000.0, 0.0], "vertical": "GPS altitude"}
+
+
+def test_georeferenced_mesh_in_its_crs(tmp_path, capsys):
+    """A mesh of `rooftops reconstruct` (PLY comments: EPSG:32631 minus an offset): the tiles carry the
+    georeference on, the joined CityJSON is in EPSG:32631 and the GeoJSON in WGS84 (pyproj's)."""
+    import pyproj
+    from cityjson_lib import CityModel
+
+    from rooftops.core.georef import Georeference, georeference_comments, read_georeference
+    from rooftops.synth.buildings import building_mesh
+
+    g = Georeference.from_dict(GPS)
+    b = building_mesh("gable", target_faces=6000, seed=2)
+    mesh = tmp_path / "mesh.ply"
+    write_labelled_ply(mesh, b.vertices, b.faces, {}, comments=georeference_comments(g))
+    rec = tmp_path / "reconstruction.json"
+    rec.write_text(json.dumps({"sparse": {}, "georeference": {**GPS, "gcps": []}}))
+    tiles, buildings, out = tmp_path / "tiles", tmp_path / "buildings", tmp_path / "out"
+    assert main(["tiles", str(mesh), "-o", str(tiles), "--set", "render=false", "--quiet"]) == 0
+    index = json.loads((tiles / "tiles.json").read_text())
+    assert index["georeference"] == GPS and len(index["tiles"]) == 1
+    assert read_georeference(tiles / "b000.ply").to_dict() == GPS
+    assert main(["segment", str(tiles / "b000.ply"), "-o", str(buildings / "b000"), "--quiet", "--set", "render.enabled=false"]) == 0
+    assert main(["join", str(tiles), str(buildings), "-o", str(out), "--reconstruction", str(rec), "--quiet"]) == 0
+    assert read_georeference(out / "segments.ply").to_dict() == GPS
+    roofs = json.loads((out / "roofs.json").read_text())
+    n_planes = len(roofs["planes"])
+    assert n_planes >= 2
+    # CityJSON in EPSG:32631: decoded vertices - offset = the roof outlines of roofs.json (model frame)
+    path = out / "roofs.city.json"
+    assert check_cityjson(path)[0] == []
+    city = json.loads(path.read_text())
+    assert city["metadata"]["referenceSystem"] == "https://www.opengis.net/def/crs/EPSG/0/32631"
+    model = CityModel.parse_document_bytes(path.read_bytes())
+    decoded = np.array([[v.x, v.y, v.z] for i in range(model.summary().geometry_count)
+                        for v in model.geometry_boundary_coordinates(i)])
+    outline = np.concatenate([np.asarray(o["outer"]) for p in roofs["planes"] for o in p["outline"]])
+    lo, hi = outline.min(axis=0) + g.offset, outline.max(axis=0) + g.offset
+    assert (decoded[:, :2] >= lo[:2] - 2.0).all() and (decoded[:, :2] <= hi[:2] + 2.0).all()
+    ext = np.asarray(city["metadata"]["geographicalExtent"])
+    assert np.abs(ext[:2] - g.offset[:2]).max() < 100
+    single = json.loads((buildings / "b000" / "roofs.city.json").read_text())  # the tile's own, same place
+    sv = np.asarray(single["vertices"]) * single["transform"]["scale"] + single["transform"]["translate"]
+    jv = np.asarray(city["vertices"]) * city["transform"]["scale"] + city["transform"]["translate"]
+    assert np.abs(np.sort(sv, axis=0) - np.sort(jv, axis=0)).max() < 1e-6
+    # GeoJSON in WGS84: pyproj's longitude, latitude of the CRS coordinates
+    geo, local = (json.loads((out / n).read_text()) for n in ("roofs.geojson", "roofs_local.geojson"))
+    to_wgs84 = pyproj.Transformer.from_crs("EPSG:32631", "EPSG:4326", always_xy=True)
+    assert len(geo["features"]) == len(local["features"]) == n_planes
+    for f, h in zip(geo["features"], local["features"]):
+        xy = np.asarray(h["geometry"]["coordinates"][0]) + g.offset[:2]
+        lon, lat = to_wgs84.transform(xy[:, 0], xy[:, 1])
+        assert np.abs(np.asarray(f["geometry"]["coordinates"][0]) - np.c_[lon, lat]).max() < 2e-8
+    # a reconstruction of another frame, or a synthetic ENU origin, does not apply to this mesh
+    rec.write_text(json.dumps({"sparse": {}, "georeference": dict(GPS, offset=[600100.0, 5760000.0, 0.0])}))
+    assert main(["join", str(tiles), str(buildings), "-o", str(tmp_path / "o2"), "--reconstruction", str(rec)]) == 2
+    assert "is not that of the mesh" in capsys.readouterr().err
+    rec.write_text(json.dumps({"origin": dict(zip(("latitude", "longitude", "altitude"), ORIGIN))}))
+    assert main(["join", str(tiles), str(buildings), "-o", str(tmp_path / "o2"), "--reconstruction", str(rec)]) == 2
+    assert "an ENU origin, but the mesh" in capsys.readouterr().err
+    assert not (tmp_path / "o2").exists()

@@ -151,6 +151,8 @@ def test_bad_config_stops_at_start_naming_the_key(tmp_path, change, message):
     ("name\timages\tmanual_planes\nroof\t.\tsix\n", "column 'manual_planes': 'six' is not a whole number"),
     ("name\timages\tmesh\nroof\t.\tx.ply\n", "give exactly one of the columns images and mesh"),
     ("name\timages\nbad name\t.\n", "column 'name'"),
+    ("name\timages\tgcp\nroof\t.\tnope.txt\n", "line 2 (dataset 'roof'), column 'gcp': file nope.txt not found"),
+    ("name\tmesh\tgcp\nroof\tsamples.tsv\tsamples.tsv\n", "column 'gcp': ground control points need a dataset with images"),
 ])
 def test_bad_sample_sheet_names_row_and_column(tmp_path, sheet, message):
     (tmp_path / "samples.tsv").write_text(sheet)
@@ -169,13 +171,14 @@ def test_slurm_profile_plans_the_default_workflow(tmp_path):
 
 
 def test_dry_run_plans_image_folders_a_sample_sheet_and_meshes(tmp_path):
-    """A realistic mix: two flights given as folders, a sheet with a flight (with rig and counts) and a mesh."""
+    """A realistic mix: two flights given as folders, a sheet with a flight (with rig, GCPs and counts) and a mesh."""
     for name in ("north", "south", "block7"):
         (tmp_path / "flights" / name).mkdir(parents=True)
     (tmp_path / "rig.json").write_text("[]")
     (tmp_path / "house.ply").write_text("ply")
-    (tmp_path / "samples.tsv").write_text("name\timages\tmesh\trig\tmanual_planes\n"
-                                          "block7\tflights/block7\t\trig.json\t12\nhouse\t\thouse.ply\t\t6\n")
+    (tmp_path / "gcp_list.txt").write_text("EPSG:32631\n")
+    (tmp_path / "samples.tsv").write_text("name\timages\tmesh\trig\tgcp\tmanual_planes\n"
+                                          "block7\tflights/block7\t\trig.json\tgcp_list.txt\t12\nhouse\t\thouse.ply\t\t\t6\n")
     cfg = write_config(tmp_path, image_folders=["flights/north", "flights/south"])
     proc = snakemake(["--cores", "2", "--dry-run", "--configfile", str(cfg)], tmp_path)
     out = proc.stdout + proc.stderr
@@ -183,5 +186,6 @@ def test_dry_run_plans_image_folders_a_sample_sheet_and_meshes(tmp_path):
     for name in ("north", "south", "block7"):
         assert f"logs/reconstruct/{name}.log" in out
     assert "--rig rig.json" in out or "rig.json" in out
+    assert "gcp_list.txt" in out  # an input of block7's reconstruction (passed as --gcp gcp_list.txt)
     assert "input: house.ply" in out  # the mesh goes straight to the tiles
     assert "logs/reconstruct/house.log" not in out

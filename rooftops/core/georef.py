@@ -38,8 +38,9 @@ METHODS = ("gcp", "gps", "scale", "none")
 #: the PLY header comments of a georeference start with this word
 PLY_COMMENT_KEY = "rooftops-georeference"
 #: the remedy named wherever an arbitrary-scale model is refused
-SCALE_REMEDY = ("give ground control points (`rooftops reconstruct --gcp gcp_list.txt`, or a gcp_list.txt beside the "
-                "images), images with GPS, or the scale (`--set reconstruct.georeference.scale=METRES_PER_UNIT`)")
+SCALE_REMEDY = ("reconstruct again with ground control points (`rooftops reconstruct --gcp gcp_list.txt`, or a "
+                "gcp_list.txt beside the images), with images that have GPS, or with a known scale (`rooftops "
+                "reconstruct --set georeference.scale=METRES_PER_UNIT`; the workflow: reconstruct.georeference.scale)")
 #: ODM's "WGS84 UTM <zone><N|S>" CRS line
 _ODM_UTM = re.compile(r"^\s*WGS\s*84\s+UTM\s+(\d{1,2})\s*([NS])\s*$", re.IGNORECASE)
 
@@ -82,9 +83,10 @@ def parse_crs(text: str):
 
 
 def crs_name(crs) -> str:
-    """``EPSG:<code>`` of a CRS where it has one, else its PROJ string."""
+    """``EPSG:<code>`` of a CRS where it has one, else the text it was made from
+    (a PROJ string or WKT: :func:`parse_crs` reads it back)."""
     code = crs.to_epsg()
-    return f"EPSG:{code}" if code else crs.to_proj4()
+    return f"EPSG:{code}" if code else crs.srs
 
 
 def crs_uri(crs) -> str | None:
@@ -182,12 +184,14 @@ class Georeference:
     # --- coordinates ---------------------------------------------------------------------
 
     def to_crs(self, points) -> np.ndarray:
-        """CRS coordinates (n, 3) of model points (n, 3): ``points + offset``."""
-        return _xyz(points, "points") + self.offset
+        """CRS coordinates (n, 3) of model points (n, 3): ``points + offset`` ((3,) for one point (3,))."""
+        out = _xyz(points, "points") + self.offset
+        return out[0] if np.ndim(points) == 1 else out
 
     def from_crs(self, xyz) -> np.ndarray:
-        """Model coordinates (n, 3) of CRS coordinates (n, 3)."""
-        return _xyz(xyz, "xyz") - self.offset
+        """Model coordinates (n, 3) of CRS coordinates (n, 3) ((3,) for one point (3,))."""
+        out = _xyz(xyz, "xyz") - self.offset
+        return out[0] if np.ndim(xyz) == 1 else out
 
     def to_wgs84(self, points) -> np.ndarray:
         """Latitude, longitude (degrees), height (m) (n, 3) of model points (n, 3); needs a CRS."""
@@ -241,3 +245,102 @@ class Georeference:
                        vertical=fields.get("vertical", ""))
         except ValueError as exc:
             raise ValueError(f"{where}: bad {PLY_COMMENT_KEY} comments ({exc})") from None
+
+
+#: :func:`local_offset` rounds the horizontal offset to this step (m)
+OFFSET_STEP_M = 100.0
+
+
+def local_offset(xyz) -> np.ndarray:
+    """The offset (3,) of a model frame for CRS points (n, 3) of the site: their
+    horizontal median rounded to :data:`OFFSET_STEP_M`, height 0 (model heights
+    are CRS heights)."""
+    p = _xyz(xyz, "xyz")
+    xy = np.round(np.median(p[:, :2], axis=0) / OFFSET_STEP_M) * OFFSET_STEP_M
+    return np.array([xy[0], xy[1], 0.0])
+
+
+def transform_crs(xyz, src, dst) -> np.ndarray:
+    """Points (n, 3) from CRS ``src`` to CRS ``dst`` (horizontal; heights pass through)."""
+    import pyproj
+
+    p = _xyz(xyz, "xyz")
+    if pyproj.CRS.from_user_input(src) == pyproj.CRS.from_user_input(dst):
+        return p.copy()
+    t = pyproj.Transformer.from_crs(src, dst, always_xy=True)
+    x, y = t.transform(p[:, 0], p[:, 1])
+    return np.column_stack([x, y, p[:, 2]])
+
+
+# --- reading a georeference from files ---------------------------------------------------------
+
+#: a PLY header is read up to this many bytes for its comments
+_PLY_HEADER_BYTES = 1 << 16
+
+
+def ply_header_comments(path) -> tuple:
+    """The header comments of a PLY file (a tuple of str), read without its body.
+
+    Raises :class:`ValueError` naming the file when it is no PLY (no ``ply``
+    magic or no ``end_header`` in the first 64 KiB).
+    """
+    from pathlib import Path
+
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(_PLY_HEADER_BYTES)
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        raise ValueError(f"{path}: not a PLY file (no 'ply' header ending in 'end_header')")
+    lines = head[:end].decode("ascii", errors="replace").splitlines()
+    return tuple(line.strip()[len("comment"):].strip() for line in lines if line.split()[:1] == ["comment"])
+
+
+def read_georeference(path) -> "Georeference | None":
+    """The georeference of a file: a ``reconstruction.json`` (its ``georeference``
+    section) or a PLY (its header comments, :meth:`Georeference.from_ply_comments`).
+
+    Returns None for a PLY without georeference comments (a mesh of the user's
+    own: metric, unreferenced) and for a JSON file without a ``georeference``
+    section.  Raises :class:`ValueError` naming the file when it cannot be read
+    or its georeference is malformed.
+    """
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    if path.suffix.lower() == ".ply":
+        return Georeference.from_ply_comments(ply_header_comments(path), where=str(path))
+    try:
+        record = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    section = record.get("georeference") if isinstance(record, dict) else None
+    if section is None:
+        return None
+    if not isinstance(section, dict):
+        raise ValueError(f"{path}: 'georeference' is not an object")
+    return Georeference.from_dict(section, where=f"{path}: georeference")
+
+
+def georeference_comments(georeference: "Georeference | None") -> list[str]:
+    """The header comments of a PLY rooftops writes in a model frame: ``rooftops <version>``
+    and, for a georeferenced frame, :meth:`Georeference.ply_comments`."""
+    from rooftops import __version__
+
+    return [f"rooftops {__version__}", *(georeference.ply_comments() if georeference is not None else [])]
+
+
+def describe(georeference: "Georeference | None") -> str:
+    """One line saying what a model frame is (reports, titles)."""
+    if georeference is None:
+        return "local coordinates (metres assumed; not georeferenced)"
+    g = georeference
+    if g.crs:
+        off = ", ".join(f"{v:.3f}" for v in g.offset)
+        return f"{g.crs} minus offset ({off}) ({g.method})"
+    if g.method == "scale":
+        return "metric local frame of unknown position and heading (scale given)"
+    return "arbitrary-scale local frame (no GPS, no ground control points)"

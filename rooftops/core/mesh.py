@@ -168,6 +168,29 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return vertices, faces
 
 
+def read_georeferenced_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray, object]:
+    """Vertices (n, 3) float64, faces (m, 3) int64 and the georeference of a mesh file.
+
+    The georeference (:class:`rooftops.core.georef.Georeference`) is that of a
+    PLY's header comments (the mesh of ``rooftops reconstruct`` and every PLY
+    cut from it); None for a PLY without them and for the other formats (taken
+    as metric and unreferenced).  Raises :class:`MeshError` naming the file
+    for every problem, a malformed georeference included.
+    """
+    path = check_input_file(path)
+    if path.suffix.lower() != ".ply":
+        return (*read_mesh(path), None)
+    from rooftops.core.georef import Georeference
+    from rooftops.core.plyio import read_ply
+
+    ply = read_ply(path)
+    try:
+        georeference = Georeference.from_ply_comments(ply.comments, where=str(path))
+    except ValueError as exc:
+        raise MeshError(str(exc)) from None
+    return ply.vertices, ply.faces, georeference
+
+
 def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First index of each distinct row of (n, k) ``a`` (in sorted row order)
     and the inverse map (n,) — ``np.unique(axis=0)`` by lexsort, much faster."""

@@ -453,12 +453,14 @@ def write_ply(path, vertices, faces=None, *, vertex_properties: dict | None = No
     return path
 
 
-def write_labelled_ply(path, vertices, faces, face_properties: dict, colours=None) -> Path:
+def write_labelled_ply(path, vertices, faces, face_properties: dict, colours=None, comments: list[str] | None = None) -> Path:
     """Binary PLY of a labelled mesh: :func:`write_ply` with face properties and face colours.
 
-    vertices (n, 3), faces (m, 3), face_properties {name: (m,) ints}, colours (m, 3) uint8 or None
+    vertices (n, 3), faces (m, 3), face_properties {name: (m,) ints}, colours (m, 3) uint8 or None,
+    comments: header comments (default ``rooftops <version>``; a georeference's: see
+    :func:`rooftops.core.georef.georeference_comments`)
     """
-    return write_ply(path, vertices, faces, face_properties=face_properties, face_colours=colours)
+    return write_ply(path, vertices, faces, face_properties=face_properties, face_colours=colours, comments=comments)
 
 
 def _colour_columns(name, colours, count: int, what: str) -> list:

@@ -7,8 +7,15 @@
   footprints at ground level) semantics; each roof object is a
   ``BuildingInstallation`` child.
 
-Coordinates are those of the z-up world frame of :mod:`rooftops.roofs`;
-there is no CRS unless the caller gives one (CityJSON ``referenceSystem``).
+Coordinates are those of the z-up model frame of :mod:`rooftops.roofs`,
+brought into the model's CRS when it has one (:func:`georeference_metadata`):
+the vertices are integers ``q`` with ``q * scale + translate`` = CRS
+coordinates, ``translate`` being the model frame's offset plus the
+quantisation's own shift, and ``metadata.referenceSystem`` the CRS's OGC URI
+(``https://www.opengis.net/def/crs/EPSG/0/<code>``), so QGIS, cjio and ninja
+place the model.  Without a CRS (a known scale only, or a mesh of the user's
+own) the coordinates are the model frame's and there is no
+``referenceSystem``.
 """
 
 from __future__ import annotations
@@ -64,11 +71,41 @@ def footprint(planes: list) -> MultiPolygon:
     return MultiPolygon([g for g in getattr(merged, "geoms", [merged]) if isinstance(g, Polygon) and g.area > 0])
 
 
-def citymodel(roofs, name: str = "building", reference_system: str | None = None, gap: float = 0.0) -> dict:
+def georeference_metadata(georeference) -> dict:
+    """CityJSON ``metadata`` entries of a model frame's georeference (None: none):
+    ``referenceSystem`` (the OGC URI of a CRS with an EPSG code) and
+    ``rooftops_georeference`` (method, CRS, heights, ``coordinates``: "crs" when the
+    vertices are CRS coordinates, "model" when they are the model frame's, and the
+    model frame's offset)."""
+    if georeference is None:
+        return {}
+    from rooftops.core.georef import crs_uri
+
+    g = georeference
+    out = {}
+    if g.crs:
+        uri = crs_uri(g.pyproj_crs)
+        if uri:
+            out["referenceSystem"] = uri
+    out["rooftops_georeference"] = {
+        "method": g.method, "crs": g.crs, "vertical": g.vertical,
+        "coordinates": "crs" if g.crs else "model",
+        "model_offset": [float(v) for v in g.offset],  # model frame = CRS coordinates - model_offset
+    }
+    return out
+
+
+def citymodel(roofs, name: str = "building", reference_system: str | None = None, gap: float = 0.0,
+              georeference=None) -> dict:
     """CityJSON 2.0 model (a dict) of a :class:`rooftops.roofs.RoofPlanes`.
 
     ``gap``: outlines of neighbouring planes are closed up to this distance
     when the ground footprint is formed (their simplification leaves slivers).
+    ``georeference``: the model frame's :class:`~rooftops.core.georef.Georeference`
+    (None: unreferenced); with a CRS the vertices are CRS coordinates (model
+    coordinates + offset, through ``transform.translate``) and
+    ``referenceSystem`` its URI (see the module docstring).  ``reference_system``
+    given explicitly overrides that URI.
     """
     from rooftops.roofs.planes import WALL
 
@@ -147,11 +184,13 @@ def citymodel(roofs, name: str = "building", reference_system: str | None = None
         }
     if children:
         objects[building_id]["children"] = children
+    # CRS coordinates = q * scale + (quantisation shift + the frame's offset)
+    offset = georeference.offset if georeference is not None and georeference.crs else np.zeros(3)
     model = {
         "type": "CityJSON",
         "version": "2.0",
-        "transform": {"scale": [CITYJSON_SCALE] * 3, "translate": [float(x) for x in verts.translate]},
-        "metadata": {"title": f"{name}: roof planes by rooftops {__version__}"},
+        "transform": {"scale": [CITYJSON_SCALE] * 3, "translate": [float(x) for x in verts.translate + offset]},
+        "metadata": {"title": f"{name}: roof planes by rooftops {__version__}", **georeference_metadata(georeference)},
         "CityObjects": objects,
         "vertices": verts.array(),
     }

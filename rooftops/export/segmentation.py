@@ -5,8 +5,14 @@
 - ``segments.json``: per-segment records, parameters, timings;
 - ``roofs.json``: roof planes, roof objects, building (schema:
   ``rooftops/schemas/roofs.schema.json``);
-- ``roofs.city.json`` (CityJSON 2.0) and ``roofs.geojson``;
+- ``roofs.city.json`` (CityJSON 2.0; in the model's CRS when it has one) and
+  ``roofs.geojson`` (WGS84 longitude/latitude when the model has a CRS, with
+  ``roofs_local.geojson`` in the model frame; else the model frame's coordinates,
+  marked by a ``rooftops_frame`` member);
 - ``segments.png`` and ``roofs.png``: oblique renders.
+
+Every PLY written carries the input mesh's georeference in its header comments
+(:func:`rooftops.core.georef.georeference_comments`).
 
 Outputs are written into a temporary folder beside OUTDIR and moved in only
 when every file is complete, so a failed run leaves no half-written result.
@@ -84,10 +90,13 @@ def write_renders(outdir, seg, config) -> list[Path]:
 
 def write_segmentation(outdir, seg, mesh_path=None, name: str | None = None) -> list[Path]:
     """Write every output of a segmentation into ``outdir`` (atomically)."""
+    from rooftops.core.georef import georeference_comments
     from rooftops.export.cityjson import citymodel
-    from rooftops.export.geojson import roof_features
+    from rooftops.export.geojson import roof_geojson
 
     taken = seg.intake
+    georeference = taken.georeference
+    geojson, local = roof_geojson(seg.roofs.planes, seg.roofs.building, name, georeference)
     name = name or (Path(mesh_path).stem if mesh_path else "building")
     render = seg.params.get("render", {})
     with atomic_output(outdir, "segment") as tmp:
@@ -97,12 +106,16 @@ def write_segmentation(outdir, seg, mesh_path=None, name: str | None = None) -> 
             taken.input_faces,
             {"segment": seg.segment, "roof_plane": seg.roof_plane},
             segment_colours(seg.segment),
+            comments=georeference_comments(georeference),
         )
         (tmp / "segments.json").write_text(json.dumps(segmentation_record(seg, mesh_path), indent=1))
         (tmp / "roofs.json").write_text(json.dumps(roofs_record(seg, mesh_path), indent=1))
         gap = seg.params["roof"]["outline_tolerance_factor"] * seg.params["resolved"]["median_edge_length"]
-        (tmp / "roofs.city.json").write_text(json.dumps(citymodel(seg.roofs, name, gap=gap), separators=(",", ":")))
-        (tmp / "roofs.geojson").write_text(json.dumps(roof_features(seg.roofs.planes, seg.roofs.building, name)))
+        city = citymodel(seg.roofs, name, gap=gap, georeference=georeference)
+        (tmp / "roofs.city.json").write_text(json.dumps(city, separators=(",", ":")))
+        (tmp / "roofs.geojson").write_text(json.dumps(geojson))
+        if local is not None:
+            (tmp / "roofs_local.geojson").write_text(json.dumps(local))
         if render.get("enabled", True):
             from rooftops.config import RenderConfig, from_dict
 

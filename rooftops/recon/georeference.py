@@ -66,6 +66,22 @@ def _params(sim: pycolmap.Sim3d | None) -> tuple[float, np.ndarray, np.ndarray]:
     return float(sim.scale), np.asarray(sim.rotation.matrix(), np.float64), np.asarray(sim.translation, np.float64)
 
 
+def _anchors(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis shifts a, b (..., 3) of src, dst (..., n, 3) that leave no
+    coordinate zero at every point: COLMAP's similarity estimators return no
+    fit when one is (e.g. ground control points on a level datum, z = 0).
+    Each axis is moved to start one RMS size above its mean."""
+    def anchor(p):
+        size = np.sqrt(np.mean(np.sum((p - p.mean(axis=-2, keepdims=True)) ** 2, axis=-1), axis=-1))
+        return p.mean(axis=-2) - np.maximum(size, 1.0)[..., None]
+    return anchor(src), anchor(dst)
+
+
+def _unshift(s, R, t, a, b):
+    """t of dst = s R src + t from the fit of (dst - b) = s R (src - a) + t'."""
+    return t + b - s[..., None] * np.einsum("...ij,...j->...i", R, a)
+
+
 def fit_similarity(src: np.ndarray, dst: np.ndarray):
     """Least-squares similarity dst ~ s R src + t (``pycolmap.estimate_sim3d``,
     Umeyama's method), over a batch.
@@ -78,10 +94,13 @@ def fit_similarity(src: np.ndarray, dst: np.ndarray):
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
     batch = src.shape[:-2]
-    fits = [_params(pycolmap.estimate_sim3d(a, b))
-            for a, b in zip(src.reshape((-1,) + src.shape[-2:]), dst.reshape((-1,) + dst.shape[-2:]))]
+    a, b = _anchors(src, dst)
+    fits = [_params(pycolmap.estimate_sim3d(p, q))
+            for p, q in zip((src - a[..., None, :]).reshape((-1,) + src.shape[-2:]),
+                            (dst - b[..., None, :]).reshape((-1,) + dst.shape[-2:]))]
     s, R, t = (np.array(part) for part in zip(*fits))
-    return s.reshape(batch), R.reshape(batch + (3, 3)), t.reshape(batch + (3,))
+    s, R, t = s.reshape(batch), R.reshape(batch + (3, 3)), t.reshape(batch + (3,))
+    return s, R, _unshift(s, R, t, a, b)
 
 
 def _residuals(s: float, R: np.ndarray, t: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -119,7 +138,8 @@ def robust_similarity(src: np.ndarray, dst: np.ndarray, threshold: float, seed: 
     options = pycolmap.RANSACOptions()
     options.max_error = float(threshold)
     options.random_seed = int(seed)
-    result = pycolmap.estimate_sim3d_robust(src, dst, options)
+    a, b = _anchors(src, dst)
+    result = pycolmap.estimate_sim3d_robust(src - a, dst - b, options)
     inliers = np.ones(n, dtype=bool)
     if result is not None and int(result["num_inliers"]) >= ALIGN_MIN_IMAGES:
         inliers = np.asarray(result["inlier_mask"], dtype=bool)
@@ -192,6 +212,10 @@ def level_transform(centres: np.ndarray, viewing_directions: np.ndarray, points:
 
 
 def apply_similarity(rec: pycolmap.Reconstruction, s: float, R: np.ndarray, t: np.ndarray) -> None:
+    """Transform ``rec`` in place by x -> s R x + t; a failed (non-finite) fit is an error."""
+    if not (np.isfinite(s) and s > 0 and np.isfinite(R).all() and np.isfinite(t).all()):
+        raise ReconstructError(f"the georeferencing similarity could not be estimated (scale {s}); the "
+                               "reference points may be degenerate (coincident or collinear)")
     rec.transform(pycolmap.Sim3d(float(s), pycolmap.Rotation3d(np.asarray(R, dtype=np.float64)), np.asarray(t)))
 
 

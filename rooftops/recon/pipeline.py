@@ -26,7 +26,7 @@ import numpy as np
 
 from rooftops import __version__
 from rooftops.config import ReconstructConfig, RenderConfig, to_dict
-from rooftops.core.georef import SCALE_REMEDY, Georeference
+from rooftops.core.georef import SCALE_REMEDY, Georeference, georeference_comments
 from rooftops.recon.errors import ReconstructError
 from rooftops.recon.stages import StageRunner
 
@@ -123,11 +123,11 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
             aoi = area_of_interest(images, points, config.mesh.crop_margin)
             cloud = fuse_depth_maps([maps[v.name].depth for v in views], [v.image for v in views], [v.camera for v in views],
                                     [v.pose for v in views], config.mesh, normals=[maps[v.name].normal for v in views], aoi=aoi)
-            write_point_cloud(tmp / "fused.ply", cloud, comments=georef.ply_comments())
+            write_point_cloud(tmp / "fused.ply", cloud, comments=georeference_comments(georef))
             if len(cloud) == 0:
                 raise ReconstructError(f"{run_dir / 'dense'}: the depth maps hold no consistent depth; nothing to mesh")
             vertices, faces = poisson_mesh(cloud, config.mesh, aoi)
-            write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces, comments=georef.ply_comments())
+            write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces, comments=georeference_comments(georef))
             stats.update(points=int(len(cloud.points)), vertices=int(len(vertices)), faces=int(len(faces)))
 
     return write_report(run_dir, image_dir, runner, sparse_record, config)

@@ -46,11 +46,17 @@ class Segmentation:
     roofs: RoofPlanes | None = None
 
 
-def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progress: Progress | None = None, name="mesh"):
-    """Segment a triangle mesh (vertices (n, 3), faces (m, 3)) into surface segments."""
+def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progress: Progress | None = None, name="mesh",
+                 georeference=None):
+    """Segment a triangle mesh (vertices (n, 3), faces (m, 3)) into surface segments.
+
+    ``georeference``: the mesh's :class:`~rooftops.core.georef.Georeference` (None:
+    metric, unreferenced); one of arbitrary scale is refused at intake
+    (:class:`~rooftops.core.georef.ScaleUnknownError`), the others travel to the outputs.
+    """
     progress = progress or Progress(quiet=True)
     progress.stage("intake")
-    taken = intake(vertices, faces, **asdict(config.intake), up=config.up, name=name)
+    taken = intake(vertices, faces, **asdict(config.intake), up=config.up, name=name, georeference=georeference)
     mesh = taken.mesh
     progress.done(f"({len(mesh.faces)} faces, median edge {mesh.median_edge_length:.4g})")
     return _segment_intake(taken, config, progress)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rooftops.config import IntakeConfig
+from rooftops.core.georef import Georeference
 from rooftops.core.mesh import Mesh, MeshError, face_areas, unique_rows
 
 
@@ -24,6 +25,8 @@ class Intake:
     input_to_kept : (m_in,) kept face that stands for each input face
         (itself, its duplicate twin, or the neighbour of a dropped degenerate face)
     input_vertices, input_faces : the input arrays as read (world coordinates)
+    georeference : the input's :class:`~rooftops.core.georef.Georeference` (None: metric,
+        unreferenced); the outputs carry it on
     """
 
     mesh: Mesh
@@ -32,6 +35,7 @@ class Intake:
     input_vertices: np.ndarray
     input_faces: np.ndarray
     stats: dict
+    georeference: Georeference | None = None
 
 
 _UP_ROTATIONS = {
@@ -42,7 +46,8 @@ _UP_ROTATIONS = {
 
 
 def intake(
-    vertices, faces, *, merge_tolerance: float = 1e-6, min_face_area: float = 1e-10, up: str = "z", name: str = "mesh"
+    vertices, faces, *, merge_tolerance: float = 1e-6, min_face_area: float = 1e-10, up: str = "z", name: str = "mesh",
+    georeference: Georeference | None = None,
 ) -> Intake:
     """Repair a mesh for segmentation without losing the input face order.
 
@@ -51,9 +56,14 @@ def intake(
     merge_tolerance, min_face_area : :class:`~rooftops.config.IntakeConfig`
     up       : "z" or "y", the up axis of the input
     name     : the mesh's name in error messages
+    georeference : the input's georeference (None: metric, unreferenced); one of
+        arbitrary scale (method "none") is refused with
+        :class:`~rooftops.core.georef.ScaleUnknownError` naming ``name`` and the remedy
     Returns the repaired :class:`Mesh` (its ``median_edge_length`` that of
     the input faces) and the maps back to the input.
     """
+    if georeference is not None:
+        georeference.require_metric(name)
     config = IntakeConfig(merge_tolerance=merge_tolerance, min_face_area=min_face_area)
     if up not in _UP_ROTATIONS:
         raise MeshError(f"{name}: up must be one of {sorted(_UP_ROTATIONS)}, got {up!r}")
@@ -150,4 +160,4 @@ def intake(
         "faces": int(len(mesh.faces)),
         "median_edge_length": scale,
     }
-    return Intake(mesh, np.flatnonzero(keep), input_to_kept, vertices, faces, stats)
+    return Intake(mesh, np.flatnonzero(keep), input_to_kept, vertices, faces, stats, georeference)

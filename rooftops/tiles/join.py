@@ -33,10 +33,6 @@ def read_buildings(path) -> dict:
                           error=TileError, hint="run 'rooftops join' again")
 
 
-#: decimals of the WGS84 longitudes and latitudes (1e-8 degrees: about 1 mm)
-LONLAT_DECIMALS = 8
-
-
 def _load_ply(path: Path, names: tuple) -> tuple[np.ndarray, np.ndarray, dict]:
     """Vertices (n, 3), faces (m, 3) and the integer face properties ``names`` of a PLY
     written by rooftops (a tile or a ``segments.ply``), read once."""
@@ -47,28 +43,86 @@ def _load_ply(path: Path, names: tuple) -> tuple[np.ndarray, np.ndarray, dict]:
         raise TileError(str(exc)) from None
 
 
-def read_origin(path) -> tuple | None:
-    """(lat_deg, lon_deg, alt_m) of the local ENU frame from a ``reconstruction.json``
-    (``sparse.origin``; None when the run had no GPS) or a synthetic ``dataset.json`` (``origin``)."""
+@dataclass(frozen=True)
+class Placement:
+    """Where a scene's model frame lies on the earth (what puts ``roofs.geojson`` in WGS84).
+
+    georeference : the model frame's :class:`~rooftops.core.georef.Georeference`
+                   (CRS coordinates minus an offset; None: unreferenced)
+    origin       : or (lat_deg, lon_deg, alt_m) of a local ENU frame (x east, y north,
+                   z up, metres) about a geographic origin: a synthetic ``dataset.json``'s
+    """
+
+    georeference: object = None
+    origin: tuple | None = None
+
+    @property
+    def wgs84(self) -> bool:
+        """True when the frame can be placed on the earth (a CRS, or an ENU origin)."""
+        return self.origin is not None or (self.georeference is not None and self.georeference.crs is not None)
+
+    def to_lla(self, points: np.ndarray) -> np.ndarray:
+        """Latitude, longitude (degrees), height (m) (k, 3) of model points (k, 3)."""
+        if self.origin is not None:
+            from rooftops.core.geodesy import enu_to_wgs84
+
+            return np.asarray(enu_to_wgs84(np.asarray(points, float).reshape(-1, 3), self.origin)).reshape(-1, 3)
+        return self.georeference.to_wgs84(points)
+
+
+def read_placement(path):
+    """The frame a ``--reconstruction`` file gives: a :class:`~rooftops.core.georef.Georeference`
+    (a ``reconstruction.json``'s ``georeference`` section) or (lat, lon, alt) of a synthetic
+    ``dataset.json``'s ENU ``origin``.  Raises :class:`TileError` naming the file otherwise."""
+    from rooftops.core.georef import Georeference
+
     path = Path(path)
     rec = _read_json(path, "reconstruction file not found")
-    if isinstance(rec.get("sparse"), dict):
-        o = rec["sparse"].get("origin")
-        if o is None:
-            return None
-        if rec["sparse"].get("frame", "enu") != "enu":
-            raise TileError(f"{path}: sparse.frame is {rec['sparse'].get('frame')!r}, not 'enu'")
-    elif isinstance(rec.get("origin"), dict):
+    if not isinstance(rec, dict):
+        raise TileError(f"{path}: not a reconstruction.json or dataset.json (not a JSON object)")
+    if "georeference" in rec and rec.get("format") != "rooftops.synthetic":
+        try:
+            return Georeference.from_dict(rec["georeference"] if isinstance(rec["georeference"], dict) else {},
+                                          where=f"{path}: georeference")
+        except ValueError as exc:
+            raise TileError(str(exc)) from None
+    if isinstance(rec.get("origin"), dict):
         o = [rec["origin"].get(k) for k in ("latitude", "longitude", "altitude")]
+        try:
+            lat, lon, alt = (float(x) for x in o)
+        except (TypeError, ValueError):
+            raise TileError(f"{path}: origin {o!r} is not [latitude, longitude, altitude]") from None
+        if not (abs(lat) <= 90 and abs(lon) <= 180 and np.isfinite(alt)):
+            raise TileError(f"{path}: origin {o!r} is not a valid latitude, longitude, altitude")
+        return (lat, lon, alt)
+    if isinstance(rec.get("sparse"), dict):
+        raise TileError(f"{path}: no 'georeference' section (a reconstruction.json of an older rooftops); "
+                        "run 'rooftops reconstruct' again")
+    raise TileError(f"{path}: no georeference (reconstruction.json) or origin (dataset.json)")
+
+
+def scene_placement(mesh_path, mesh_georeference, reconstruction=None) -> Placement:
+    """The :class:`Placement` of a scene: the mesh's own georeference (PLY comments) and/or the
+    ``--reconstruction`` file's; :class:`TileError` when they disagree, and
+    :class:`~rooftops.core.georef.ScaleUnknownError` for a frame of arbitrary scale."""
+    given = read_placement(reconstruction) if reconstruction is not None else None
+    g = mesh_georeference
+    if isinstance(given, tuple):
+        if g is not None and g.crs:
+            raise TileError(f"{reconstruction}: an ENU origin, but the mesh {mesh_path} is in {g.crs}; "
+                            "give the run's reconstruction.json (or none)")
+        placement = Placement(g, given)
+    elif given is not None:
+        if g is not None and (g.method != given.method or g.crs != given.crs
+                              or not np.allclose(g.offset, given.offset, rtol=0, atol=1e-6)):
+            raise TileError(f"{reconstruction}: its georeference ({given.method}, {given.crs}) is not that of the mesh "
+                            f"{mesh_path} ({g.method}, {g.crs}); give the reconstruction the mesh came from")
+        placement = Placement(g if g is not None else given, None)
     else:
-        raise TileError(f"{path}: no sparse.origin (reconstruction.json) or origin (dataset.json)")
-    try:
-        lat, lon, alt = (float(x) for x in o)
-    except (TypeError, ValueError):
-        raise TileError(f"{path}: origin {o!r} is not [latitude, longitude, altitude]") from None
-    if not (abs(lat) <= 90 and abs(lon) <= 180 and np.isfinite(alt)):
-        raise TileError(f"{path}: origin {o!r} is not a valid latitude, longitude, altitude")
-    return (lat, lon, alt)
+        placement = Placement(g, None)
+    if placement.georeference is not None:
+        placement.georeference.require_metric(str(mesh_path))
+    return placement
 
 
 @dataclass
@@ -140,24 +194,30 @@ def _walk(a, fn):
     return [(_walk(x, fn) if isinstance(x, list) else fn(x)) for x in a]
 
 
-def merge_citymodels(parts: list, title: str, origin=None) -> dict:
+def merge_citymodels(parts: list, title: str, origin=None, georeference=None) -> dict:
     """One CityJSON 2.0 model of several (tile name, model, plane offset) parts.
 
     City objects are renamed after their tile (``b000``, ``b000-object-0``),
     the roof surfaces' ``rooftops_id`` gets the plane offset, vertices are
-    re-quantised on a common transform and de-duplicated.  ``origin`` (lat,
-    lon, alt) of the local ENU frame goes into the metadata (see
-    :func:`join_tiles`).
+    re-quantised on a common transform and de-duplicated.  Each part's vertices
+    are taken back to the model frame (a part in CRS coordinates says so in
+    ``metadata.rooftops_georeference``); with a ``georeference`` with a CRS the
+    merged model is in CRS coordinates with its ``referenceSystem``
+    (:func:`rooftops.export.cityjson.georeference_metadata`).  ``origin`` (lat,
+    lon, alt) of a local ENU frame goes into the metadata (see :func:`join_tiles`).
     """
-    from rooftops.export.cityjson import CITYJSON_SCALE
+    from rooftops.export.cityjson import CITYJSON_SCALE, georeference_metadata
 
     real, objects = [], {}
     for name, model, _ in parts:
         t = model["transform"]
         v = np.asarray(model["vertices"], dtype=np.float64).reshape(-1, 3)
-        real.append(v * np.asarray(t["scale"]) + np.asarray(t["translate"]))
+        g = (model.get("metadata") or {}).get("rooftops_georeference") or {}
+        shift = np.asarray(g.get("model_offset", (0, 0, 0)), float) if g.get("coordinates") == "crs" else np.zeros(3)
+        real.append(v * np.asarray(t["scale"]) + (np.asarray(t["translate"], float) - shift))  # model frame
     allv = np.concatenate(real) if real else np.zeros((0, 3))
     translate = np.floor(allv.min(axis=0)) if len(allv) else np.zeros(3)
+    offset = georeference.offset if georeference is not None and georeference.crs else np.zeros(3)
     q = np.round((allv - translate) / CITYJSON_SCALE).astype(np.int64)
     uq, vmap = np.unique(q, axis=0, return_inverse=True) if len(q) else (np.zeros((0, 3), np.int64), np.zeros(0, np.int64))
     vmap = vmap.reshape(-1)
@@ -199,9 +259,9 @@ def merge_citymodels(parts: list, title: str, origin=None) -> dict:
         for g in co.get("geometry", []):
             g["boundaries"] = _walk(g["boundaries"], lambda i: int(renumber[i]))
     verts = uq[used]
-    meta = {"title": title}
+    meta = {"title": title, **georeference_metadata(georeference)}
     if len(verts):
-        real_v = verts * CITYJSON_SCALE + translate
+        real_v = verts * CITYJSON_SCALE + translate + offset
         meta["geographicalExtent"] = [round(float(x), 3) for x in (*real_v.min(axis=0), *real_v.max(axis=0))]
     if origin is not None:
         meta["title"] += f"; local ENU frame (x east, y north, z up; metres) about latitude {origin[0]:.8f}, " \
@@ -211,43 +271,11 @@ def merge_citymodels(parts: list, title: str, origin=None) -> dict:
     return {
         "type": "CityJSON",
         "version": "2.0",
-        "transform": {"scale": [CITYJSON_SCALE] * 3, "translate": [float(x) for x in translate]},
+        "transform": {"scale": [CITYJSON_SCALE] * 3, "translate": [float(x) for x in translate + offset]},
         "metadata": meta,
         "CityObjects": objects,
         "vertices": verts.tolist(),
     }
-
-
-def wgs84_features(collection: dict, planes: dict, origin) -> dict:
-    """A copy of a local GeoJSON FeatureCollection (x east, y north) in WGS84 longitude, latitude (RFC 7946).
-
-    ``planes``: {feature id: plane record} whose plane (normal . x = offset)
-    gives each outline point its height; the points go through
-    :func:`rooftops.core.geodesy.enu_to_wgs84` about ``origin`` (lat, lon, alt).
-    East and north map to increasing longitude and latitude, so rings keep
-    their orientation (right-hand rule).
-    """
-    from rooftops.core.geodesy import enu_to_wgs84
-
-    out = json.loads(json.dumps(collection))
-    for f in out["features"]:
-        p = planes[f["id"]]
-        n, d = np.asarray(p["normal"], float), float(p["offset"])
-        geom = f["geometry"]
-        polys = [geom["coordinates"]] if geom["type"] == "Polygon" else geom["coordinates"]
-        converted = []
-        for poly in polys:
-            rings = []
-            for ring in poly:
-                xy = np.asarray(ring, dtype=np.float64)
-                z = (d - xy @ n[:2]) / n[2] if abs(n[2]) > 1e-6 else np.full(len(xy), p["min_height"])
-                lla = enu_to_wgs84(np.c_[xy, z], origin).reshape(-1, 3)
-                rings.append(np.round(lla[:, [1, 0]], LONLAT_DECIMALS).tolist())
-            converted.append(rings)
-        geom["coordinates"] = converted[0] if geom["type"] == "Polygon" else converted
-    out["name"] = collection.get("name", "roof planes") + " (WGS84)"
-    out["rooftops_origin"] = {"latitude": origin[0], "longitude": origin[1], "altitude": origin[2]}
-    return out
 
 
 def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None) -> list[Path]:
@@ -255,36 +283,44 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
 
     tiles_dir     : TILES_DIR of :func:`write_tiles`
     buildings_dir : holds one OUTDIR per tile, named after it (BUILDINGS_DIR/b000/, ...)
-    reconstruction: optional ``reconstruction.json`` of ``rooftops reconstruct`` (or a
-                    synthetic ``dataset.json``) whose origin georeferences the local ENU
-                    frame: ``roofs.geojson`` is then in WGS84 longitude/latitude and
-                    ``roofs_local.geojson`` keeps the local coordinates
+    reconstruction: optional ``reconstruction.json`` of ``rooftops reconstruct`` (its
+                    ``georeference``, which must be the mesh's own, if the mesh carries one)
+                    or a synthetic ``dataset.json`` (the ENU frame about its ``origin``)
     mesh          : the mesh the tiles were cut from (default: the one tiles.json names)
+
+    The frame (:func:`scene_placement`) is the mesh's georeference (its PLY comments) or
+    the reconstruction's.  When it can be placed on the earth (a CRS, or an ENU origin)
+    ``roofs.geojson`` is in WGS84 longitude/latitude (RFC 7946) and ``roofs_local.geojson``
+    keeps the model coordinates; otherwise ``roofs.geojson`` has the model coordinates,
+    marked by a ``rooftops_frame`` member.  With a CRS ``roofs.city.json`` is in CRS
+    coordinates with its ``referenceSystem``; ``segments.ply`` carries the georeference.
 
     Segment and roof-plane ids are renumbered tile after tile; faces in no
     tile get segment, roof_plane and building -1.  Returns the written paths.
     """
     from rooftops.config import RenderConfig, from_dict
-    from rooftops.core.mesh import MeshError, read_mesh
+    from rooftops.core.georef import georeference_comments
+    from rooftops.core.mesh import MeshError, read_georeferenced_mesh
     from rooftops.core.outputs import atomic_output
     from rooftops.core.plyio import write_labelled_ply
     from rooftops.core.render import segment_colours
-    from rooftops.export.geojson import roof_features
+    from rooftops.export.geojson import local_frame, roof_features, wgs84_features
     from rooftops.export.segmentation import ROOFS_FORMAT, ROOFS_FORMAT_VERSION
 
     tiles_dir, buildings_dir, outdir = Path(tiles_dir), Path(buildings_dir), Path(outdir)
     index = read_tiles(tiles_dir)
     if index["tiles"] and not buildings_dir.is_dir():
         raise TileError(f"{buildings_dir}: not a folder (expected one 'rooftops segment' OUTDIR per tile)")
-    origin = read_origin(reconstruction) if reconstruction is not None else None
     candidates = [Path(mesh)] if mesh is not None else [Path(index["mesh"]), Path(index.get("mesh_resolved", index["mesh"]))]
     mesh_path = next((p for p in candidates if p.is_file()), None)
     if mesh_path is None:
         raise TileError(f"{tiles_dir / 'tiles.json'}: the mesh the tiles were cut from, {candidates[0]}, is missing")
     try:
-        mesh_v, mesh_f = read_mesh(mesh_path)
+        mesh_v, mesh_f, mesh_georeference = read_georeferenced_mesh(mesh_path)
     except MeshError as exc:
         raise TileError(str(exc)) from None
+    placement = scene_placement(mesh_path, mesh_georeference, reconstruction)
+    georeference, origin = placement.georeference, placement.origin
     if len(mesh_f) != index["mesh_faces"]:
         raise TileError(f"{mesh_path}: {len(mesh_f)} faces, but the tiles of {tiles_dir / 'tiles.json'} were cut from {index['mesh_faces']}")
 
@@ -354,12 +390,13 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
         "stats": {"tiles": len(tiles), "faces_in_tiles": int((building >= 0).sum()), "unassigned_faces": int((building < 0).sum())},
     }
     title = f"{Path(index['mesh']).stem}: roof planes of {sum(1 for p in city_parts)} building(s) by rooftops {__version__}"
-    city = merge_citymodels(city_parts, title, origin)
+    city = merge_citymodels(city_parts, title, origin, georeference)
     local = {"type": "FeatureCollection", "name": f"{Path(index['mesh']).stem} roof planes", "features": features}
     render = (tiles[0].segments.get("parameters") or {}).get("render", {}) if tiles else {}
     with atomic_output(outdir, "join") as tmp:
         write_labelled_ply(tmp / "segments.ply", mesh_v, mesh_f,
-                           {"segment": segment, "roof_plane": roof_plane, "building": building}, segment_colours(segment))
+                           {"segment": segment, "roof_plane": roof_plane, "building": building}, segment_colours(segment),
+                           comments=georeference_comments(georeference))
         (tmp / "segments.json").write_text(json.dumps(seg_json, indent=1))
         (tmp / "roofs.json").write_text(json.dumps(roofs, indent=1))
         (tmp / "buildings.json").write_text(json.dumps({
@@ -367,12 +404,21 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
             "mesh": str(mesh_path), "tiles": str(tiles_dir), "buildings": buildings,
         }, indent=1))
         (tmp / "roofs.city.json").write_text(json.dumps(city, separators=(",", ":")))
-        if origin is None:
+        if not placement.wgs84:
+            local["rooftops_frame"] = local_frame(georeference)
             (tmp / "roofs.geojson").write_text(json.dumps(local))
         else:
-            local["rooftops_frame"] = {"frame": "ENU", "units": "m", "origin": {"latitude": origin[0], "longitude": origin[1], "altitude": origin[2]}}
+            if origin is not None:
+                ll = {"latitude": origin[0], "longitude": origin[1], "altitude": origin[2]}
+                local["rooftops_frame"] = {"frame": "ENU", "units": "m", "origin": ll}
+                geo = wgs84_features(local, plane_by_id, placement.to_lla, frame={"frame": "WGS84", "from": "ENU"})
+                geo["rooftops_origin"] = ll
+            else:
+                local["rooftops_frame"] = local_frame(georeference)
+                geo = wgs84_features(local, plane_by_id, placement.to_lla,
+                                     frame={"frame": "WGS84", "from": georeference.crs, "method": georeference.method})
             (tmp / "roofs_local.geojson").write_text(json.dumps(local))
-            (tmp / "roofs.geojson").write_text(json.dumps(wgs84_features(local, plane_by_id, origin)))
+            (tmp / "roofs.geojson").write_text(json.dumps(geo))
         if render.get("enabled", True) and len(mesh_f):
             from rooftops.core.render import render_png
 

@@ -36,7 +36,10 @@ Files: :func:`write_tiles` writes TILES_DIR/``tiles.json`` (format
 ``rooftops.tiles`` version 1), one PLY per tile (the faces in input order,
 unused vertices dropped, the int face property ``source_face`` = the face's
 index in the input mesh, plus the input PLY's own integer face properties)
-and ``tiles.png``.  :func:`join_tiles` reads each tile's ``rooftops
+and ``tiles.png``; every tile's PLY carries the input PLY's georeference
+(:mod:`rooftops.core.georef`) in its header comments, and a mesh of arbitrary
+scale (georeference method "none") is refused before anything is written:
+the metric thresholds above mean nothing in it.  :func:`join_tiles` reads each tile's ``rooftops
 segment`` OUTDIR (BUILDINGS_DIR/<name>/) and writes the scene's
 ``segments.ply`` (face properties ``segment``, ``roof_plane``, ``building``),
 ``segments.json``, ``roofs.json`` (``rooftops.roofs`` version 1 with a
@@ -337,18 +340,32 @@ def _integer_face_properties(ply) -> dict:
 
 
 def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
-    """Cut the mesh file into per-building tiles in ``outdir`` (replaced atomically); returns tiles.json's content."""
+    """Cut the mesh file into per-building tiles in ``outdir`` (replaced atomically); returns tiles.json's content.
+
+    The tiles' PLYs carry the mesh's georeference (PLY header comments); a mesh of
+    arbitrary scale is refused (:class:`~rooftops.core.georef.ScaleUnknownError`
+    naming the file and the remedy) before anything is written.
+    """
     from rooftops.config import to_dict
-    from rooftops.core.mesh import read_mesh
+    from rooftops.core.georef import Georeference, georeference_comments
+    from rooftops.core.mesh import MeshError, read_mesh
     from rooftops.core.plyio import read_ply, write_labelled_ply
     from rooftops.core.render import segment_colours
 
     mesh_path, outdir = Path(mesh_path), Path(outdir)
+    georeference = None
     if mesh_path.suffix.lower() == ".ply":
         ply = read_ply(mesh_path)
         vertices, faces, extra = ply.vertices, ply.faces, _integer_face_properties(ply)
+        try:
+            georeference = Georeference.from_ply_comments(ply.comments, where=str(mesh_path))
+        except ValueError as exc:
+            raise MeshError(str(exc)) from None
     else:
         (vertices, faces), extra = read_mesh(mesh_path), {}
+    if georeference is not None:
+        georeference.require_metric(str(mesh_path))
+    comments = georeference_comments(georeference)
     tiling = building_tiles(vertices, faces, config, name=str(mesh_path))
     record = {
         "format": TILES_FORMAT,
@@ -360,6 +377,7 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
         "mesh_faces": len(faces),
         "parameters": to_dict(config),
         "face_properties": [SOURCE_FACE, *extra],
+        "georeference": None if georeference is None else georeference.to_dict(),
         "tiles": tiling.tiles,
         "unassigned_faces": int((tiling.label < 0).sum()),
         "stats": tiling.stats,
@@ -372,7 +390,7 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
             keep, local = np.unique(faces[src], return_inverse=True)
             rec["vertices"] = len(keep)
             props = {SOURCE_FACE: src, **{k: v[src] for k, v in extra.items()}}
-            write_labelled_ply(tmp / rec["file"], vertices[keep], local.reshape(-1, 3), props)
+            write_labelled_ply(tmp / rec["file"], vertices[keep], local.reshape(-1, 3), props, comments=comments)
         if config.render and tiling.tiles:
             from rooftops.config import RenderConfig
             from rooftops.core.render import render_png

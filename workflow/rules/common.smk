@@ -49,7 +49,7 @@ def _sheet_lines(sheet: Path) -> list[int]:
 
 
 def read_samples(path):
-    """Rows of the sample sheet, checked: {name: {images|mesh, rig, manual_planes, labels}}.
+    """Rows of the sample sheet, checked: {name: {images|mesh, rig, gcp, manual_planes, labels}}.
 
     Read as the Snakemake workflow template does (tab-separated, strings, # comments, indexed
     by name) and checked by workflow/schemas/samples.schema.yaml; messages name line and column."""
@@ -94,10 +94,13 @@ def read_samples(path):
         row = {k: v for k, v in record.items() if pd.notna(v) and k != "name"}
         if name in rows:
             raise WorkflowError(f"{where}: dataset name {name!r} is used twice")
-        for column, want_dir in (("images", True), ("mesh", False), ("rig", False), ("labels", False)):
+        for column, want_dir in (("images", True), ("mesh", False), ("rig", False), ("gcp", False), ("labels", False)):
             if column in row and not (Path(row[column]).is_dir() if want_dir else Path(row[column]).is_file()):
                 kind = "folder" if want_dir else "file"
                 raise WorkflowError(f"{where} (dataset {name!r}), column '{column}': {kind} {row[column]} not found")
+        if "gcp" in row and "images" not in row:
+            raise WorkflowError(f"{where} (dataset {name!r}), column 'gcp': ground control points need a dataset "
+                                "with images (column images), not a ready mesh")
         row["kind"] = "images" if "images" in row else "mesh"
         rows[name] = row
     return rows
@@ -152,11 +155,15 @@ def mesh_of(wildcards):
 
 
 def images_input(wildcards):
-    """What the reconstruction reads: the rendered dataset folder or the images folder (and the rig)."""
+    """What the reconstruction reads: the rendered dataset folder or the images folder (and the rig,
+    the ground control points of the sheet's gcp column; without it `rooftops reconstruct` uses a
+    gcp_list.txt beside the images by itself)."""
     d = dataset(wildcards)
     out = {"images": f"resources/datasets/{wildcards.dataset}" if d["kind"] == "synthetic" else d["images"]}
     if d.get("rig"):
         out["rig"] = d["rig"]
+    if d.get("gcp"):
+        out["gcp"] = d["gcp"]
     return out
 
 
@@ -282,12 +289,14 @@ def synth_args(wildcards):
 
 
 def reconstruct_args(wildcards, input, threads):
-    """`rooftops reconstruct` arguments: the image folder, the job's threads, the rig."""
+    """`rooftops reconstruct` arguments: the image folder, the job's threads, the rig, the GCPs."""
     d = dataset(wildcards)
     images = f"{input.images}/images" if d["kind"] == "synthetic" else input.images
     args = [images, f"--set features.num_threads={threads}"]
     if d.get("rig"):
         args.append(f"--rig {input.rig}")
+    if d.get("gcp"):
+        args.append(f"--gcp {input.gcp}")
     return " ".join(args)
 
 

@@ -52,6 +52,7 @@ properties:
           - dormer
           - flat
           - gable
+          - gcp
           - hip
           - mansard
           - street

@@ -21,6 +21,12 @@ properties:
   rig:
     type: string
     description: COLMAP rig configuration (JSON) of the images
+  gcp:
+    type: string
+    description: >-
+      ground control points of the images (OpenDroneMap's gcp_list.txt format: the CRS on the first line,
+      then geo_x geo_y geo_z pixel_x pixel_y image_name per observation); empty: a gcp_list.txt in the
+      images folder or its parent, if any
   manual_planes:
     type: integer
     minimum: 0
