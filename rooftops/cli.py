@@ -196,10 +196,12 @@ def _reconstruct(args) -> int:
         config = dataclasses.replace(config, georeference=dataclasses.replace(config.georeference, gcp=str(args.gcp)))
     report = reconstruct(args.images, args.output, config, quiet=args.quiet)
     if not args.quiet:
-        s = report["sparse"]
+        s, g = report["sparse"], report["georeference"]
+        frame = {"gcp": f"GCPs, {g['crs']}", "gps": f"GPS, {g['crs']}", "scale": "metric (given scale), no CRS",
+                 "none": "SCALE AND NORTH UNKNOWN (no GPS, no GCPs)"}[g["method"]]
         print(f"[rooftops] {s.get('registered')}/{s.get('images_usable')} images registered, mean reprojection error "
-              f"{s.get('mean_reprojection_error_px', float('nan')):.2f} px -> {args.output / 'mesh' / 'mesh.ply'}, "
-              f"{args.output / 'reconstruction.md'}", file=sys.stderr)
+              f"{s.get('mean_reprojection_error_px', float('nan')):.2f} px, {frame} -> "
+              f"{args.output / 'mesh' / 'mesh.ply'}, {args.output / 'reconstruction.md'}", file=sys.stderr)
     return 0
 
 

@@ -105,3 +105,14 @@ def check(path):
         if len(set(vt)) != len(vt): warnings.append("duplicate_vertices")
         if len(used) != len(V): warnings.append(f"unused_vertices: {len(V) - len(used)}")
     return errors, warnings
+
+
+def decoded_vertices(path):
+    """(n, 3) float64 coordinates of every geometry boundary of a CityJSON file,
+    decoded (transform applied) by cityjson-lib, the reference reader."""
+    import numpy as np
+    from cityjson_lib import CityModel
+
+    model = CityModel.parse_document_bytes(open(path, "rb").read())
+    return np.array([[v.x, v.y, v.z] for i in range(model.summary().geometry_count)
+                     for v in model.geometry_boundary_coordinates(i)])

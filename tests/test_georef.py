@@ -18,11 +18,10 @@ from rooftops.core.georef import (
     crs_uri,
     georeference_comments,
     parse_crs,
-    ply_header_comments,
     read_georeference,
     wgs84_to_crs,
 )
-from rooftops.core.plyio import read_ply, write_ply
+from rooftops.core.plyio import read_ply, read_ply_comments, write_ply
 
 #: a gps georeference in UTM 31N (offset near Delft: 52.0 N, 4.46 E)
 GPS = Georeference("gps", "EPSG:32631", (600000.0, 5760000.0, 0.0), "GPS altitude")
@@ -92,7 +91,7 @@ def test_ply_comment_round_trip(tmp_path, ascii):
     v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     path = tmp_path / "m.ply"
     write_ply(path, v, [[0, 1, 2]], comments=georeference_comments(GPS), ascii=ascii)
-    assert read_ply(path).comments == ply_header_comments(path)
+    assert read_ply(path).comments == read_ply_comments(path)
     g = read_georeference(path)
     assert (g.method, g.crs, g.vertical) == (GPS.method, GPS.crs, GPS.vertical) and np.array_equal(g.offset, GPS.offset)
     odd = Georeference("gps", "EPSG:32631", (600000.123456789, 5760000.000000001, -0.25))
@@ -141,10 +140,10 @@ def _roof_points(roofs: dict) -> np.ndarray:
 
 
 def test_segment_in_a_crs(tmp_path, house):
-    from cityjson_lib import CityModel
     from scipy.spatial import cKDTree
 
     from .cityjson_check import check as check_cityjson
+    from .cityjson_check import decoded_vertices
 
     _, out, rc = _segment(tmp_path, house, GPS)
     assert rc == 0
@@ -156,9 +155,7 @@ def test_segment_in_a_crs(tmp_path, house):
     assert check_cityjson(path)[0] == []
     city = json.loads(path.read_text())
     assert city["metadata"]["referenceSystem"] == "https://www.opengis.net/def/crs/EPSG/0/32631"
-    model = CityModel.parse_document_bytes(path.read_bytes())
-    decoded = np.array([[v.x, v.y, v.z] for i in range(model.summary().geometry_count)
-                        for v in model.geometry_boundary_coordinates(i)])
+    decoded = decoded_vertices(path)
     assert np.abs(decoded[:, :2] - GPS.offset[:2]).max() < 100  # placed at the offset, not at the origin
     roof_surface = np.asarray(city["vertices"], float) * city["transform"]["scale"] + city["transform"]["translate"]
     d, _ = cKDTree(_roof_points(roofs)).query(roof_surface[np.unique(np.concatenate(

@@ -586,7 +586,7 @@ def test_brighton_sfm(brighton, tmp_path):
     )
     assert st["registered_fraction"] >= BRIGHTON_MIN_REGISTERED
     assert st["mean_reprojection_error_px"] <= BRIGHTON_MAX_REPROJ_PX
-    assert sp.georeference.method == "gps" and sp.georeference.crs == "EPSG:32630"  # Brighton: UTM 30N
+    assert sp.georeference.method == "gps" and sp.georeference.crs == "EPSG:32615"  # Brighton Beach, Duluth MN (-92.0°): UTM 15N
     assert sp.stats["disagreeing"] == []
     # the ground lies below the cameras: z is up
     points = np.array([p.xyz for p in sp.reconstruction.points3D.values()])
@@ -614,7 +614,7 @@ def test_brighton_every_stage(brighton, tmp_path):
     assert s["registered_fraction"] >= BRIGHTON_ALL_MIN_REGISTERED
     assert s["mean_reprojection_error_px"] <= BRIGHTON_ALL_MAX_REPROJ_PX
     g = report["georeference"]
-    assert g["method"] == "gps" and g["crs"] == "EPSG:32630" and "disagreeing" in g and not g["disagreeing"]
+    assert g["method"] == "gps" and g["crs"] == "EPSG:32615" and "disagreeing" in g and not g["disagreeing"]
     assert report["status"] == "ok"
     from rooftops.core.plyio import read_ply
     assert Georeference.from_ply_comments(read_ply(run / "mesh" / "mesh.ply").comments).to_dict() == {

@@ -340,3 +340,24 @@ def test_paint_markers_checkerboard_and_placement_clearance():
     assert np.array_equal(a, place_markers(scene, (-10, -10), (20, 15), 6, 1.0, seed=4)) and a.shape == (6, 3)
     solid = scene.vertices[scene.faces[scene.kind != 0].reshape(-1), :2]
     assert np.linalg.norm(solid[:, None] - a[None, :, :2], axis=2).min() > CLEARANCE_M
+
+
+def test_ground_period_repeats_ground_texture_only():
+    from rooftops.synth.texture import GRASS, ROOF_FLAT, albedo
+
+    period = 74.6
+    rng = np.random.default_rng(5)
+    p = np.c_[rng.uniform(-50, 50, (200, 2)), np.zeros(200)]  # level ground, z = 0
+    shifted = [p, p + (period, 0, 0), p + (0, period, 0), p + (-2 * period, period, 0)]
+    up, mat = np.tile([0.0, 0.0, 1.0], (200, 1)), np.full(200, GRASS)
+    fp = np.full(200, 0.03)
+    a = [albedo(mat, q, up, 7, footprint=fp, ground_period=period) for q in shifted]
+    for b in a[1:]:
+        assert np.allclose(a[0], b, atol=2e-3)  # float32 wrapping of the coordinates
+    b = [albedo(mat, q, up, 7, footprint=fp) for q in shifted[:3]]  # 0: no repetition
+    assert all(np.abs(b[0] - x).mean() > 0.02 for x in b[1:])
+    assert np.array_equal(b[0], albedo(mat, p, up, 7, footprint=fp, ground_period=0.0))
+    # only the ground (z = 0) repeats: a flat roof 6 m up does not
+    roof = p + (0, 0, 6.0)
+    r = [albedo(np.full(200, ROOF_FLAT), q, up, 7, footprint=fp, ground_period=period) for q in (roof, roof + (period, 0, 0))]
+    assert np.abs(r[0] - r[1]).mean() > 0.02

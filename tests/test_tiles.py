@@ -15,6 +15,7 @@ from rooftops.tiles.join import join_tiles
 from rooftops.tiles.split import SOURCE_FACE, TileError, building_tiles, write_tiles
 
 from .cityjson_check import check as check_cityjson
+from .cityjson_check import decoded_vertices
 
 ROOF = SCENE_KINDS.index("roof")
 #: geographic origin of the fake reconstruction (lat, lon, ellipsoidal height)
@@ -327,7 +328,6 @@ def test_georeferenced_mesh_in_its_crs(tmp_path, capsys):
     """A mesh of `rooftops reconstruct` (PLY comments: EPSG:32631 minus an offset): the tiles carry the
     georeference on, the joined CityJSON is in EPSG:32631 and the GeoJSON in WGS84 (pyproj's)."""
     import pyproj
-    from cityjson_lib import CityModel
 
     from rooftops.core.georef import Georeference, georeference_comments, read_georeference
     from rooftops.synth.buildings import building_mesh
@@ -354,9 +354,7 @@ def test_georeferenced_mesh_in_its_crs(tmp_path, capsys):
     assert check_cityjson(path)[0] == []
     city = json.loads(path.read_text())
     assert city["metadata"]["referenceSystem"] == "https://www.opengis.net/def/crs/EPSG/0/32631"
-    model = CityModel.parse_document_bytes(path.read_bytes())
-    decoded = np.array([[v.x, v.y, v.z] for i in range(model.summary().geometry_count)
-                        for v in model.geometry_boundary_coordinates(i)])
+    decoded = decoded_vertices(path)
     outline = np.concatenate([np.asarray(o["outer"]) for p in roofs["planes"] for o in p["outline"]])
     lo, hi = outline.min(axis=0) + g.offset, outline.max(axis=0) + g.offset
     assert (decoded[:, :2] >= lo[:2] - 2.0).all() and (decoded[:, :2] <= hi[:2] + 2.0).all()

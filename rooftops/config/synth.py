@@ -52,7 +52,7 @@ class ImagingConfig:
     shadows: bool = param(True, doc="cast shadows")
     jpeg_quality: int = param(92, min=1, max=100, doc="JPEG quality of the images")
     depth_views: int = param(3, min=0, doc="depth maps are written for this many views (spread over the flight)")
-    exif_orientation: int = param(1, choices=(1, 3, 6, 8),
+    exif_orientation: int = param(1, min=1, max=8, choices=(1, 3, 6, 8),
                                   doc="EXIF Orientation tag of the images (6, 8: a camera held portrait, 3: upside "
                                       "down); the pixels are the sensor's, unchanged; 1 writes no tag")
 
@@ -64,6 +64,10 @@ class SceneConfig:
     clutter: bool = param(True, doc="chimneys, tanks and antennas on some roofs")
     max_overhang: float = param(0.6, min=0, unit="m", doc="largest eave / verge overhang drawn")
     spacing: float = param(8.0, min=0, unit="m", doc="gap between neighbouring buildings of a street")
+    ground_period_m: float = param(0.0, min=0, unit="m",
+                                   doc="the level ground's texture (lawn, road, fields) repeats with this period in x "
+                                       "and y, as rows of identical fields or car parks do (a trap for image matching); "
+                                       "0: no repetition")
     edge_length: float = param(1.0, min=0, exclusive_min=True, unit="m", doc="edge length of the scene's triangles")
     latitude: float = param(52.0116, min=-90, max=90, unit="deg", doc="geographic origin of the local frame: latitude")
     longitude: float = param(4.3571, min=-180, max=180, unit="deg", doc="geographic origin of the local frame: longitude")

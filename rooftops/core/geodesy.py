@@ -32,7 +32,7 @@ WGS84_EP2 = WGS84_E2 / (1.0 - WGS84_E2)
 BOWRING_ITERATIONS = 3
 
 
-def _points(points, name: str) -> np.ndarray:
+def as_points(points, name: str) -> np.ndarray:
     """``points`` as float64 (n, 3) (a single point (3,) becomes (1, 3))."""
     p = np.asarray(points, dtype=np.float64)
     if p.ndim == 1:
@@ -46,7 +46,7 @@ def _points(points, name: str) -> np.ndarray:
 
 def _geodetic(lla, name: str) -> np.ndarray:
     """Validated geodetic coordinates (n, 3): latitude, longitude (degrees), altitude (m)."""
-    p = _points(lla, name)
+    p = as_points(lla, name)
     if (np.abs(p[:, 0]) > 90.0).any():
         raise ValueError(f"{name}: latitudes must lie in [-90, 90] degrees")
     return p
@@ -82,7 +82,7 @@ def ecef_to_wgs84(xyz) -> np.ndarray:
     Bowring's formula, iterated (:data:`BOWRING_ITERATIONS`); the altitude uses
     the form that stays accurate at the poles.
     """
-    p = _points(xyz, "xyz")
+    p = as_points(xyz, "xyz")
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
     r = np.hypot(x, y)  # distance from the polar axis (n,)
     lon = np.arctan2(y, x)
@@ -122,7 +122,7 @@ def enu_to_wgs84(points, origin) -> np.ndarray:
     altitude (m) — of local ENU points (n, 3) (m) about ``origin`` =
     (lat_deg, lon_deg, alt_m)."""
     o = _origin(origin)
-    p = _points(points, "points")
+    p = as_points(points, "points")
     ecef = p @ enu_rotation(o[0], o[1]) + wgs84_to_ecef(o)
     return _like(ecef_to_wgs84(ecef), points)
 

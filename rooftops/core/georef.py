@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rooftops.core.geodesy import as_points
+
 #: how a model frame was obtained (see the module docstring)
 METHODS = ("gcp", "gps", "scale", "none")
 #: the PLY header comments of a georeference start with this word
@@ -104,21 +106,12 @@ def utm_crs(lat_deg: float, lon_deg: float):
     return pyproj.CRS.from_epsg((32600 if lat_deg >= 0 else 32700) + zone)
 
 
-def _xyz(points, name: str) -> np.ndarray:
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim == 1:
-        p = p[None, :]
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (n, 3) or (3,), got {np.shape(points)}")
-    return p
-
-
 def wgs84_to_crs(lla, crs) -> np.ndarray:
     """CRS coordinates (n, 3) — x, y, height — of geodetic points (n, 3):
     latitude, longitude (degrees), height (m, passed through)."""
     import pyproj
 
-    p = _xyz(lla, "lla")
+    p = as_points(lla, "lla")
     t = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
     x, y = t.transform(p[:, 1], p[:, 0])
     out = np.column_stack([x, y, p[:, 2]])
@@ -130,7 +123,7 @@ def crs_to_wgs84(xyz, crs) -> np.ndarray:
     passed through) — of CRS coordinates (n, 3)."""
     import pyproj
 
-    p = _xyz(xyz, "xyz")
+    p = as_points(xyz, "xyz")
     t = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
     lon, lat = t.transform(p[:, 0], p[:, 1])
     out = np.column_stack([lat, lon, p[:, 2]])
@@ -185,12 +178,12 @@ class Georeference:
 
     def to_crs(self, points) -> np.ndarray:
         """CRS coordinates (n, 3) of model points (n, 3): ``points + offset`` ((3,) for one point (3,))."""
-        out = _xyz(points, "points") + self.offset
+        out = as_points(points, "points") + self.offset
         return out[0] if np.ndim(points) == 1 else out
 
     def from_crs(self, xyz) -> np.ndarray:
         """Model coordinates (n, 3) of CRS coordinates (n, 3) ((3,) for one point (3,))."""
-        out = _xyz(xyz, "xyz") - self.offset
+        out = as_points(xyz, "xyz") - self.offset
         return out[0] if np.ndim(xyz) == 1 else out
 
     def to_wgs84(self, points) -> np.ndarray:
@@ -255,7 +248,7 @@ def local_offset(xyz) -> np.ndarray:
     """The offset (3,) of a model frame for CRS points (n, 3) of the site: their
     horizontal median rounded to :data:`OFFSET_STEP_M`, height 0 (model heights
     are CRS heights)."""
-    p = _xyz(xyz, "xyz")
+    p = as_points(xyz, "xyz")
     xy = np.round(np.median(p[:, :2], axis=0) / OFFSET_STEP_M) * OFFSET_STEP_M
     return np.array([xy[0], xy[1], 0.0])
 
@@ -264,7 +257,7 @@ def transform_crs(xyz, src, dst) -> np.ndarray:
     """Points (n, 3) from CRS ``src`` to CRS ``dst`` (horizontal; heights pass through)."""
     import pyproj
 
-    p = _xyz(xyz, "xyz")
+    p = as_points(xyz, "xyz")
     if pyproj.CRS.from_user_input(src) == pyproj.CRS.from_user_input(dst):
         return p.copy()
     t = pyproj.Transformer.from_crs(src, dst, always_xy=True)
@@ -273,28 +266,6 @@ def transform_crs(xyz, src, dst) -> np.ndarray:
 
 
 # --- reading a georeference from files ---------------------------------------------------------
-
-#: a PLY header is read up to this many bytes for its comments
-_PLY_HEADER_BYTES = 1 << 16
-
-
-def ply_header_comments(path) -> tuple:
-    """The header comments of a PLY file (a tuple of str), read without its body.
-
-    Raises :class:`ValueError` naming the file when it is no PLY (no ``ply``
-    magic or no ``end_header`` in the first 64 KiB).
-    """
-    from pathlib import Path
-
-    path = Path(path)
-    with open(path, "rb") as fh:
-        head = fh.read(_PLY_HEADER_BYTES)
-    end = head.find(b"end_header")
-    if not head.startswith(b"ply") or end < 0:
-        raise ValueError(f"{path}: not a PLY file (no 'ply' header ending in 'end_header')")
-    lines = head[:end].decode("ascii", errors="replace").splitlines()
-    return tuple(line.strip()[len("comment"):].strip() for line in lines if line.split()[:1] == ["comment"])
-
 
 def read_georeference(path) -> "Georeference | None":
     """The georeference of a file: a ``reconstruction.json`` (its ``georeference``
@@ -312,7 +283,13 @@ def read_georeference(path) -> "Georeference | None":
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
     if path.suffix.lower() == ".ply":
-        return Georeference.from_ply_comments(ply_header_comments(path), where=str(path))
+        from rooftops.core.plyio import PlyError, read_ply_comments
+
+        try:
+            comments = read_ply_comments(path)
+        except PlyError as exc:
+            raise ValueError(str(exc)) from None
+        return Georeference.from_ply_comments(comments, where=str(path))
     try:
         record = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

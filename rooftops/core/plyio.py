@@ -172,6 +172,19 @@ def _plyfile_message(exc: Exception) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+def read_ply_comments(path) -> tuple:
+    """The header comments (tuple of str) of a PLY file, read without its body.
+
+    Raises :class:`PlyError` naming the file when it is not a PLY file.
+    """
+    path = check_input_file(path, PlyError, "a PLY file")
+    with open(path, "rb") as fh:
+        if fh.read(3) != b"ply":
+            raise PlyError(f"{path}: not a PLY file (it does not start with 'ply')")
+    header = _scan_header(path)
+    return tuple(header["comments"]) if header is not None else _read_elements(path)[2]
+
+
 def _scan_header(path: Path) -> dict | None:
     """The header as {text, comments, elements: [(name, count, [(prop, type) | (prop, len type, value type)])],
     offset}; None when anything is unusual (plyfile then reads, and words the error)."""

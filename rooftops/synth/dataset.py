@@ -107,7 +107,8 @@ def generate(out, scene_spec: SceneSpec, config: SynthConfig = SynthConfig(), na
     markers = dataset_markers(scene, plan, config)
     renderer = SceneRenderer(scene.vertices, scene.faces, scene.material, config.seed,
                              sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows,
-                             markers=markers[:, :2], marker_size=config.scene.gcp_size_m)
+                             markers=markers[:, :2], marker_size=config.scene.gcp_size_m,
+                             ground_period=config.scene.ground_period_m)
     orientation = im.exif_orientation if im.exif_orientation != 1 else None
     depth_at = set(np.linspace(0, plan.n_images - 1, im.depth_views).round().astype(int).tolist()) if im.depth_views else set()
     centres = np.array([e.centre for e in plan.exposures])
@@ -329,7 +330,8 @@ def render_contact_sheet(path, scene_spec: SceneSpec, config: SynthConfig = Synt
     markers = dataset_markers(scene, plan, config)
     renderer = SceneRenderer(scene.vertices, scene.faces, scene.material, config.seed,
                              sun_azimuth_deg=im.sun_azimuth_deg, sun_elevation_deg=im.sun_elevation_deg, shadows=im.shadows,
-                             markers=markers[:, :2], marker_size=config.scene.gcp_size_m)
+                             markers=markers[:, :2], marker_size=config.scene.gcp_size_m,
+                             ground_period=config.scene.ground_period_m)
     roof = scene.vertices[scene.faces[scene.plane >= 0].reshape(-1)]
     views = contact_views(plan, cams, np.r_[fp.mean(axis=0), roof[:, 2].mean() if len(roof) else 0.0])
     thumbs = {c: renderer.render(cams[c], plan.exposures[views[c]].poses[c], im.samples)[0] for c in CAMERAS}

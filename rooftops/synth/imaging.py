@@ -163,6 +163,8 @@ class SceneRenderer:
     markers       : (g, 2) float ground-control markers (x, y centres, m) painted on
                     the level ground as 2 x 2 checkerboards of side ``marker_size`` (m)
                     (:func:`rooftops.synth.texture.paint_markers`); None: none
+    ground_period : > 0: the level ground's texture repeats with this period (m)
+                    in x and y (:func:`rooftops.synth.texture.wrap_ground`); 0: none
 
     Cars (material "car") get one body colour per connected component (its
     centroid is the texture's anchor).  Texture coordinates are float32 world
@@ -186,6 +188,7 @@ class SceneRenderer:
         shadows: bool = True,
         markers=None,
         marker_size: float = 1.0,
+        ground_period: float = 0.0,
     ):
         import open3d as o3d
 
@@ -211,6 +214,7 @@ class SceneRenderer:
         self.shadows = bool(shadows)
         self.markers = None if markers is None or not len(markers) else np.asarray(markers, np.float64).reshape(-1, 2)
         self.marker_size = float(marker_size)
+        self.ground_period = float(ground_period)
         self._o3d = o3d
         self._face_normal = face_normals(np.asarray(vertices, np.float64), np.asarray(faces))[0].astype(np.float32)
         self._scene = o3d.t.geometry.RaycastingScene()
@@ -360,7 +364,7 @@ class SceneRenderer:
         anchor = None
         if self._face_anchor is not None and (mat == MATERIALS.index("car")).any():
             anchor = np.take(self._face_anchor, np.take(prim, idx), axis=0).T
-        colour = albedo_planar(mat, world, nrm, self.seed, footprint, anchor)
+        colour = albedo_planar(mat, world, nrm, self.seed, footprint, anchor, self.ground_period)
         if self.markers is not None:
             paint_markers(colour, world, nrm, footprint, self.markers, self.marker_size)
         self._clock("texture", t0)

@@ -12,8 +12,10 @@ buildings.  :func:`albedo` colours world points with
   body colour per car, streaks and seams on metal.
 
 The colour of a point depends only on (point, normal, material, seed, and the
-optional footprint and anchor): the texture is the same in every view, which
-is what multi-view matching needs.  Noise is evaluated in float32 on world
+optional footprint, anchor and ground period): the texture is the same in every
+view, which is what multi-view matching needs.  With a ground period the level
+ground's texture repeats with it in x and y (:func:`wrap_ground`), a trap for
+matching like rows of identical fields.  Noise is evaluated in float32 on world
 coordinates, exact to well under 0.1 mm within 1 km of the world origin
 (the datasets' local ENU frame).
 
@@ -426,7 +428,24 @@ def _albedo_chunk(material, points_t, normals_t, footprint, anchor_t, seed, out)
     np.clip(out, 0.0, 1.0, out=out)
 
 
-def albedo_planar(material, points_t, normals_t, seed: int, footprint=None, anchor_t=None) -> np.ndarray:
+def wrap_ground(points_t: np.ndarray, normals_t: np.ndarray, period: float) -> np.ndarray:
+    """Points (3, k) float32 with the x, y of those on the level ground (z = 0, as
+    :func:`paint_markers` tells it) taken modulo ``period`` (m): the ground's
+    texture then repeats every ``period`` in x and y.  A new array; ``period``
+    <= 0 returns ``points_t`` itself."""
+    if not period or period <= 0:
+        return points_t
+    ground = np.flatnonzero((np.abs(points_t[2]) < MARKER_GROUND_Z) & (np.abs(normals_t[2]) > MARKER_LEVEL_NZ))
+    out = points_t.copy()
+    if len(ground):
+        p = np.float64(period)
+        for a in (0, 1):
+            out[a, ground] = np.mod(np.take(points_t[a], ground).astype(np.float64), p).astype(np.float32)
+    return out
+
+
+def albedo_planar(material, points_t, normals_t, seed: int, footprint=None, anchor_t=None,
+                  ground_period: float = 0.0) -> np.ndarray:
     """:func:`albedo` on channel-first arrays: points_t, normals_t, anchor_t (3, k) -> (3, k) float32."""
     material = np.asarray(material).reshape(-1)
     points_t = np.ascontiguousarray(points_t, dtype=np.float32)
@@ -446,6 +465,7 @@ def albedo_planar(material, points_t, normals_t, seed: int, footprint=None, anch
             raise ValueError(f"anchor must be (3, {k}) here, got {anchor_t.shape}")
     material = material.astype(np.intp, copy=False)
     seed = int(seed)
+    points_t = wrap_ground(points_t, normals_t, float(ground_period))
     out = np.empty((3, k), dtype=np.float32)
 
     def work(start):
@@ -469,7 +489,7 @@ def _pool() -> ThreadPoolExecutor:
     return ThreadPoolExecutor(THREADS, thread_name_prefix="rooftops-texture")
 
 
-def albedo(material, points, normals, seed: int, footprint=None, anchor=None) -> np.ndarray:
+def albedo(material, points, normals, seed: int, footprint=None, anchor=None, ground_period: float = 0.0) -> np.ndarray:
     """Surface colour of world points.
 
     material  : (k,) int index into :data:`MATERIALS`
@@ -484,6 +504,10 @@ def albedo(material, points, normals, seed: int, footprint=None, anchor=None) ->
                 cars take their body colour from it (one colour per car).
                 None: from the point's own coarse cell (:data:`CAR_CELL`),
                 which may split a car at a cell border.
+    ground_period : > 0: the level ground's texture (z = 0, whatever its
+                material) repeats with this period (m) in x and y (its points'
+                x, y are wrapped before the noise, :func:`wrap_ground`), like
+                rows of identical fields or car parks; 0: no repetition.
 
     Returns (k, 3) float32 RGB albedo in [0, 1], a deterministic function of
     the inputs, point by point (independent of chunking and thread count).
@@ -493,7 +517,7 @@ def albedo(material, points, normals, seed: int, footprint=None, anchor=None) ->
     if len(points) != len(normals):
         raise ValueError(f"points and normals differ in length: {len(points)}, {len(normals)}")
     anchor_t = None if anchor is None else np.asarray(anchor, dtype=np.float32).reshape(-1, 3).T
-    return np.ascontiguousarray(albedo_planar(material, points.T, normals.T, seed, footprint, anchor_t).T)
+    return np.ascontiguousarray(albedo_planar(material, points.T, normals.T, seed, footprint, anchor_t, ground_period).T)
 
 
 #: albedo of the black and the white squares of a ground marker (matt paint)

@@ -55,6 +55,7 @@ properties:
           - gcp
           - hip
           - mansard
+          - repeated
           - street
           - tiny
         uniqueItems: true
