@@ -21,8 +21,21 @@ from rooftops.recon.images import ReconstructError
 from rooftops.recon.rig import RIG_CONFIG_NAME, Rig
 
 
-def map_images(database: Path, image_dir: Path, work_dir: Path, names: list[str], config) -> tuple[dict, str]:
-    """{index: Reconstruction} of the mapper, and the mapper used."""
+#: the incremental mapper reports every this many registered images (and the last)
+PROGRESS_EVERY = 10
+
+
+def map_images(database: Path, image_dir: Path, work_dir: Path, names: list[str], config,
+               progress=None) -> tuple[dict, str]:
+    """{index: Reconstruction} of the mapper, and the mapper used.
+
+    ``progress``: called with a line (``i/n images registered, elapsed, ETA``)
+    every :data:`PROGRESS_EVERY` images the incremental mapper registers.
+    """
+    import time
+
+    from rooftops.core.progress import eta_line
+
     seed = int(config.seed)
     threads = colmap_threads(config.features.num_threads)
     pycolmap.set_random_seed(seed)
@@ -45,7 +58,15 @@ def map_images(database: Path, image_dir: Path, work_dir: Path, names: list[str]
             options.image_names = list(names)
             options.ba_use_gpu = False
             options.ba_refine_sensor_from_rig = bool(config.mapping.refine_rig)
-            models = pycolmap.incremental_mapping(database, image_dir, out, options=options)
+            started, count = time.perf_counter(), [0]
+
+            def registered():  # pycolmap's next_image_callback: one more image registered
+                count[0] += 1
+                if progress is not None and count[0] % PROGRESS_EVERY == 0:
+                    progress(eta_line(min(count[0], len(names)), len(names), started, "images registered"))
+
+            models = pycolmap.incremental_mapping(database, image_dir, out, options=options,
+                                                  next_image_callback=registered)
             mapper = "incremental"
     finally:
         shutil.rmtree(out, ignore_errors=True)

@@ -76,6 +76,9 @@ class _NoProgress:
     def fail(self):
         pass
 
+    def note(self, message: str):
+        pass
+
 
 #: COLMAP messages below this level are hidden during :func:`run_sfm`
 COLMAP_LOG_LEVEL = int(pycolmap.logging.WARNING)
@@ -184,7 +187,7 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig
         with colmap_log_level(COLMAP_LOG_LEVEL):
             t0 = step("features")
             reset_database(database)
-            ext = extract_features(database, image_dir, image_set, config)
+            ext = extract_features(database, image_dir, image_set, config, progress=progress.note)
             seconds["features"] = time.perf_counter() - t0
             kp = np.array([ext["keypoints"].get(n, 0) for n in names])
             stats.update(
@@ -219,7 +222,7 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig
             progress.done(f"({stats['pairs_verified']} of {stats['pairs_matched']} pairs verified)")
 
             t0 = step("mapping")
-            models, mapper = map_images(database, image_dir, work_dir, names, config)
+            models, mapper = map_images(database, image_dir, work_dir, names, config, progress=progress.note)
             seconds["mapping"] = time.perf_counter() - t0
             stats.update(mapper=mapper, models=len(models))
             if not models:

@@ -41,6 +41,7 @@ from __future__ import annotations
 # cv2 before pycolmap (project rule: the other order crashed cv2.imwrite)
 import cv2  # isort: skip
 
+import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -48,6 +49,7 @@ import pycolmap
 
 from rooftops.config import DenseConfig
 from rooftops.core.camera import Camera, affine, camera_rays, project
+from rooftops.core.progress import eta_line
 from rooftops.recon.depthio import DepthMap
 from rooftops.recon.patchmatch import patch_match_depth_maps
 from rooftops.recon.rectify import rect_maps, rectify
@@ -261,6 +263,7 @@ def raw_depth_maps(views: Sequence[View], sources: dict[int, list[int]], config:
     ranges = depth_ranges(views, points3d)
     pts = None if not len(points3d) else np.asarray(points3d, float).reshape(-1, 3)
     raw = []
+    started = time.perf_counter()
     for k, view in enumerate(views):
         expected = _visible_points(view, pts, ranges[k]) if pts is not None else np.empty((0, 3))
         if len(expected) < MIN_VIEW_POINTS:
@@ -272,7 +275,8 @@ def raw_depth_maps(views: Sequence[View], sources: dict[int, list[int]], config:
                 pairs.append(d)
         h, w = view.image.shape[:2]
         raw.append(_median(np.stack(pairs)) if pairs else np.zeros((h, w), np.float32))
-        say(f"dense: view {k + 1}/{n} {view.name}: {len(pairs)} pairs, {float((raw[-1] > 0).mean()):.0%} valid")
+        say(f"dense: view {eta_line(k + 1, n, started)}: {view.name}, {len(pairs)} pairs, "
+            f"{float((raw[-1] > 0).mean()):.0%} valid")
     return raw
 
 
