@@ -92,6 +92,8 @@ tiles:
   gap: 1.0  # raised parts closer than this are one component
   min_footprint_area: 30.0  # components whose footprint covers at least this are buildings; the raised faces of smaller ones (trees, cars, sheds) are in no tile [m²]
   min_wall_height: 0.0  # and, when this is above 0, walls: steep faces (over 60° from horizontal) on or beside the footprint of at least this area per metre of its raster outline.  Off by default: reconstructed houses have 0-1.8 (the tiny preset's walls are trimmed away entirely), the raised terrain of the Brighton park 0.07-0.1; 0.2 keeps such terrain out where walls are seen
+  vegetation_exg: 0.06  # with vertex colours (``rooftops reconstruct`` writes them): a face is green where the excess-green index 2g - r - b of its colour's chromaticity (r + g + b = 1) is at least this; grey and white roofs have about 0, red and brown ones less (brown 150/100/60: -0.03), lit grass and leaves more (0.02-0.1 is the sensible range)
+  max_vegetation_share: 0.5  # a candidate whose raised faces are green on more than this share of their area is vegetation (trees, a grassed mound or embankment), no building; 1 keeps green candidates, a mossy or green roof may need 0.8 or so
   margin: 4.0  # every face within this of a building's footprint joins the tile of the nearest building: a ring of ground for the segmentation to find the ground
   render: true  # write tiles.png, the mesh coloured by tile
 

@@ -162,6 +162,8 @@ def _tiles(args) -> int:
         names = ", ".join(f"{t['name']} ({t['faces']} faces, {t['footprint_area']:.0f} m²)" for t in rec["tiles"]) or "none"
         print(f"[rooftops] {len(rec['tiles'])} building tile(s) of {rec['mesh_faces']} faces: {names}; "
               f"{rec['unassigned_faces']} faces in no tile -> {args.output / 'tiles.json'}", file=sys.stderr)
+        for r in rec["rejected"]:
+            print(f"[rooftops]   no building: {r['footprint_area']:.0f} m² at {r['centroid']}: {r['reason']}", file=sys.stderr)
     return 0
 
 

@@ -629,6 +629,12 @@ def test_brighton_every_stage(brighton, tmp_path):
     md = (run / "reconstruction.md").read_text()
     assert f"| {s['registered']} ({_fmt(100 * s['registered_fraction'], ' %')}) |" in md
     assert f"| {_fmt(s['mean_reprojection_error_px'], ' px')} |" in md
+    # a park without a house: no building tile; its raised candidates (green crowns, 34-78 m²) are vegetation
+    assert read_ply(run / "mesh" / "mesh.ply").vertex_colours is not None
+    assert main(["tiles", str(run / "mesh" / "mesh.ply"), "-o", str(tmp_path / "tiles"), "--quiet"]) == 0
+    tiles = json.loads((tmp_path / "tiles" / "tiles.json").read_text())
+    print(f"brighton tiles: {len(tiles['tiles'])}, rejected {tiles['rejected']}")
+    assert tiles["tiles"] == [] and all(r["reason"].startswith("vegetation") for r in tiles["rejected"])
 
 
 def test_choose_matching():

@@ -320,6 +320,44 @@ def test_raised_terrain_without_walls_is_no_building():
     assert len(building_tiles(b.vertices, b.faces, walls).tiles) == 1
 
 
+def test_green_crown_is_vegetation_not_a_building(tmp_path):
+    """With vertex colours, a green tree crown of 50 m² beside a grey gable house is
+    vegetation (listed in tiles.json's ``rejected`` with its reason); without colours it is a tile."""
+    import trimesh
+
+    from rooftops.core.plyio import write_ply
+    from rooftops.synth.buildings import building_mesh
+    from rooftops.tiles.split import excess_green
+
+    b = building_mesh("gable", target_faces=15_000, seed=1)
+    house = b.faces[b.kind > 0]
+    gv, gf = _ground(n=81, size=80.0)
+    gv = gv - [40.0, 40.0, 0.0]
+    hi = b.vertices[np.unique(house)].max(axis=0)
+    crown = trimesh.creation.icosphere(subdivisions=3, radius=4.0)
+    rough = np.random.default_rng(0).normal(0.0, 0.3, (len(crown.vertices), 3))  # a rough crown, not a dome
+    tv = np.asarray(crown.vertices) + rough + [hi[0] + 8.0 + 4.0, 0.0, 7.0]
+    vertices = np.concatenate([b.vertices, gv, tv])
+    faces = np.concatenate([house, gf + len(b.vertices), np.asarray(crown.faces) + len(b.vertices) + len(gv)])
+    colours = np.concatenate([np.full((len(b.vertices), 3), 140), np.tile([110, 100, 80], (len(gv), 1)),
+                              np.tile([70, 120, 45], (len(tv), 1))]).astype(np.uint8)
+    assert excess_green(np.array([[140, 140, 140], [70, 120, 45]])).round(3).tolist() == [0.0, 0.532]
+    assert len(building_tiles(vertices, faces).tiles) == 2  # no colours: the crown is a "building"
+    tiling = building_tiles(vertices, faces, colours=colours)
+    assert len(tiling.tiles) == 1 and (tiling.label[: len(house)] == 0).all()
+    assert (tiling.label[len(house) + len(gf):] == -1).all(), "the crown must be in no tile"
+    [rej] = tiling.rejected
+    assert rej["reason"].startswith("vegetation") and rej["vegetation_share"] == 1.0 and rej["footprint_area"] >= 30
+    assert tiling.stats["vegetation_components"] == 1
+    # everything green: kept with max_vegetation_share = 1 (a green roof)
+    assert len(building_tiles(vertices, faces, TileConfig(max_vegetation_share=1.0), colours=colours * 0 + [70, 120, 45]).tiles) == 2
+    # through the file: the PLY's vertex colours, the reason in tiles.json
+    write_ply(tmp_path / "scene.ply", vertices, faces, vertex_colours=colours)
+    assert main(["tiles", str(tmp_path / "scene.ply"), "-o", str(tmp_path / "tiles"), "--quiet", "--set", "render=false"]) == 0
+    index = json.loads((tmp_path / "tiles" / "tiles.json").read_text())
+    assert len(index["tiles"]) == 1 and index["rejected"][0]["reason"].startswith("vegetation")
+
+
 #: a georeferenced run's frame: UTM 31N minus an offset near Delft
 GPS = {"method": "gps", "crs": "EPSG:32631", "offset": [600000.0, 5760000.0, 0.0], "vertical": "GPS altitude"}
 

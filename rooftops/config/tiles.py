@@ -27,6 +27,15 @@ class TileConfig:
                                        "Off by default: reconstructed houses have 0-1.8 (the tiny preset's walls are "
                                        "trimmed away entirely), the raised terrain of the Brighton park 0.07-0.1; 0.2 "
                                        "keeps such terrain out where walls are seen")
+    vegetation_exg: float = param(0.06, min=-2, max=2, doc=
+                                  "with vertex colours (``rooftops reconstruct`` writes them): a face is green where "
+                                  "the excess-green index 2g - r - b of its colour's chromaticity (r + g + b = 1) is "
+                                  "at least this; grey and white roofs have about 0, red and brown ones less (brown "
+                                  "150/100/60: -0.03), lit grass and leaves more (0.02-0.1 is the sensible range)")
+    max_vegetation_share: float = param(0.5, min=0, max=1, doc=
+                                        "a candidate whose raised faces are green on more than this share of their "
+                                        "area is vegetation (trees, a grassed mound or embankment), no building; "
+                                        "1 keeps green candidates, a mossy or green roof may need 0.8 or so")
     margin: float = param(4.0, min=0, unit="m",
                           doc="every face within this of a building's footprint joins the tile of the nearest "
                               "building: a ring of ground for the segmentation to find the ground")

@@ -127,10 +127,27 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
             if len(cloud) == 0:
                 raise ReconstructError(f"{run_dir / 'dense'}: the depth maps hold no consistent depth; nothing to mesh")
             vertices, faces = poisson_mesh(cloud, config.mesh, aoi)
-            write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces, comments=georeference_comments(georef))
+            colours = _vertex_colours(vertices, cloud, 2 * config.mesh.voxel_size)
+            write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces, colours=colours,
+                       comments=georeference_comments(georef))
             stats.update(points=int(len(cloud.points)), vertices=int(len(vertices)), faces=int(len(faces)))
 
     return write_report(run_dir, image_dir, runner, sparse_record, config)
+
+
+def _vertex_colours(vertices, cloud, radius: float, k: int = 8) -> np.ndarray:
+    """(n, 3) uint8 colour of each mesh vertex: the mean of its ``k`` nearest fused points within
+    ``radius`` (the nearest one where none is that close); the tiles tell trees from roofs by it."""
+    from scipy.spatial import cKDTree
+
+    if len(vertices) == 0:
+        return np.zeros((0, 3), np.uint8)
+    k = min(k, len(cloud.points))
+    dist, idx = cKDTree(cloud.points).query(vertices, k=k)
+    dist, idx = dist.reshape(len(vertices), k), idx.reshape(len(vertices), k)
+    near = (dist <= radius) | (np.arange(k) == 0)
+    rgb = (cloud.colours[idx].astype(np.float64) * near[..., None]).sum(axis=1) / near.sum(axis=1, keepdims=True)
+    return np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
 
 
 def resolve_gcps(image_dir: Path, config: ReconstructConfig):

@@ -20,8 +20,16 @@ How the tiles are found (all on a raster of ``TileConfig.cell_size``):
 3. components covering ``min_footprint_area`` or more (and, when
    ``min_wall_height`` is set, with walls: steep faces on or beside the
    footprint of at least that times its outline's length — raised terrain,
-   a slope or an embankment, has none) are buildings, ordered
+   a slope or an embankment, has none) are candidates; where the mesh has
+   vertex colours (``rooftops reconstruct`` writes them), a candidate whose
+   raised faces are mostly green — the share of their area with an
+   excess-green index ExG = 2g - r - b (on chromaticity r, g, b =
+   R, G, B / (R + G + B)) of ``vegetation_exg`` or more exceeds
+   ``max_vegetation_share`` — is vegetation (tree crowns, a grassed
+   embankment or mound) and no building.  The others are buildings, ordered
    west to east (then south to north) and named ``b000``, ``b001``, ...;
+   each rejected candidate is listed with its reason (``Tiling.rejected``,
+   ``tiles.json``'s ``rejected``);
 4. every face whose vertices or centroid come within ``margin`` of a
    building's footprint goes to the tile of the nearest building: the
    building, whatever stands on it, and a ring of ground (the segmentation
@@ -124,6 +132,10 @@ class Tiling:
     ground : (nx, ny) ground heights of ``grid``
     grid   : the raster of the ground model and the footprints
     stats  : counts of the steps (raised faces, components, small components, ...)
+    rejected : per candidate of ``min_footprint_area`` or more that is no building:
+             footprint_area (m²), centroid [x, y], wall_height (steep-face
+             area per metre of outline), vegetation_share (None without
+             vertex colours) and reason (text)
     """
 
     label: np.ndarray
@@ -131,6 +143,15 @@ class Tiling:
     ground: np.ndarray
     grid: Grid
     stats: dict = field(default_factory=dict)
+    rejected: list = field(default_factory=list)
+
+
+def excess_green(colours) -> np.ndarray:
+    """(k,) excess-green index 2g - r - b of RGB colours (k, 3) on chromaticity (r + g + b = 1); 0 for black."""
+    rgb = np.asarray(colours, dtype=np.float64)[:, :3]
+    total = rgb.sum(axis=1)
+    chroma = rgb / np.where(total > 0, total, 1.0)[:, None]
+    return 2 * chroma[:, 1] - chroma[:, 0] - chroma[:, 2]
 
 
 def _disk(radius: int) -> np.ndarray:
@@ -192,10 +213,11 @@ def ground_model(grid: Grid, points: np.ndarray, window: float) -> np.ndarray:
     return ndimage.grey_opening(zmin, size=(w, w), mode="nearest")
 
 
-def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str = "mesh") -> Tiling:
+def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str = "mesh", colours=None) -> Tiling:
     """Split a z-up metric mesh into per-building tiles (see the module docstring).
 
-    vertices (n, 3), faces (m, 3).  Returns a :class:`Tiling` whose
+    vertices (n, 3), faces (m, 3), colours (n, 3 | 4) uint8 RGB per vertex or
+    None (no vegetation test).  Returns a :class:`Tiling` whose
     ``label`` (m,) gives each face's tile (0..t-1) or -1.  Deterministic.
     With ``config.enabled`` false every face is in tile 0.
     """
@@ -249,12 +271,41 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     near = ndimage.grey_dilation(comp, footprint=np.ones((3, 3), bool))  # walls stand on the footprint's edge
     wall_area = np.bincount(near.reshape(-1)[grid.index(centroid[steep, :2])], face_area[steep], minlength=n_comp + 1)
     walled = (wall_area >= config.min_wall_height * perimeter) if config.min_wall_height > 0 else np.ones(n_comp + 1, dtype=bool)
-    big = np.flatnonzero((area >= config.min_footprint_area) & walled)
-    big = big[big > 0]
-    stats.update(components=int(n_comp), small_components=int(((area < config.min_footprint_area) & (np.arange(n_comp + 1) > 0)).sum()),
-                 wall_less_components=int(((area >= config.min_footprint_area) & ~walled & (np.arange(n_comp + 1) > 0)).sum()))
+    wall_height = wall_area / np.maximum(perimeter, grid.cell)
+    face_comp = comp.reshape(-1)[grid.index(centroid[:, :2])]
+    # vegetation: the share of the raised faces' area that is green
+    green = np.full(n_comp + 1, np.nan)
+    if colours is not None:
+        colours = np.asarray(colours)
+        if colours.ndim != 2 or colours.shape[0] != len(vertices) or colours.shape[1] < 3:
+            raise MeshError(f"{name}: expected one RGB colour per vertex, got an array of shape {colours.shape}")
+        face_rgb = colours[faces, :3].astype(np.float64).mean(axis=1)  # (m, 3)
+        is_green = excess_green(face_rgb) >= config.vegetation_exg
+        rc, ra = face_comp[raised], face_area[raised]
+        total = np.bincount(rc, ra, minlength=n_comp + 1)
+        green = np.bincount(rc, ra * is_green[raised], minlength=n_comp + 1) / np.where(total > 0, total, 1.0)
+    vegetation = np.nan_to_num(green, nan=0.0) > config.max_vegetation_share
+    ids = np.arange(n_comp + 1)
+    candidate = (area >= config.min_footprint_area) & (ids > 0)
+    big = np.flatnonzero(candidate & walled & ~vegetation)
+    rejected = []
+    for c in np.flatnonzero(candidate & ~(walled & ~vegetation)):
+        reasons = []
+        if not walled[c]:
+            reasons.append(f"no walls (wall height {wall_height[c]:.2f} < min_wall_height {config.min_wall_height:g})")
+        if vegetation[c]:
+            reasons.append(f"vegetation (ExG >= {config.vegetation_exg:g} on {green[c]:.0%} of its raised faces' area, "
+                           f"> max_vegetation_share {config.max_vegetation_share:g})")
+        xy = grid.centres(np.flatnonzero(comp.reshape(-1) == c))
+        rejected.append({"footprint_area": round(float(area[c]), 3), "centroid": [round(float(v), 3) for v in xy.mean(axis=0)],
+                         "wall_height": round(float(wall_height[c]), 3),
+                         "vegetation_share": None if np.isnan(green[c]) else round(float(green[c]), 3),
+                         "reason": "; ".join(reasons)})
+    stats.update(components=int(n_comp), small_components=int(((area < config.min_footprint_area) & (ids > 0)).sum()),
+                 wall_less_components=int((candidate & ~walled).sum()),
+                 vegetation_components=int((candidate & vegetation).sum()), vertex_colours=colours is not None)
     if len(big) == 0:
-        return Tiling(np.full(m, -1, dtype=np.int64), [], ground, grid, dict(stats, unassigned_faces=m))
+        return Tiling(np.full(m, -1, dtype=np.int64), [], ground, grid, dict(stats, unassigned_faces=m), rejected)
 
     # order west to east, then south to north; tile index per component
     cflat = comp.reshape(-1)
@@ -279,13 +330,12 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     best = np.argmin(d, axis=1)
     pick = probes[np.arange(m), best]
     label = np.where(d[np.arange(m), best] <= config.margin, nearest[pick], -1).astype(np.int64)
-    # raised faces of small components (trees, cars, sheds) stay out of every tile
-    face_comp = comp.reshape(-1)[grid.index(centroid[:, :2])]
+    # raised faces of small components (trees, cars, sheds) and of rejected ones stay out of every tile
     label[raised & (tile_of_comp[face_comp] < 0)] = -1
 
     tiles = [_tile_record(t, np.flatnonzero(owner.reshape(-1) == t), label, grid, ground, tri) for t in range(len(big))]
     stats.update(unassigned_faces=int((label < 0).sum()))
-    return Tiling(label, tiles, ground, grid, stats)
+    return Tiling(label, tiles, ground, grid, stats, rejected)
 
 
 def _tile_record(t: int, cells: np.ndarray, label: np.ndarray, grid: Grid, ground: np.ndarray, tri: np.ndarray) -> dict:
@@ -357,16 +407,17 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
     if mesh_path.suffix.lower() == ".ply":
         ply = read_ply(mesh_path)
         vertices, faces, extra = ply.vertices, ply.faces, _integer_face_properties(ply)
+        colours = ply.vertex_colours
         try:
             georeference = Georeference.from_ply_comments(ply.comments, where=str(mesh_path))
         except ValueError as exc:
             raise MeshError(str(exc)) from None
     else:
-        (vertices, faces), extra = read_mesh(mesh_path), {}
+        (vertices, faces), extra, colours = read_mesh(mesh_path), {}, None
     if georeference is not None:
         georeference.require_metric(str(mesh_path))
     comments = georeference_comments(georeference)
-    tiling = building_tiles(vertices, faces, config, name=str(mesh_path))
+    tiling = building_tiles(vertices, faces, config, name=str(mesh_path), colours=colours)
     record = {
         "format": TILES_FORMAT,
         "format_version": TILES_FORMAT_VERSION,
@@ -380,6 +431,7 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
         "georeference": None if georeference is None else georeference.to_dict(),
         "tiles": tiling.tiles,
         "unassigned_faces": int((tiling.label < 0).sum()),
+        "rejected": tiling.rejected,
         "stats": tiling.stats,
     }
     with _replace_dir(outdir) as tmp:

@@ -438,6 +438,26 @@ properties:
           tiny preset''s walls are trimmed away entirely), the raised terrain of the
           Brighton park 0.07-0.1; 0.2 keeps such terrain out where walls are seen'
         default: 0.0
+      vegetation_exg:
+        type: number
+        minimum: -2
+        maximum: 2
+        $ref: '#/$defs/finite'
+        description: 'with vertex colours (``rooftops reconstruct`` writes them):
+          a face is green where the excess-green index 2g - r - b of its colour''s
+          chromaticity (r + g + b = 1) is at least this; grey and white roofs have
+          about 0, red and brown ones less (brown 150/100/60: -0.03), lit grass and
+          leaves more (0.02-0.1 is the sensible range)'
+        default: 0.06
+      max_vegetation_share:
+        type: number
+        minimum: 0
+        maximum: 1
+        $ref: '#/$defs/finite'
+        description: a candidate whose raised faces are green on more than this share
+          of their area is vegetation (trees, a grassed mound or embankment), no building;
+          1 keeps green candidates, a mossy or green roof may need 0.8 or so
+        default: 0.5
       margin:
         type: number
         minimum: 0
