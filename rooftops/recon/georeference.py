@@ -327,16 +327,15 @@ def align_reconstruction(rec: pycolmap.Reconstruction, image_set: ImageSet, conf
     residuals (m), ``disagreeing`` images, ...).
     """
     registered = registered_images(rec)
-    names, keep, gps_lla = registered_gps(rec, image_set)
-    gps = np.asarray(image_set.gps_array()[1], np.float64).reshape(-1, 3)
-    gps_names = names
+    names, keep, _ = registered_gps(rec, image_set)
+    gps = np.asarray(image_set.gps_array()[1], np.float64).reshape(-1, 3)  # every image with GPS (k, 3)
 
     centres = centres_of(rec, [im.name for im in registered])  # (n, 3)
     views = np.array([im.viewing_direction() for im in registered]).reshape(-1, 3)
     stats: dict = {}
     threshold = float(config.gps_accuracy_m)
-    if len(gps_names):
-        mean = np.asarray(gps, np.float64).reshape(-1, 3).mean(axis=0)
+    if names:
+        mean = gps.mean(axis=0)
         crs = target_crs(config, utm_crs(mean[0], mean[1]))
         crs_points = wgs84_to_crs(np.asarray(gps, np.float64).reshape(-1, 3), crs)
         offset = local_offset(crs_points)
