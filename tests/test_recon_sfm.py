@@ -533,9 +533,9 @@ def test_run_sfm_errors(tmp_path, monkeypatch):
     for i in range(4):
         _jpeg(d / f"IMG_{i:04d}.jpg", seed=i)
     images = scan_images(d, ImagesConfig())
-    monkeypatch.setattr(sfm, "extract_features", lambda *a: {"imported": images.names, "keypoints": {}, "cameras": 1, "pose_priors": 0})
+    monkeypatch.setattr(sfm, "extract_features", lambda *a, **k: {"imported": images.names, "keypoints": {}, "cameras": 1, "pose_priors": 0})
     monkeypatch.setattr(sfm, "match_images", lambda *a: {"pairs_matched": 6, "pairs_verified": 0, "inlier_matches": 0})
-    monkeypatch.setattr(sfm, "map_images", lambda *a: ({}, "incremental"))
+    monkeypatch.setattr(sfm, "map_images", lambda *a, **k: ({}, "incremental"))
     with pytest.raises(ReconstructError, match="no model could be built") as err:
         run_sfm(images, d, tmp_path / "work", _config())
     assert "IMG_0003.jpg" in str(err.value)
@@ -544,7 +544,7 @@ def test_run_sfm_errors(tmp_path, monkeypatch):
     rec = pycolmap.Reconstruction()
     rec.add_camera_with_trivial_rig(pycolmap.Camera(camera_id=1, model="SIMPLE_PINHOLE", width=320, height=240, params=[300.0, 160.0, 120.0]))
     rec.add_image_with_trivial_frame(pycolmap.Image(name="IMG_0002.jpg", camera_id=1, image_id=1), pycolmap.Rigid3d())
-    monkeypatch.setattr(sfm, "map_images", lambda *a: ({0: rec}, "incremental"))
+    monkeypatch.setattr(sfm, "map_images", lambda *a, **k: ({0: rec}, "incremental"))
     config = dataclasses.replace(_config(), mapping=MappingConfig(min_registered_fraction=0.5))
     with pytest.raises(ReconstructError, match="only 1 of 4 images registered") as err:
         run_sfm(images, d, tmp_path / "work", config)
