@@ -23,6 +23,7 @@ import pytest
 
 from rooftops.core.georef import local_offset
 from rooftops.recon.errors import ReconstructError
+from rooftops.recon.georeference import apply_similarity
 from rooftops.recon.gcp import (
     ODM_TO_COLMAP_PX,
     GcpError,
@@ -214,7 +215,7 @@ def test_fit_recovers_the_similarity_despite_an_outlier_gcp_and_a_misclick(tmp_p
     assert row["g6"]["inlier"] is False and "outlier" in row["g6"]["reason"]
     # the similarity as a pycolmap Sim3d brings the model into CRS - offset
     rec = pycolmap.Reconstruction(scene.rec)
-    rec.transform(fit.sim3d())
+    apply_similarity(rec, fit.scale, fit.R, fit.t)
     for im in rec.images.values():
         true_centre = scene.crs_rec.images[im.image_id].projection_center()
         assert np.linalg.norm(im.projection_center() + offset - true_centre) < 2 * GSD

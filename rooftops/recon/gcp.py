@@ -43,9 +43,9 @@ from rooftops.core.georef import CRSError, Georeference, crs_name, local_offset,
 from rooftops.recon.colmap import registered_images
 from rooftops.recon.errors import ReconstructError
 from rooftops.recon.georeference import (
-    COLLINEAR_RATIO,
     VERTICAL_GCP,
     apply_similarity,
+    collinear,
     fit_similarity,
     gps_disagreement,
     residual_stats,
@@ -414,15 +414,6 @@ def _few(gp: GcpPoint, usable: int, thr: float) -> str:
 # --- the fit ------------------------------------------------------------------------------
 
 
-def _collinear(points: np.ndarray) -> bool:
-    """True when points (n, 3) are fewer than 3 or lie near one line (second
-    principal spread below :data:`COLLINEAR_RATIO` of the first)."""
-    if len(points) < 3:
-        return True
-    sv = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
-    return bool(sv[0] <= 0 or sv[1] < COLLINEAR_RATIO * sv[0])
-
-
 @dataclass
 class GcpFit:
     """The similarity model -> CRS - offset fitted to the GCPs (:func:`fit_gcps`):
@@ -463,11 +454,6 @@ class GcpFit:
         """CRS coordinates (n, 3) of model points (n, 3)."""
         return self.apply(model_xyz) + self.offset
 
-    def sim3d(self) -> pycolmap.Sim3d:
-        """The similarity as a ``pycolmap.Sim3d`` (for ``Reconstruction.transform``)."""
-        return pycolmap.Sim3d(float(self.scale), pycolmap.Rotation3d(np.asarray(self.R, np.float64)),
-                              np.asarray(self.t, np.float64))
-
 
 def fit_gcps(points: list[GcpPoint], offset, accuracy_m: float, seed: int = 0, source=None) -> GcpFit:
     """The robust similarity model -> (CRS - offset) of the triangulated GCPs.
@@ -494,7 +480,7 @@ def fit_gcps(points: list[GcpPoint], offset, accuracy_m: float, seed: int = 0, s
     names = [p.name for p in good]
     src = np.array([p.model_xyz for p in good]).reshape(-1, 3)  # (n, 3) model
     dst = np.array([p.target for p in good]).reshape(-1, 3) - offset  # (n, 3) CRS - offset
-    if len(good) < MIN_GCPS or _collinear(dst):
+    if len(good) < MIN_GCPS or collinear(dst):
         usable = ", ".join(names) if names else "none"
         others = "; ".join(f"{p.name}: {p.reason}" for p in points if not p.triangulated)
         problem = (f"only {len(good)} of {len(points)} GCPs could be triangulated" if len(good) < MIN_GCPS
@@ -514,13 +500,13 @@ def fit_gcps(points: list[GcpPoint], offset, accuracy_m: float, seed: int = 0, s
     m = len(ii)
     if m - 1 >= MIN_GCPS:
         others = np.array([np.delete(ii, k) for k in range(m)])  # (m, m-1)
-        ok = np.array([not _collinear(dst[o]) for o in others])
+        ok = np.array([not collinear(dst[o]) for o in others])
         if ok.any():
             bs, bR, bt = fit_similarity(src[others[ok]], dst[others[ok]])
             pred = bs[:, None] * np.einsum("kij,kj->ki", bR, src[ii[ok]]) + bt  # (k, 3)
             loo[ii[ok]] = np.linalg.norm(pred - dst[ii[ok]], axis=1)
     out_idx = np.flatnonzero(~inl)
-    if len(out_idx) and not _collinear(dst[ii]):
+    if len(out_idx) and not collinear(dst[ii]):
         loo[out_idx] = res[out_idx]  # the fit on the other inliers is the fit itself
     loo_vals = loo[ii][np.isfinite(loo[ii])]
     return GcpFit(

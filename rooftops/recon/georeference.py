@@ -219,6 +219,15 @@ def apply_similarity(rec: pycolmap.Reconstruction, s: float, R: np.ndarray, t: n
     rec.transform(pycolmap.Sim3d(float(s), pycolmap.Rotation3d(np.asarray(R, dtype=np.float64)), np.asarray(t)))
 
 
+def collinear(points: np.ndarray) -> bool:
+    """True when points (n, 3) are fewer than 3 or lie near one line (second
+    principal spread below :data:`COLLINEAR_RATIO` of the first)."""
+    if len(points) < 3:
+        return True
+    sv = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    return bool(sv[0] <= 0 or sv[1] < COLLINEAR_RATIO * sv[0])
+
+
 def fit_to_gps(src: np.ndarray, dst: np.ndarray, views: np.ndarray, threshold: float, seed: int = 0):
     """Similarity dst ~ s R src + t from camera centres src (n, 3) to their GPS
     positions dst (n, 3) in the model frame, robust (:func:`robust_similarity`,
@@ -230,8 +239,7 @@ def fit_to_gps(src: np.ndarray, dst: np.ndarray, views: np.ndarray, threshold: f
 
     Returns s, R (3, 3), t (3,), inliers (n,) bool, how (str).
     """
-    spread = np.linalg.svd(dst - dst.mean(axis=0), compute_uv=False) / np.sqrt(max(len(dst), 1))
-    if spread[1] >= COLLINEAR_RATIO * spread[0]:
+    if not collinear(dst):
         s, R, t, inliers = robust_similarity(src, dst, threshold, seed)
         return s, R, t, inliers, "gps"
     # one flight line: the GPS leaves the roll about it open (and a similarity

@@ -99,7 +99,7 @@ def _place_disagreeing(rec, database, image_dir, work_dir, image_set, georef, co
     of the repaired model; the images still disagreeing are those the repair
     could not place plus any now further than ``gps_accuracy_m``."""
     from rooftops.recon.blocks import place_disagreeing
-    from rooftops.recon.georeference import gps_disagreement
+    from rooftops.recon.georeference import gps_disagreement, residual_stats
 
     accuracy = float(config.georeference.gps_accuracy_m)
     gps_names, gps = image_set.gps_array()
@@ -112,9 +112,7 @@ def _place_disagreeing(rec, database, image_dir, work_dir, image_set, georef, co
     res, bad = gps_disagreement(names, np.array([im.projection_center() for im in ims]).reshape(-1, 3),
                                 np.array([gps_model[n] for n in names]).reshape(-1, 3), accuracy)
     still = bad + [before.get(n, {"name": n, "residual_m": None}) for n in repair["not_placed"]]
-    out = {**align_stats, "repair": repair, "disagreeing": still,
-           "gps_residual_median_m": float(np.median(res)), "gps_residual_max_m": float(res.max()),
-           "gps_residual_rms_m": float(np.sqrt(np.mean(res**2))),
+    out = {**align_stats, "repair": repair, "disagreeing": still, **residual_stats(res, "gps_residual"),
            "alignment": align_stats["alignment"] + f"; {len(repair['placed'])} disagreeing images re-mapped on "
                                                   f"their own and placed by their GPS"}
     return rec, out
