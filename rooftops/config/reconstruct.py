@@ -56,8 +56,15 @@ class DenseConfig:
                                 doc="images are undistorted and downscaled to at most this size for stereo")
     num_sources: int = param(4, min=1, unit="images", doc="source views per reference image")
     block_size: int = param(3, min=1, max=255, unit="px", doc="SGBM block size (odd)")
-    num_disparities: int = param(128, min=16, max=4096, unit="px",
-                                 doc="SGBM disparity search range (a multiple of 16)")
+    num_disparities: int = param(1024, min=16, max=4096, unit="px",
+                                 doc="largest SGBM disparity search range of a pair (a multiple of 16): a ceiling on "
+                                     "time and memory; each pair searches the residual parallax its sparse points "
+                                     "need, at most ``max_disparity_share`` of the image width; wider needs lower "
+                                     "the pair's rectified resolution")
+    max_disparity_share: float = param(0.75, min=0, max=1, exclusive_min=True,
+                                       doc="a pair's SGBM search range is at most this share of the reference "
+                                           "image's width (it scales with the image, not a pixel count; wider "
+                                           "would leave little of the rectified pair to match)")
     min_consistent_views: int = param(1, min=0, unit="images",
                                       doc="a depth survives when at least this many other views agree within "
                                           "``consistency``")

@@ -10,9 +10,13 @@ expected scene (the sparse points the reference sees) gives, in rectified
 coordinates, an affine disparity ``d_p = a x + b y + c`` (a plane: the
 ground); the source rows are resampled by it (plane + parallax), so that the
 matcher only searches the residual parallax of what stands off that plane,
-``[0, N)`` with N a multiple of 16 that covers the points' residuals.  When N
-would exceed ``num_disparities`` the pair's rectified resolution is lowered
-until it fits (pairs that would drop below ``MIN_RECT_SCALE`` are skipped).
+``[0, N)`` with N a multiple of 16 that covers the points' residuals.  N
+follows the pair's geometry (baseline, depths, the height of what stands on
+the ground): it is capped at ``max_disparity_share`` of the reference image's
+width (a share, so the same flight at another image size behaves the same)
+and at ``num_disparities`` (a ceiling on time and memory).  When N would
+exceed the cap the pair's rectified resolution is lowered until it fits
+(pairs that would drop below ``MIN_RECT_SCALE`` are skipped).
 """
 
 from __future__ import annotations
@@ -94,12 +98,24 @@ def _affine_disparity(u: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray
     return coef
 
 
-def rectify(ref: View, src: View, ref_points: np.ndarray, num_disparities: int) -> Rectification | None:
+def disparity_cap(width: int, num_disparities: int, max_disparity_share: float | None) -> int:
+    """Largest SGBM range (px, a multiple of DISPARITY_MULTIPLE) of a pair whose
+    reference is ``width`` px wide: ``max_disparity_share`` of the width (None:
+    no share limit), at most ``num_disparities``, at least DISPARITY_MULTIPLE."""
+    cap = float(num_disparities)
+    if max_disparity_share is not None:
+        cap = min(cap, max_disparity_share * width)
+    return max(DISPARITY_MULTIPLE, int(cap // DISPARITY_MULTIPLE) * DISPARITY_MULTIPLE)
+
+
+def rectify(ref: View, src: View, ref_points: np.ndarray, num_disparities: int,
+            max_disparity_share: float | None = None) -> Rectification | None:
     """Rectification of a pair, or None when it cannot be rectified well.
 
     ref_points : (k, 3) world points the reference sees (the expected scene):
                  their disparities set the prewarp plane and the search range
-    num_disparities : largest SGBM range (px); wider residual ranges lower the
+    num_disparities, max_disparity_share : the SGBM range is at most
+                 :func:`disparity_cap` of them; wider residual ranges lower the
                  rectified resolution until they fit
 
     None when the baseline is within MIN_BASELINE_AXIS_ANGLE_DEG of the
@@ -143,13 +159,14 @@ def rectify(ref: View, src: View, ref_points: np.ndarray, num_disparities: int) 
     f_ref = 0.5 * (c.fx + c.fy)
     area = (u.max() - u.min()) * (v.max() - v.min())
     f = min(f_ref, np.sqrt(MAX_RECT_AREA_FACTOR * c.width * c.height / area))
-    usable = num_disparities - 2.0 * DISPARITY_MARGIN_PX
+    cap = disparity_cap(c.width, num_disparities, max_disparity_share)
+    usable = cap - 2.0 * DISPARITY_MARGIN_PX
     if f * (r_hi - r_lo) > usable:
         f = usable / (r_hi - r_lo)
     if f < MIN_RECT_SCALE * f_ref:
         return None
     n_disp = int(np.ceil((f * (r_hi - r_lo) + 2.0 * DISPARITY_MARGIN_PX) / DISPARITY_MULTIPLE)) * DISPARITY_MULTIPLE
-    n_disp = min(max(n_disp, DISPARITY_MULTIPLE), int(num_disparities))
+    n_disp = min(max(n_disp, DISPARITY_MULTIPLE), cap)
     width = int(np.ceil(f * (u.max() - u.min()))) + n_disp
     height = int(np.ceil(f * (v.max() - v.min())))
     cx = -f * u.min() + n_disp - PIXEL_CENTRE

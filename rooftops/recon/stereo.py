@@ -107,7 +107,7 @@ def pair_depth(ref: View, src: View, ref_points: np.ndarray, config: DenseConfig
 
     ref_points : (k, 3) world points the reference is expected to see
     """
-    rect = rectify(ref, src, ref_points, config.num_disparities)
+    rect = rectify(ref, src, ref_points, config.num_disparities, config.max_disparity_share)
     if rect is None:
         return None
     width, height = rect.size
@@ -321,7 +321,7 @@ def depth_maps(views: Sequence[View], sources: dict[int, list[int]], config: Den
 
     views    : :func:`load_views`
     sources  : {reference index: [source indices]} (:func:`select_sources`)
-    config   : ``block_size``, ``num_disparities`` (largest SGBM range per pair),
+    config   : ``block_size``, ``num_disparities`` and ``max_disparity_share`` (largest SGBM range per pair),
                ``min_consistent_views``, ``consistency``, ``use_patch_match``
     progress : called with a message after each view
     points3d : (m, 3) sparse points: they set the disparity ranges (without
