@@ -64,7 +64,8 @@ reconstruct:
     max_image_size: 800  # images are undistorted and downscaled to at most this size for stereo [px]
     num_sources: 4  # source views per reference image [images]
     block_size: 3  # SGBM block size (odd) [px]
-    num_disparities: 128  # SGBM disparity search range (a multiple of 16) [px]
+    num_disparities: 1024  # largest SGBM disparity search range of a pair (a multiple of 16): a ceiling on time and memory; each pair searches the residual parallax its sparse points need, at most ``max_disparity_share`` of the image width; wider needs lower the pair's rectified resolution [px]
+    max_disparity_share: 0.75  # a pair's SGBM search range is at most this share of the reference image's width (it scales with the image, not a pixel count; wider would leave little of the rectified pair to match)
     min_consistent_views: 1  # a depth survives when at least this many other views agree within ``consistency`` [images]
     consistency: 0.01  # relative depth agreement of the consistency check
     use_patch_match: true  # use COLMAP PatchMatch where pycolmap has CUDA
@@ -87,7 +88,13 @@ reconstruct:
 tiles:
   enabled: true  # split the mesh into per-building tiles (false: one tile holding every face)
   cell_size: 0.5  # edge of the raster cells of the ground model and the footprints; it grows by itself where the mesh would need more than 25 million cells
-  ground_window: 60.0  # the ground is a grey opening of the lowest heights with a window this wide: it must be wider than the widest building (courtyards aside)
+  ground: csf  # ground model: csf, the cloth simulation filter (Zhang et al. 2016, as CloudCompare has it) on the mesh's points, follows slopes and embankments; opening, a grey opening of the lowest heights with a window of ground_window (level ground only: it cuts slopes and banks into raised terraces)
+  ground_window: 60.0  # ground opening: the ground is a grey opening of the lowest heights with a window this wide: it must be wider than the widest building (courtyards aside)
+  csf_cloth_resolution: 1.0  # ground csf: spacing of the cloth's particles (about 2 x the points' spacing or coarser; coarser bridges wider buildings, finer follows sharper banks) [m]
+  csf_rigidness: 2  # ground csf: stiffness of the cloth: 1 steep slopes, 2 terraced or gently sloping ground, 3 flat ground
+  csf_class_threshold: 0.5  # ground csf: points within this of the settled cloth are ground [m]
+  csf_iterations: 500  # ground csf: cloth simulation steps [iterations]
+  csf_slope_smooth: true  # ground csf: post-process the cloth on steep slopes (CSF's bSloopSmooth)
   min_height: 2.0  # faces whose centroid is at least this high above the ground are raised (cars and garden walls stay below it) [m]
   gap: 1.0  # raised parts closer than this are one component
   min_footprint_area: 30.0  # components whose footprint covers at least this are buildings; the raised faces of smaller ones (trees, cars, sheds) are in no tile [m²]
@@ -95,6 +102,9 @@ tiles:
   vegetation_exg: 0.06  # with vertex colours (``rooftops reconstruct`` writes them): a face is green where the excess-green index 2g - r - b of its colour's chromaticity (r + g + b = 1) is at least this; grey and white roofs have about 0, red and brown ones less (brown 150/100/60: -0.03), lit grass and leaves more (0.02-0.1 is the sensible range)
   max_vegetation_share: 0.5  # a candidate whose raised faces are green on more than this share of their area is vegetation (trees, a grassed mound or embankment), no building; 1 keeps green candidates, a mossy or green roof may need 0.8 or so
   margin: 4.0  # every face within this of a building's footprint joins the tile of the nearest building: a ring of ground for the segmentation to find the ground
+  remesh: true  # with the dense points (``rooftops tiles --points``; the workflow passes the reconstruction's fused.ply): every building's tile is meshed again from its own points at full density, the scene mesh (decimated to reconstruct.mesh.target_faces) only finds the footprints; false, or without points: the tiles are cut from the scene mesh
+  mesh_edge: 0.0  # target edge length of the tiles' meshes from the points; 0: three times the sampling distance of the points (the square root of the surface area per point: the fusion voxel or the depth maps' ground sample distance, whichever is coarser), so the density follows the flight
+  max_tile_faces: 1000000  # a tile's mesh from the points has at most about this many faces: its edge grows where a large building would need more (the memory and time of one segmentation job)
   render: true  # write tiles.png, the mesh coloured by tile
 
 # Segmentation (`rooftops segment`, rooftops.config.SegmentConfig; lengths are factors of the median edge length).

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -152,14 +153,19 @@ def _summary(args) -> int:
 
 
 def _tiles(args) -> int:
-    from rooftops.config import TileConfig, load_config
+    from rooftops.config import ConfigError, TileConfig, load_config
     from rooftops.tiles.split import write_tiles
 
     _check(args.output)
     config = load_config(args.config, args.set, cls=TileConfig, section="tiles")
-    rec = write_tiles(args.mesh, args.output, config)
+    if args.threads < 0:
+        raise ConfigError(f"--threads {args.threads}: out of range: it must be 0 (all cores) or more")
+    threads = args.threads or os.cpu_count() or 1
+    progress = None if args.quiet else (lambda line: print(f"[rooftops] {line}", file=sys.stderr, flush=True))
+    rec = write_tiles(args.mesh, args.output, config, points=args.points, threads=threads, progress=progress)
     if not args.quiet:
-        names = ", ".join(f"{t['name']} ({t['faces']} faces, {t['footprint_area']:.0f} m²)" for t in rec["tiles"]) or "none"
+        names = ", ".join(f"{t['name']} ({t['faces']} faces{' from the points' if t.get('source') == 'points' else ''}, "
+                          f"{t['footprint_area']:.0f} m²)" for t in rec["tiles"]) or "none"
         print(f"[rooftops] {len(rec['tiles'])} building tile(s) of {rec['mesh_faces']} faces: {names}; "
               f"{rec['unassigned_faces']} faces in no tile -> {args.output / 'tiles.json'}", file=sys.stderr)
         for r in rec["rejected"]:
@@ -291,6 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
         "YAML file; its 'tiles' section sets the parameters", "override, e.g. margin=6")])
     tl.add_argument("mesh", type=Path, help="z-up metric mesh of the scene (OBJ, PLY, OFF, STL, GLB or glTF)")
     tl.add_argument("-o", "--output", type=Path, required=True, help="tiles folder: tiles.json, <tile>.ply, tiles.png (replaced)")
+    tl.add_argument("--points", type=Path, help="the dense points of the mesh (fused.ply of 'rooftops reconstruct', beside "
+                    "mesh.ply): every building's tile is meshed again from them at full density (tiles.remesh)")
+    tl.add_argument("--threads", type=int, default=0, help="worker processes meshing the tiles from the points (0: all cores)")
     tl.set_defaults(func=_tiles)
 
     jn = sub.add_parser("join", help="join the segmentations of the tiles into the roof planes of the scene", parents=[_options()])

@@ -311,9 +311,10 @@ def test_raised_terrain_without_walls_is_no_building():
     v, f = _ground(n=161, size=80.0)
     r2 = (v[:, 0] - 40.0) ** 2 + (v[:, 1] - 40.0) ** 2
     v[:, 2] = 4.0 * np.exp(-r2 / (2 * 8.0**2))
-    walls = TileConfig(min_wall_height=0.2)
+    walls = TileConfig(min_wall_height=0.2, ground="opening")
     assert building_tiles(v, f, walls).tiles == []
-    assert len(building_tiles(v, f).tiles) == 1  # the check is off by default
+    assert len(building_tiles(v, f, TileConfig(ground="opening")).tiles) == 1  # the check is off by default
+    assert building_tiles(v, f).tiles == []  # the default ground model (the cloth) follows the hill
     from rooftops.synth.buildings import building_mesh
 
     b = building_mesh("gable", target_faces=15_000, seed=1)
@@ -327,7 +328,7 @@ def test_green_crown_is_vegetation_not_a_building(tmp_path):
 
     from rooftops.core.plyio import write_ply
     from rooftops.synth.buildings import building_mesh
-    from rooftops.tiles.split import excess_green
+    from rooftops.core.colour import excess_green
 
     b = building_mesh("gable", target_faces=15_000, seed=1)
     house = b.faces[b.kind > 0]

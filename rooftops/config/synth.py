@@ -69,6 +69,35 @@ class SceneConfig:
                                        "and y, as rows of identical fields or car parks do (a trap for image matching); "
                                        "0: no repetition")
     edge_length: float = param(1.0, min=0, exclusive_min=True, unit="m", doc="edge length of the scene's triangles")
+    layout: str = param("street", choices=("street", "village"),
+                        doc="street: the buildings in a row, west to east, on level ground with one road along the "
+                            "south; village: the archetypes (taken in turn) on plots along roads over a square of "
+                            "village_size, with sheds, groups of trees and terrain (rooftops.synth.scene.village_scene)")
+    village_size: float = param(350.0, min=50, max=2000, unit="m", doc="village: side of the square the plots lie in")
+    village_buildings: int = param(22, min=1, max=200, unit="buildings", doc="village: houses on the plots")
+    village_sheds: int = param(5, min=0, max=100, unit="buildings",
+                               doc="village: sheds (10-20 m² footprint, gable or flat roof) behind houses")
+    village_roads: int = param(2, min=1, max=12, unit="roads",
+                               doc="village: roads across the village, alternately east-west and north-south")
+    tree_groups: int = param(6, min=0, max=50, unit="groups",
+                             doc="village: groups of trees (copses of 8-16 m radius) holding a share "
+                                 "tree_groups / (tree_groups + 4) of the trees; the others stand alone")
+    slope_deg: float = param(0.0, min=0, max=15, unit="deg",
+                             doc="terrain: general slope of the ground (0: level; a street takes this one only)")
+    slope_azimuth_deg: float = param(0.0, min=-360, max=360, unit="deg",
+                                     doc="terrain: the ground rises towards this direction, clockwise from north")
+    embankments: int = param(0, min=0, max=4, unit="banks",
+                             doc="terrain (village): parallel embankments across the village, terrace edges between "
+                                 "two levels (no plot on them)")
+    embankment_height: float = param(3.0, min=0.5, max=10, unit="m", doc="terrain: height of each embankment")
+    embankment_width: float = param(4.0, min=0.5, max=50, unit="m",
+                                    doc="terrain: horizontal run of each embankment's slope (4 m at 3 m height: 37°)")
+    mounds: int = param(0, min=0, max=10, unit="mounds", doc="terrain (village): cosine-shaped mounds (no plot on them)")
+    mound_height: float = param(4.0, min=0.5, max=30, unit="m", doc="terrain: height of each mound")
+    mound_radius: float = param(15.0, min=2, max=200, unit="m", doc="terrain: radius of each mound's foot")
+    terrain_edge: float = param(2.5, min=0.2, max=20, unit="m",
+                                doc="terrain: edge length of the ground's triangles where it has embankments or mounds "
+                                    "(level or plane ground: 12 m)")
     latitude: float = param(52.0116, min=-90, max=90, unit="deg", doc="geographic origin of the local frame: latitude")
     longitude: float = param(4.3571, min=-180, max=180, unit="deg", doc="geographic origin of the local frame: longitude")
     altitude: float = param(0.0, min=-1000, max=10000, unit="m",

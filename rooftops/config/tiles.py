@@ -11,9 +11,24 @@ class TileConfig:
     cell_size: float = param(0.5, min=0, exclusive_min=True, unit="m",
                              doc="edge of the raster cells of the ground model and the footprints; it grows by itself "
                                  "where the mesh would need more than 25 million cells")
+    ground: str = param("csf", choices=("csf", "opening"),
+                        doc="ground model: csf, the cloth simulation filter (Zhang et al. 2016, as CloudCompare has "
+                            "it) on the mesh's points, follows slopes and embankments; opening, a grey opening of the "
+                            "lowest heights with a window of ground_window (level ground only: it cuts slopes and "
+                            "banks into raised terraces)")
     ground_window: float = param(60.0, min=0, exclusive_min=True, unit="m",
-                                 doc="the ground is a grey opening of the lowest heights with a window this wide: it "
-                                     "must be wider than the widest building (courtyards aside)")
+                                 doc="ground opening: the ground is a grey opening of the lowest heights with a window "
+                                     "this wide: it must be wider than the widest building (courtyards aside)")
+    csf_cloth_resolution: float = param(1.0, min=0.05, max=20, unit="m",
+                                        doc="ground csf: spacing of the cloth's particles (about 2 x the points' spacing "
+                                            "or coarser; coarser bridges wider buildings, finer follows sharper banks)")
+    csf_rigidness: int = param(2, min=1, max=3, choices=(1, 2, 3),
+                               doc="ground csf: stiffness of the cloth: 1 steep slopes, 2 terraced or gently sloping "
+                                   "ground, 3 flat ground")
+    csf_class_threshold: float = param(0.5, min=0.01, max=10, unit="m",
+                                       doc="ground csf: points within this of the settled cloth are ground")
+    csf_iterations: int = param(500, min=10, max=5000, unit="iterations", doc="ground csf: cloth simulation steps")
+    csf_slope_smooth: bool = param(True, doc="ground csf: post-process the cloth on steep slopes (CSF's bSloopSmooth)")
     min_height: float = param(2.0, min=0, unit="m",
                               doc="faces whose centroid is at least this high above the ground are raised (cars and "
                                   "garden walls stay below it)")
@@ -39,6 +54,18 @@ class TileConfig:
     margin: float = param(4.0, min=0, unit="m",
                           doc="every face within this of a building's footprint joins the tile of the nearest "
                               "building: a ring of ground for the segmentation to find the ground")
+    remesh: bool = param(True, doc=
+                         "with the dense points (``rooftops tiles --points``; the workflow passes the reconstruction's "
+                         "fused.ply): every building's tile is meshed again from its own points at full density, the "
+                         "scene mesh (decimated to reconstruct.mesh.target_faces) only finds the footprints; false, or "
+                         "without points: the tiles are cut from the scene mesh")
+    mesh_edge: float = param(0.0, min=0, unit="m", doc=
+                             "target edge length of the tiles' meshes from the points; 0: three times the sampling distance "
+                             "of the points (the square root of the surface area per point: the fusion voxel or the "
+                             "depth maps' ground sample distance, whichever is coarser), so the density follows the flight")
+    max_tile_faces: int = param(1_000_000, min=1000, unit="faces", doc=
+                                "a tile's mesh from the points has at most about this many faces: its edge grows where a "
+                                "large building would need more (the memory and time of one segmentation job)")
     render: bool = param(True, doc="write tiles.png, the mesh coloured by tile")
 
 

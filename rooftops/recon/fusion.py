@@ -13,7 +13,8 @@
   towards the cameras that saw the point.  The meshes are made by
   :mod:`rooftops.recon.meshing`.
 - :func:`write_mesh`, :func:`write_point_cloud`: binary PLY (and OBJ) files
-  written atomically (a temporary file beside the target, then a rename).
+  written atomically (a temporary file beside the target, then a rename);
+  :func:`read_point_cloud` reads a cloud back (``rooftops tiles --points``).
 
 Conventions (see :mod:`rooftops.core.camera`): depth maps hold camera z
 (0 = invalid); pixel (row i, column j) has its centre at (j + 0.5, i + 0.5);
@@ -46,7 +47,7 @@ from rooftops.core.camera import (
     to_world,
 )
 from rooftops.core.outputs import atomic_file
-from rooftops.core.plyio import write_ply
+from rooftops.core.plyio import PlyError, read_ply, write_ply
 
 #: relative depth agreement |d_j - z_j| / z_j for a view j to confirm a point: twice
 #: the dense stage's filter (``DenseConfig.consistency``), since the agreeing
@@ -483,3 +484,19 @@ def write_point_cloud(path, cloud: PointCloud, comments: list[str] | None = None
         fh, np.asarray(cloud.points, np.float64).reshape(n, 3), normals=np.asarray(cloud.normals, np.float32).reshape(n, 3),
         vertex_colours=np.asarray(cloud.colours, np.uint8).reshape(n, 3), vertex_properties={"support": cloud.support},
         comments=comments))
+
+
+def read_point_cloud(path) -> PointCloud:
+    """The :class:`PointCloud` of a PLY written by :func:`write_point_cloud` (``fused.ply``).
+
+    Raises :class:`~rooftops.core.plyio.PlyError` naming the file when it is no
+    point cloud with normals and colours.
+    """
+    ply = read_ply(path, require_faces=False)
+    if ply.normals is None or ply.vertex_colours is None:
+        raise PlyError(f"{path}: not a fused point cloud of 'rooftops reconstruct' (it needs normals nx ny nz and "
+                       "colours red green blue per point)")
+    n = len(ply.vertices)
+    support = ply.vertex_properties.get("support")
+    return PointCloud(ply.vertices, np.asarray(ply.normals, np.float64), np.asarray(ply.vertex_colours[:, :3], np.uint8),
+                      np.ones(n, np.int32) if support is None else np.asarray(support, np.int32))

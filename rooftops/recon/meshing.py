@@ -6,7 +6,8 @@
   (:func:`remove_small_pieces`) and decimated.
 - :func:`tsdf_mesh`: the alternative path, Open3D TSDF integration and
   marching cubes, in a canonical order (:func:`canonical_order`).
-- :func:`mesh_colours`: vertex colours from the nearest cloud points.
+- :func:`mesh_colours`: vertex colours from the nearest cloud points;
+  :func:`point_spacing`: the sampling distance of a cloud.
 
 Conventions as :mod:`rooftops.recon.fusion`.
 """
@@ -105,14 +106,22 @@ def poisson_mesh(cloud: PointCloud, config: MeshConfig = DEFAULT_CONFIG, aoi=Non
         drop |= facing < BACKFACE_COS
     if box is not None:
         drop |= ~np.all((vertices >= box[0]) & (vertices <= box[1]), axis=1)
-    vertices, faces = _keep_vertices(vertices, faces, ~drop)
+    vertices, faces = keep_vertices(vertices, faces, ~drop)
     vertices, faces = remove_small_pieces(vertices, faces, MIN_PIECE_VOXEL_AREAS * voxel * voxel)
     if config.target_faces and len(faces) > config.target_faces:
-        dec = _o3d_mesh(vertices - centre, faces).simplify_quadric_decimation(int(config.target_faces))
-        dec.remove_degenerate_triangles()
-        dec.remove_unreferenced_vertices()
-        vertices, faces = np.asarray(dec.vertices) + centre, np.asarray(dec.triangles).astype(np.int64)
+        vertices, faces = decimate(vertices, faces, config.target_faces)
     return vertices, faces
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, target: int):
+    """Quadric decimation (Open3D) of vertices (n, 3), faces (m, 3) to at most ``target`` faces,
+    on coordinates recentred at the mesh's centre (Open3D works in float64, but the error
+    quadrics of georeferenced coordinates lose their precision)."""
+    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2.0
+    dec = _o3d_mesh(vertices - centre, faces).simplify_quadric_decimation(int(target))
+    dec.remove_degenerate_triangles()
+    dec.remove_unreferenced_vertices()
+    return np.asarray(dec.vertices) + centre, np.asarray(dec.triangles).astype(np.int64)
 
 
 def enclosed_holes(vertices: np.ndarray, faces: np.ndarray, drop: np.ndarray, max_area: float) -> np.ndarray:
@@ -141,7 +150,7 @@ def enclosed_holes(vertices: np.ndarray, faces: np.ndarray, drop: np.ndarray, ma
     return drop & (piece_area[piece] <= max_area)
 
 
-def _keep_vertices(vertices: np.ndarray, faces: np.ndarray, keep: np.ndarray):
+def keep_vertices(vertices: np.ndarray, faces: np.ndarray, keep: np.ndarray):
     """The faces (m, 3) whose three vertices are kept (keep (n,) bool), vertices renumbered."""
     faces = faces[keep[faces].all(axis=1)]
     used = np.zeros(len(vertices), bool)
@@ -168,7 +177,7 @@ def remove_small_pieces(vertices: np.ndarray, faces: np.ndarray, min_area: float
     area = np.bincount(piece, weights=face_areas(vertices, faces), minlength=label.max() + 1)
     keep = np.zeros(n, bool)
     keep[faces.ravel()] = True
-    return _keep_vertices(vertices, faces, keep & (area[label] >= min_area))
+    return keep_vertices(vertices, faces, keep & (area[label] >= min_area))
 
 
 def tsdf_mesh(depths, images, cameras, poses, voxel_size: float, truncation: float, depth_max: float):
@@ -260,12 +269,40 @@ def canonical_order(vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray
     return out if colours is None else out + (colours[order],)
 
 
-def mesh_colours(vertices: np.ndarray, cloud: PointCloud) -> np.ndarray:
-    """(n, 3) uint8 colours of mesh vertices (n, 3): those of the nearest cloud points."""
+def mesh_colours(vertices: np.ndarray, cloud: PointCloud, radius: float = 0.0, k: int = 8) -> np.ndarray:
+    """(n, 3) uint8 colour of each mesh vertex (n, 3): the mean of its ``k`` nearest
+    cloud points within ``radius`` (m; the nearest one where none is that close;
+    ``radius`` 0: the nearest point's colour).  The tiles tell trees from roofs by it."""
     from scipy.spatial import cKDTree
 
     if len(cloud) == 0:
         return np.full((len(vertices), 3), GREY, np.uint8)
+    if len(vertices) == 0:
+        return np.zeros((0, 3), np.uint8)
+    k = min(k, len(cloud)) if radius > 0 else 1
     centre = cloud.points.mean(axis=0)
-    _, idx = cKDTree(cloud.points - centre).query(vertices - centre)
-    return cloud.colours[idx]
+    dist, idx = cKDTree(cloud.points - centre).query(vertices - centre, k=k)
+    dist, idx = dist.reshape(len(vertices), k), idx.reshape(len(vertices), k)
+    near = (dist <= radius) | (np.arange(k) == 0)
+    rgb = (cloud.colours[idx].astype(np.float64) * near[..., None]).sum(axis=1) / near.sum(axis=1, keepdims=True)
+    return np.clip(np.rint(rgb), 0, COLOUR_MAX).astype(np.uint8)
+
+
+#: point spacing: neighbours counted and points sampled (every n-th) to measure it
+SPACING_NEIGHBOURS = 8
+SPACING_SAMPLES = 20_000
+
+
+def point_spacing(points: np.ndarray) -> float:
+    """The sampling distance (m) of a surface cloud (k, 3): sqrt(surface area per point),
+    from the median distance r to the SPACING_NEIGHBOURS-th neighbour of every n-th point
+    (those neighbours cover a disc of pi r^2).  A voxel-filtered cloud gives about
+    its voxel size, a cloud of depth maps the ground sample distance of the maps."""
+    from scipy.spatial import cKDTree
+
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) <= SPACING_NEIGHBOURS:
+        raise ValueError(f"{len(points)} points: too few to measure their spacing")
+    sample = points[:: max(1, len(points) // SPACING_SAMPLES)]
+    d, _ = cKDTree(points).query(sample, k=SPACING_NEIGHBOURS + 1)
+    return float(np.median(d[:, -1]) * np.sqrt(np.pi / SPACING_NEIGHBOURS))

@@ -44,7 +44,7 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     from rooftops.recon.depthio import read_depth_maps, write_depth_maps
     from rooftops.recon.fusion import fuse_depth_maps, write_mesh, write_point_cloud
     from rooftops.recon.images import scan_images
-    from rooftops.recon.meshing import poisson_mesh
+    from rooftops.recon.meshing import mesh_colours, poisson_mesh
     from rooftops.recon.rig import RIG_CONFIG_NAME, resolve_rig, write_rig_config
     from rooftops.recon.sfm import run_sfm
     from rooftops.recon.sources import select_sources
@@ -127,27 +127,12 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
             if len(cloud) == 0:
                 raise ReconstructError(f"{run_dir / 'dense'}: the depth maps hold no consistent depth; nothing to mesh")
             vertices, faces = poisson_mesh(cloud, config.mesh, aoi)
-            colours = _vertex_colours(vertices, cloud, 2 * config.mesh.voxel_size)
+            colours = mesh_colours(vertices, cloud, 2 * config.mesh.voxel_size)
             write_mesh(tmp / "mesh.ply", tmp / "mesh.obj", vertices, faces, colours=colours,
                        comments=georeference_comments(georef))
             stats.update(points=int(len(cloud.points)), vertices=int(len(vertices)), faces=int(len(faces)))
 
     return write_report(run_dir, image_dir, runner, sparse_record, config)
-
-
-def _vertex_colours(vertices, cloud, radius: float, k: int = 8) -> np.ndarray:
-    """(n, 3) uint8 colour of each mesh vertex: the mean of its ``k`` nearest fused points within
-    ``radius`` (the nearest one where none is that close); the tiles tell trees from roofs by it."""
-    from scipy.spatial import cKDTree
-
-    if len(vertices) == 0:
-        return np.zeros((0, 3), np.uint8)
-    k = min(k, len(cloud.points))
-    dist, idx = cKDTree(cloud.points).query(vertices, k=k)
-    dist, idx = dist.reshape(len(vertices), k), idx.reshape(len(vertices), k)
-    near = (dist <= radius) | (np.arange(k) == 0)
-    rgb = (cloud.colours[idx].astype(np.float64) * near[..., None]).sum(axis=1) / near.sum(axis=1, keepdims=True)
-    return np.clip(np.rint(rgb), 0, 255).astype(np.uint8)
 
 
 def resolve_gcps(image_dir: Path, config: ReconstructConfig):

@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from rooftops import __version__
-from rooftops.config import SynthConfig, to_dict
+from rooftops.config import ConfigError, SynthConfig, to_dict
 from rooftops.core.outputs import atomic_output
 from rooftops.core.plyio import write_labelled_ply
 from rooftops.core.render import segment_colours
@@ -186,6 +186,9 @@ def dataset_markers(scene: Scene, plan: FlightPlan, config: SynthConfig) -> np.n
 
     if config.scene.gcps <= 0:
         return np.zeros((0, 3))
+    if not scene.spec.terrain.flat:
+        raise ConfigError("scene.gcps: the ground control markers are painted on level ground (z = 0); "
+                         "this scene has terrain (scene.slope_deg, embankments or mounds)")
     centres = np.array([e.centre for e in plan.exposures])
     return place_markers(scene, centres[:, :2].min(axis=0), centres[:, :2].max(axis=0), config.scene.gcps,
                          config.scene.gcp_size_m, config.seed)
@@ -290,6 +293,7 @@ def dataset_record(name, scene: Scene, plan: FlightPlan, config: SynthConfig, or
             "faces": int(len(scene.faces)), "kinds": list(SCENE_KINDS),
             "roof_planes": [int(n) for n in scene.planes_per_building],
             "footprints": [f.round(4).tolist() for f in scene.footprints],
+            **_village_record(scene.spec),
         },
         "flight": {
             "altitude": plan.altitude, "along_spacing": plan.along_spacing, "line_spacing": plan.line_spacing,
@@ -306,6 +310,32 @@ def dataset_record(name, scene: Scene, plan: FlightPlan, config: SynthConfig, or
     if gcps is not None:
         record.update(gcps)
     return record
+
+
+def _village_record(spec: SceneSpec) -> dict:
+    """dataset.json's terrain, roads, trees and cars of a village (nothing for a street on level ground)."""
+    if not (spec.roads or spec.tree_list or spec.car_list or not spec.terrain.flat):
+        return {}
+    return {"terrain": _jsonable(asdict(spec.terrain)), "roads": _jsonable(spec.roads),
+            "tree_list": _jsonable(spec.tree_list), "car_list": _jsonable(spec.car_list)}
+
+
+def write_scene_mesh(path, scene: Scene, vertex_colours: bool = True) -> Path:
+    """The scene mesh with its ground truth, without rendering anything: gt/scene.ply's
+    face properties (building, kind, gt_plane, material) and face colours, plus (with
+    ``vertex_colours``) the materials' plain colours per vertex
+    (:func:`rooftops.synth.scene.scene_colours`), so that ``rooftops tiles`` can run
+    its vegetation test on it.  Get the scene with
+    :func:`rooftops.synth.presets.preset_scene`."""
+    from rooftops.core.plyio import write_ply
+    from rooftops.synth.scene import scene_colours
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_ply(path, scene.vertices, scene.faces,
+                     face_properties={"building": scene.building, "kind": scene.kind, "gt_plane": scene.plane,
+                                      "material": scene.material},
+                     face_colours=segment_colours(scene.plane), vertex_colours=scene_colours(scene) if vertex_colours else None)
 
 
 def _jsonable(x):

@@ -70,3 +70,14 @@ def resolve(scene: str, seed=None, images=None, size=None, gsd=None, overrides=(
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     return name, spec, config
+
+
+def preset_scene(scene: str, seed=None, overrides=()):
+    """(name, :class:`~rooftops.synth.scene.Scene`, configuration) of an archetype, preset or scene
+    file (as :func:`resolve` reads it): the scene mesh with its per-face ground truth, nothing
+    rendered (seconds, where ``rooftops synth`` renders for minutes or hours).  Write it with
+    :func:`rooftops.synth.dataset.write_scene_mesh`."""
+    from rooftops.synth.scene import build_scene
+
+    name, spec, config = resolve(scene, seed=seed, overrides=overrides)
+    return name, build_scene(spec, config.scene.edge_length), config

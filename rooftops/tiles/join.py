@@ -130,24 +130,39 @@ class _Tile:
     """A tile's segmentation, read back: its record, faces in the mesh, labels, roofs.json, segments.json."""
 
     rec: dict
-    source: np.ndarray
+    source: np.ndarray | None
     segment: np.ndarray
     roof_plane: np.ndarray
     roofs: dict
     segments: dict
     folder: Path
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+
+
+def _scene_faces(ply: Path, count: int, mesh_v: np.ndarray, mesh_f: np.ndarray):
+    """The ``source_face`` (k,) of a PLY cut from the scene mesh, checked against it, and its vertices and faces."""
+    tv, tf, props = _load_ply(ply, (SOURCE_FACE,))
+    src = props[SOURCE_FACE]
+    if len(src) != count or (len(src) and (src.min() < 0 or src.max() >= len(mesh_f))) or not np.array_equal(tv[tf], mesh_v[mesh_f[src]]):
+        raise TileError(f"{ply}: its faces are not those of the mesh it was cut from (the mesh changed?)")
+    return src, tv, tf
 
 
 def _read_tile(tiles_dir: Path, buildings_dir: Path, rec: dict, mesh_v: np.ndarray, mesh_f: np.ndarray) -> _Tile:
+    """A tile cut from the scene mesh (``source`` its faces there) or meshed from the points (its own mesh)."""
     from rooftops.export.segmentation import ResultsError, read_outdir_roofs
 
     ply = tiles_dir / rec["file"]
     if not ply.exists():
         raise TileError(f"{ply}: tile missing from the tiles folder")
-    tv, tf, props = _load_ply(ply, (SOURCE_FACE,))
-    src = props[SOURCE_FACE]
-    if len(src) != rec["faces"] or src.min() < 0 or src.max() >= len(mesh_f) or not np.array_equal(tv[tf], mesh_v[mesh_f[src]]):
-        raise TileError(f"{ply}: its faces are not those of the mesh it was cut from (the mesh changed?)")
+    if rec.get("source") == "points":
+        tv, tf, _ = _load_ply(ply, ())
+        if len(tf) != rec["faces"]:
+            raise TileError(f"{ply}: {len(tf)} faces, but tiles.json says {rec['faces']} (the tiles folder changed?)")
+        src = None
+    else:
+        src, tv, tf = _scene_faces(ply, rec["faces"], mesh_v, mesh_f)
     folder = buildings_dir / rec["name"]
     if not folder.is_dir():
         raise TileError(f"{folder}: missing; run 'rooftops segment {ply} -o {folder}'")
@@ -157,9 +172,32 @@ def _read_tile(tiles_dir: Path, buildings_dir: Path, rec: dict, mesh_v: np.ndarr
         raise TileError(str(exc)) from None
     segments = _read_json(folder / "segments.json", "missing")
     _, sf, labels = _load_ply(folder / "segments.ply", ("segment", "roof_plane"))
-    if len(sf) != len(src):
-        raise TileError(f"{folder / 'segments.ply'}: {len(sf)} faces, but tile {ply} has {len(src)}")
-    return _Tile(rec, src, labels["segment"], labels["roof_plane"], roofs, segments, folder)
+    if len(sf) != len(tf):
+        raise TileError(f"{folder / 'segments.ply'}: {len(sf)} faces, but tile {ply} has {len(tf)}")
+    own = (tv, tf) if src is None else (None, None)
+    return _Tile(rec, src, labels["segment"], labels["roof_plane"], roofs, segments, folder, *own)
+
+
+def _joined_mesh(tiles_dir: Path, index: dict, tiles: list, mesh_v: np.ndarray, mesh_f: np.ndarray):
+    """The scene's output mesh and each tile's faces in it: the scene mesh itself, or, with
+    tiles meshed from the points, the scene's other faces (``rest.ply``) followed by those tiles."""
+    if not index.get("rest"):
+        return mesh_v, mesh_f, [t.source for t in tiles]
+    path = tiles_dir / index["rest"]["file"]
+    if not path.exists():
+        raise TileError(f"{path}: missing from the tiles folder")
+    src, rv, rf = _scene_faces(path, index["rest"]["faces"], mesh_v, mesh_f)
+    vs, fs, where = [rv], [rf], []
+    nv, nf = len(rv), len(rf)
+    for t in tiles:
+        if t.source is None:
+            vs.append(t.vertices)
+            fs.append(t.faces + nv)
+            where.append(np.arange(nf, nf + len(t.faces)))
+            nv, nf = nv + len(t.vertices), nf + len(t.faces)
+        else:  # a tile cut from the scene mesh: its faces are among the rest's (input order)
+            where.append(np.searchsorted(src, t.source))
+    return np.concatenate(vs), np.concatenate(fs), where
 
 
 def _aggregate_building(records: list, z_default: float) -> dict:
@@ -325,6 +363,7 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
         raise TileError(f"{mesh_path}: {len(mesh_f)} faces, but the tiles of {tiles_dir / 'tiles.json'} were cut from {index['mesh_faces']}")
 
     tiles = [_read_tile(tiles_dir, buildings_dir, rec, mesh_v, mesh_f) for rec in index["tiles"]]
+    mesh_v, mesh_f, where = _joined_mesh(tiles_dir, index, tiles, mesh_v, mesh_f)
     m = len(mesh_f)
     segment = np.full(m, -1, dtype=np.int64)
     roof_plane = np.full(m, -1, dtype=np.int64)
@@ -333,9 +372,9 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
     so = po = oo = 0
     for t, tile in enumerate(tiles):
         name, r = tile.rec["name"], tile.roofs
-        segment[tile.source] = np.where(tile.segment >= 0, tile.segment + so, -1)
-        roof_plane[tile.source] = np.where(tile.roof_plane >= 0, tile.roof_plane + po, -1)
-        building[tile.source] = t
+        segment[where[t]] = np.where(tile.segment >= 0, tile.segment + so, -1)
+        roof_plane[where[t]] = np.where(tile.roof_plane >= 0, tile.roof_plane + po, -1)
+        building[where[t]] = t
         tile_planes = [dict(p, id=p["id"] + po, adjacent=[a + po for a in p["adjacent"]],
                             segments=[s + so for s in p["segments"]], building=name) for p in r["planes"]]
         planes += tile_planes
@@ -350,7 +389,7 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
                         for s in tile.segments.get("segments", [])]
         b = r["building"]
         buildings.append({
-            "id": t, "name": name, "faces": len(tile.source), "first_roof_plane": po, **b,
+            "id": t, "name": name, "faces": len(where[t]), "first_roof_plane": po, **b,
             "footprint_area": tile.rec["footprint_area"], "centroid": tile.rec["centroid"], "outdir": str(tile.folder),
         })
         if b["roof_plane_count"] > 0:
@@ -384,9 +423,9 @@ def join_tiles(tiles_dir, buildings_dir, outdir, reconstruction=None, mesh=None)
         "segments": seg_records,
         "parameters": {k: v for k, v in (tiles[0].segments.get("parameters") or {}).items() if k != "resolved"} if tiles else None,
         "timings_s": timings,
-        "per_tile": [{"name": t.rec["name"], "faces": len(t.source), "segments": len(t.roofs["segments"]),
+        "per_tile": [{"name": t.rec["name"], "faces": len(w), "source": t.rec.get("source", "mesh"), "segments": len(t.roofs["segments"]),
                       "roof_planes": len(t.roofs["planes"]), "resolved": (t.segments.get("parameters") or {}).get("resolved"),
-                      "timings_s": t.segments.get("timings_s")} for t in tiles],
+                      "timings_s": t.segments.get("timings_s")} for t, w in zip(tiles, where)],
         "stats": {"tiles": len(tiles), "faces_in_tiles": int((building >= 0).sum()), "unassigned_faces": int((building < 0).sum())},
     }
     title = f"{Path(index['mesh']).stem}: roof planes of {sum(1 for p in city_parts)} building(s) by rooftops {__version__}"

@@ -8,11 +8,17 @@ for the whole scene.
 
 How the tiles are found (all on a raster of ``TileConfig.cell_size``):
 
-1. ground model: the lowest height of the mesh in every cell (vertices and
-   face centroids; empty cells take their nearest neighbour's), a 3 x 3 grey
-   closing (isolated pits), then a grey opening with a window of
-   ``ground_window`` metres, which removes everything narrower than the
-   window (buildings, trees) and keeps the terrain;
+1. ground model (``ground``): the lowest height of the mesh in every cell
+   (vertices and face centroids); with "csf" (the default) those lowest points
+   go to the cloth simulation filter (``csf_*``: a cloth dropped onto the
+   upside-down cloud, which follows slopes, embankments and mounds and
+   bridges buildings and trees), the lowest ground point per cell is the
+   ground and the cells without one (under buildings) are interpolated from
+   the ground around them; with "opening" (level ground) empty cells take their
+   nearest neighbour's and a grey opening with a window of ``ground_window``
+   metres removes everything narrower than the window (buildings, trees —
+   and cuts a slope into terraces); either way a 3 x 3 grey closing against
+   isolated pits;
 2. faces whose centroid lies ``min_height`` or more above the ground are
    *raised*; their footprint (each face sampled at the cell size) is
    dilated by half of ``gap``, its holes filled (courtyards, roofs of
@@ -44,7 +50,12 @@ Files: :func:`write_tiles` writes TILES_DIR/``tiles.json`` (format
 ``rooftops.tiles`` version 1), one PLY per tile (the faces in input order,
 unused vertices dropped, the int face property ``source_face`` = the face's
 index in the input mesh, plus the input PLY's own integer face properties)
-and ``tiles.png``; every tile's PLY carries the input PLY's georeference
+and ``tiles.png``.  Given the dense points (``--points``: the reconstruction's
+``fused.ply``), every building's tile is instead meshed again from its own
+points at full density (:mod:`rooftops.tiles.remesh`: the coarse scene mesh
+finds the ground and the footprints, the points give the roofs' detail); such
+a tile's PLY has vertex colours and no ``source_face``, and ``rest.ply`` holds
+the scene's faces in none of those tiles.  Every tile's PLY carries the input PLY's georeference
 (:mod:`rooftops.core.georef`) in its header comments, and a mesh of arbitrary
 scale (georeference method "none") is refused before anything is written:
 the metric thresholds above mean nothing in it.  :func:`join_tiles` reads each tile's ``rooftops
@@ -66,6 +77,7 @@ import numpy as np
 
 from rooftops import __version__
 from rooftops.config import TileConfig
+from rooftops.core.colour import excess_green
 
 #: ``tiles.json`` identifies itself with these
 TILES_FORMAT = "rooftops.tiles"
@@ -78,10 +90,16 @@ MAX_SUBDIVISIONS = 64
 SAMPLE_CHUNK = 4_000_000
 #: face property of the tiles' PLYs holding the index of the face in the input mesh
 SOURCE_FACE = "source_face"
+#: with tiles meshed from the points: the scene's faces in none of them (``source_face``), for the join
+REST_FILE = "rest.ply"
 #: roof type of ``roofs.json``'s aggregate building when several buildings have roof planes
 MULTIPLE = "multiple"
 
 
+#: ground model: empty cells this close (cells) to a known one take its height; farther ones are interpolated
+FILL_NEAREST_CELLS = 2.0
+#: weight that ties each interpolated cell to its nearest known height (keeps regions without a rim solvable)
+FILL_REGULARISATION = 1e-6
 #: faces steeper than this (degrees from horizontal) count as walls
 WALL_MIN_TILT_DEG = 60.0
 
@@ -136,6 +154,10 @@ class Tiling:
              footprint_area (m²), centroid [x, y], wall_height (steep-face
              area per metre of outline), vegetation_share (None without
              vertex colours) and reason (text)
+    nearest, distance : (nx * ny,) the nearest building's tile of every cell and
+             its distance (m); None when tiling is off (every face in tile 0)
+    building_cell : (nx * ny,) the tile whose footprint component holds the
+             cell, -1 elsewhere (raised faces there are in no tile)
     """
 
     label: np.ndarray
@@ -144,14 +166,37 @@ class Tiling:
     grid: Grid
     stats: dict = field(default_factory=dict)
     rejected: list = field(default_factory=list)
+    nearest: np.ndarray | None = None
+    distance: np.ndarray | None = None
+    building_cell: np.ndarray | None = None
 
+    def raised(self, tri: np.ndarray, min_height: float) -> np.ndarray:
+        """(k,) bool: triangles (k, 3, 3) whose centroid is ``min_height`` or more above the ground."""
+        centroid = np.asarray(tri, dtype=np.float64).reshape(-1, 3, 3).mean(axis=1)
+        return centroid[:, 2] - self.ground.reshape(-1)[self.grid.index(centroid[:, :2])] >= min_height
 
-def excess_green(colours) -> np.ndarray:
-    """(k,) excess-green index 2g - r - b of RGB colours (k, 3) on chromaticity (r + g + b = 1); 0 for black."""
-    rgb = np.asarray(colours, dtype=np.float64)[:, :3]
-    total = rgb.sum(axis=1)
-    chroma = rgb / np.where(total > 0, total, 1.0)[:, None]
-    return 2 * chroma[:, 1] - chroma[:, 0] - chroma[:, 2]
+    def assign(self, tri: np.ndarray, margin: float, min_height: float) -> np.ndarray:
+        """(k,) tile of each triangle (k, 3, 3) of the scene (-1: none), by the rule of
+        step 4 of the module docstring: the nearest building whose footprint one of
+        its corners or its centroid comes within ``margin`` of; faces raised
+        ``min_height`` above the ground outside every building's component are in none."""
+        tri = np.asarray(tri, dtype=np.float64).reshape(-1, 3, 3)
+        k = len(tri)
+        if self.nearest is None:
+            return np.zeros(k, dtype=np.int64)
+        if not self.tiles:
+            return np.full(k, -1, dtype=np.int64)
+        centroid = tri.mean(axis=1)
+        probes = self.grid.index(np.concatenate([tri, centroid[:, None]], axis=1)[..., :2])  # (k, 4)
+        d = self.distance[probes]
+        best = np.argmin(d, axis=1)
+        pick = probes[np.arange(k), best]
+        label = np.where(d[np.arange(k), best] <= margin, self.nearest[pick], -1).astype(np.int64)
+        cell = self.grid.index(centroid[:, :2])
+        raised = self.raised(tri, min_height)
+        # raised faces of small components (trees, cars, sheds) and of rejected ones stay out of every tile
+        label[raised & (self.building_cell[cell] < 0)] = -1
+        return label
 
 
 def _disk(radius: int) -> np.ndarray:
@@ -189,21 +234,140 @@ def face_cells(grid: Grid, tri_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(cells), np.concatenate(owner)
 
 
-def ground_model(grid: Grid, points: np.ndarray, window: float) -> np.ndarray:
-    """(nx, ny) ground heights from points (k, 3) (the mesh's vertices and face centroids).
-
-    Lowest height per cell, empty cells filled from their nearest non-empty
-    cell, a 3 x 3 grey closing against isolated pits, then a grey opening
-    of ``window`` metres that removes whatever is narrower (buildings, trees).
-    """
-    from scipy import ndimage
-
+def _lowest_per_cell(grid: Grid, points: np.ndarray) -> np.ndarray:
+    """(nx, ny) lowest height of the points (k, 3) in each cell, +inf where a cell has none."""
     flat = grid.index(points[:, :2])
     zmin = np.full(grid.shape[0] * grid.shape[1], np.inf)
     order = np.argsort(flat, kind="stable")
     cells, start = np.unique(flat[order], return_index=True)
     zmin[cells] = np.minimum.reduceat(points[order, 2], start)
-    zmin = zmin.reshape(grid.shape)
+    return zmin.reshape(grid.shape)
+
+
+def _fill_empty(grid: Grid, z: np.ndarray) -> np.ndarray:
+    """(nx, ny) heights with the empty (non-finite) cells filled: those within
+    :data:`FILL_NEAREST_CELLS` cells of a known one (gaps between the points) from
+    their nearest known cell; the wider empty regions (under buildings, dense
+    trees) by Laplace interpolation from the cells around them (the membrane
+    through them: 4-neighbour mean at every filled cell, one sparse linear
+    system; a plane, a slope's ground, comes out exactly).  Deterministic."""
+    from scipy import ndimage
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    empty = ~np.isfinite(z)
+    if not empty.any() or empty.all():
+        return np.where(empty, 0.0, z)
+    dist, (ii, jj) = ndimage.distance_transform_edt(empty, return_indices=True)
+    out = z[ii, jj]
+    wide = dist > FILL_NEAREST_CELLS
+    n = int(wide.sum())
+    if n == 0:
+        return out
+    nx, ny = z.shape
+    index = np.full(z.shape, -1, dtype=np.int64)
+    index[wide] = np.arange(n)
+    wi, wj = np.nonzero(wide)
+    rows, cols, vals = [np.arange(n)], [np.arange(n)], [np.full(n, FILL_REGULARISATION)]
+    rhs = FILL_REGULARISATION * out[wi, wj]
+    for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        ni, nj = wi + di, wj + dj
+        inside = (ni >= 0) & (ni < nx) & (nj >= 0) & (nj < ny)
+        k = np.flatnonzero(inside)
+        other = index[ni[k], nj[k]]
+        rows.append(k)
+        cols.append(k)
+        vals.append(np.ones(len(k)))  # degree
+        unknown = other >= 0
+        rows.append(k[unknown])
+        cols.append(other[unknown])
+        vals.append(-np.ones(int(unknown.sum())))
+        known = k[~unknown]
+        np.add.at(rhs, known, out[ni[known], nj[known]])
+    a = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsc()
+    out[wi, wj] = spsolve(a, rhs)
+    return out
+
+
+@contextmanager
+def _quiet_stdout():
+    """Silence the C++ library's progress lines on file descriptor 1 (restored after)."""
+    import os
+    import sys
+
+    try:
+        sys.stdout.flush()
+        fd = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (a captured test stream): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(fd, 1)
+        os.close(fd)
+
+
+def csf_ground_points(points: np.ndarray, config: TileConfig) -> np.ndarray:
+    """(k,) bool: which points (k, 3) the cloth simulation filter calls ground.
+
+    The cloth simulation filter (Zhang et al. 2016, ``cloth-simulation-filter``,
+    import ``CSF``) turns the cloud upside down and lets a cloth of particles
+    ``csf_cloth_resolution`` metres apart and stiffness ``csf_rigidness`` fall
+    onto it for ``csf_iterations`` steps; points within ``csf_class_threshold``
+    of the settled cloth are ground.  The cloud is shifted to its centre first
+    (single-precision arithmetic inside).  Deterministic (one OpenMP thread).
+    """
+    import CSF
+    from threadpoolctl import threadpool_limits
+
+    keep = np.zeros(len(points), dtype=bool)
+    if len(points) == 0:
+        return keep
+    centre = np.r_[np.median(points[:, :2], axis=0), np.median(points[:, 2])]
+    csf = CSF.CSF()
+    csf.params.bSloopSmooth = bool(config.csf_slope_smooth)
+    csf.params.cloth_resolution = float(config.csf_cloth_resolution)
+    csf.params.rigidness = int(config.csf_rigidness)
+    csf.params.class_threshold = float(config.csf_class_threshold)
+    csf.params.interations = int(config.csf_iterations)
+    csf.params.time_step = 0.65
+    # one OpenMP thread: the library's parallel cloth update races (a few points change class from
+    # run to run with 2 threads); on one it is deterministic, and no slower on two cores
+    with _quiet_stdout(), threadpool_limits(1, user_api="openmp"):
+        csf.setPointCloud(np.ascontiguousarray(points - centre, dtype=np.float64))
+        ground, other = CSF.VecInt(), CSF.VecInt()
+        csf.do_filtering(ground, other, False)
+    keep[np.asarray(list(ground), dtype=np.int64)] = True
+    return keep
+
+
+def ground_model(grid: Grid, points: np.ndarray, window: float, config: TileConfig | None = None) -> np.ndarray:
+    """(nx, ny) ground heights from points (k, 3) (the mesh's vertices and face centroids).
+
+    ``config.ground`` "csf" (``config`` None: "opening", as before the cloth):
+    the lowest point of each cell goes to the cloth simulation filter
+    (:func:`csf_ground_points`); the lowest ground point per cell is the ground
+    there, and the cells without one (under buildings, dense trees) are
+    interpolated linearly from the ground around them (:func:`_fill_empty`),
+    then a 3 x 3 grey closing against isolated pits.  "opening": the lowest
+    height per cell, empty cells filled from their nearest non-empty cell, a
+    3 x 3 grey closing, then a grey opening of ``window`` metres that removes
+    whatever is narrower (buildings, trees) — and cuts slopes into terraces.
+    """
+    from scipy import ndimage
+
+    zmin = _lowest_per_cell(grid, points)
+    if config is not None and config.ground == "csf":
+        cells = np.flatnonzero(np.isfinite(zmin.reshape(-1)))
+        lowest = np.c_[grid.centres(cells), zmin.reshape(-1)[cells]]
+        is_ground = csf_ground_points(lowest, config)
+        z = np.full(zmin.size, np.inf)
+        z[cells[is_ground]] = lowest[is_ground, 2]
+        z = _fill_empty(grid, z.reshape(grid.shape))
+        return ndimage.grey_closing(z, size=(3, 3), mode="nearest")
     empty = ~np.isfinite(zmin)
     if empty.any():
         _, (ii, jj) = ndimage.distance_transform_edt(empty, return_indices=True)
@@ -239,7 +403,7 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     tri = vertices[faces]  # (m, 3, 3)
     centroid = tri.mean(axis=1)
     grid = Grid.around(vertices[used, :2], config.cell_size, config.margin + 2 * config.cell_size)
-    ground = ground_model(grid, np.concatenate([vertices[used], centroid]), config.ground_window)
+    ground = ground_model(grid, np.concatenate([vertices[used], centroid]), config.ground_window, config)
     gflat = ground.reshape(-1)
     height = centroid[:, 2] - gflat[grid.index(centroid[:, :2])]
     raised = height >= config.min_height
@@ -319,23 +483,15 @@ def building_tiles(vertices, faces, config: TileConfig = TileConfig(), name: str
     tile_of_comp = np.full(n_comp + 1, -1, dtype=np.int64)
     tile_of_comp[big] = rank
 
-    # nearest building cell and its distance, for every cell
+    # nearest building cell and its distance, for every cell; each face to a tile (Tiling.assign)
     owner = tile_of_comp[comp]
     dist, (ii, jj) = ndimage.distance_transform_edt(owner < 0, sampling=grid.cell, return_indices=True)
-    nearest = owner[ii, jj].reshape(-1)
-    dist = dist.reshape(-1)
-    # each face: the nearest of its corners and centroid
-    probes = grid.index(np.concatenate([tri, centroid[:, None]], axis=1)[..., :2])  # (m, 4)
-    d = dist[probes]
-    best = np.argmin(d, axis=1)
-    pick = probes[np.arange(m), best]
-    label = np.where(d[np.arange(m), best] <= config.margin, nearest[pick], -1).astype(np.int64)
-    # raised faces of small components (trees, cars, sheds) and of rejected ones stay out of every tile
-    label[raised & (tile_of_comp[face_comp] < 0)] = -1
-
-    tiles = [_tile_record(t, np.flatnonzero(owner.reshape(-1) == t), label, grid, ground, tri) for t in range(len(big))]
+    tiling = Tiling(np.zeros(0, np.int64), [None] * len(big), ground, grid, stats, rejected,
+                    nearest=owner[ii, jj].reshape(-1), distance=dist.reshape(-1), building_cell=tile_of_comp[cflat])
+    tiling.label = label = tiling.assign(tri, config.margin, config.min_height)
+    tiling.tiles = [_tile_record(t, np.flatnonzero(owner.reshape(-1) == t), label, grid, ground, tri) for t in range(len(big))]
     stats.update(unassigned_faces=int((label < 0).sum()))
-    return Tiling(label, tiles, ground, grid, stats, rejected)
+    return tiling
 
 
 def _tile_record(t: int, cells: np.ndarray, label: np.ndarray, grid: Grid, ground: np.ndarray, tri: np.ndarray) -> dict:
@@ -389,8 +545,15 @@ def _integer_face_properties(ply) -> dict:
             if k != SOURCE_FACE and np.issubdtype(v.dtype, np.integer)}
 
 
-def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
+def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig(), points=None, threads: int = 1, progress=None) -> dict:
     """Cut the mesh file into per-building tiles in ``outdir`` (replaced atomically); returns tiles.json's content.
+
+    points   : optional fused point cloud (``fused.ply`` of ``rooftops reconstruct``) of the
+               same frame: with ``config.remesh`` every tile is meshed again from its points at
+               full density (:mod:`rooftops.tiles.remesh`, ``threads`` worker processes,
+               ``progress(line)`` told of each tile); such a tile's PLY has vertex colours and
+               no ``source_face``, and ``rest.ply`` holds the scene faces in none of them
+               (``source_face``), for the join.
 
     The tiles' PLYs carry the mesh's georeference (PLY header comments); a mesh of
     arbitrary scale is refused (:class:`~rooftops.core.georef.ScaleUnknownError`
@@ -399,7 +562,7 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
     from rooftops.config import to_dict
     from rooftops.core.georef import Georeference, georeference_comments
     from rooftops.core.mesh import MeshError, read_mesh
-    from rooftops.core.plyio import read_ply, write_labelled_ply
+    from rooftops.core.plyio import PlyError, read_ply, read_ply_comments, write_labelled_ply, write_ply
     from rooftops.core.render import segment_colours
 
     mesh_path, outdir = Path(mesh_path), Path(outdir)
@@ -416,8 +579,27 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
         (vertices, faces), extra, colours = read_mesh(mesh_path), {}, None
     if georeference is not None:
         georeference.require_metric(str(mesh_path))
+    cloud = None
+    if points is not None and config.remesh:
+        from rooftops.recon.fusion import read_point_cloud
+
+        try:
+            cloud = read_point_cloud(points)
+            theirs = Georeference.from_ply_comments(read_ply_comments(points), where=str(points))
+        except (PlyError, ValueError) as exc:
+            raise TileError(str(exc)) from None
+        if (theirs is None) != (georeference is None) or (theirs is not None and theirs.to_dict() != georeference.to_dict()):
+            raise TileError(f"{points}: its georeference is not that of the mesh {mesh_path}; give the fused points "
+                            "of the reconstruction the mesh came from")
     comments = georeference_comments(georeference)
     tiling = building_tiles(vertices, faces, config, name=str(mesh_path), colours=colours)
+    meshes = [None] * len(tiling.tiles)
+    if cloud is not None and config.enabled:
+        from rooftops.tiles.remesh import mesh_tiles
+
+        meshes = mesh_tiles(cloud, tiling, config, threads=threads, progress=progress)
+    remeshed = np.array([mesh is not None for mesh in meshes], dtype=bool)
+    rest = np.flatnonzero(~np.isin(tiling.label, np.flatnonzero(remeshed)))  # scene faces in no tile from the points
     record = {
         "format": TILES_FORMAT,
         "format_version": TILES_FORMAT_VERSION,
@@ -426,11 +608,13 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
         "mesh_resolved": str(mesh_path.resolve()),
         "mesh_vertices": len(vertices),
         "mesh_faces": len(faces),
+        "points": None if cloud is None else str(points),
         "parameters": to_dict(config),
         "face_properties": [SOURCE_FACE, *extra],
         "georeference": None if georeference is None else georeference.to_dict(),
         "tiles": tiling.tiles,
         "unassigned_faces": int((tiling.label < 0).sum()),
+        "rest": {"file": REST_FILE, "faces": len(rest)} if remeshed.any() else None,
         "rejected": tiling.rejected,
         "stats": tiling.stats,
     }
@@ -439,10 +623,19 @@ def write_tiles(mesh_path, outdir, config: TileConfig = TileConfig()) -> dict:
         bounds = np.searchsorted(tiling.label[order], np.arange(len(tiling.tiles) + 1))
         for t, rec in enumerate(tiling.tiles):
             src = order[bounds[t] : bounds[t + 1]]  # input order within the tile
+            if meshes[t] is not None:
+                tm = meshes[t]
+                rec.update(faces=len(tm.faces), vertices=len(tm.vertices), source="points", scene_faces=len(src),
+                           mesh=tm.stats)
+                write_ply(tmp / rec["file"], tm.vertices, tm.faces, vertex_colours=tm.colours, comments=comments)
+                continue
             keep, local = np.unique(faces[src], return_inverse=True)
-            rec["vertices"] = len(keep)
+            rec.update(vertices=len(keep), source="mesh")
             props = {SOURCE_FACE: src, **{k: v[src] for k, v in extra.items()}}
             write_labelled_ply(tmp / rec["file"], vertices[keep], local.reshape(-1, 3), props, comments=comments)
+        if remeshed.any():
+            keep, local = np.unique(faces[rest], return_inverse=True)
+            write_labelled_ply(tmp / REST_FILE, vertices[keep], local.reshape(-1, 3), {SOURCE_FACE: rest}, comments=comments)
         if config.render and tiling.tiles:
             from rooftops.config import RenderConfig
             from rooftops.core.render import render_png

@@ -154,6 +154,14 @@ def mesh_of(wildcards):
     return dataset(wildcards)["mesh"]
 
 
+def tiles_input(wildcards):
+    """What the tiles read: the mesh and, of a reconstruction, its dense points (each tile is meshed again from them)."""
+    out = {"mesh": mesh_of(wildcards)}
+    if reconstructed(wildcards.dataset):
+        out["points"] = f"results/{wildcards.dataset}/reconstruct/mesh/fused.ply"
+    return out
+
+
 def images_input(wildcards):
     """What the reconstruction reads: the rendered dataset folder or the images folder (and the rig,
     the ground control points of the sheet's gcp column; without it `rooftops reconstruct` uses a

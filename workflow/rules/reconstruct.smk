@@ -1,4 +1,4 @@
-# Photogrammetry: an image folder -> cameras -> depth maps -> mesh (`rooftops reconstruct`).
+# Photogrammetry: an image folder -> cameras -> depth maps -> dense points + mesh (`rooftops reconstruct`).
 # The command resumes its own finished stages (sparse, dense, mesh) inside the run folder.
 
 
@@ -8,6 +8,7 @@ rule reconstruct:
         config_file=section_config("reconstruct"),
     output:
         mesh="results/{dataset}/reconstruct/mesh/mesh.ply",
+        points="results/{dataset}/reconstruct/mesh/fused.ply",
         report="results/{dataset}/reconstruct/reconstruction.json",
         md="results/{dataset}/reconstruct/reconstruction.md",
     params:

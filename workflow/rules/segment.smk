@@ -1,27 +1,30 @@
-# A dataset's mesh -> per-building tiles (checkpoint) -> roof planes of each tile as
+# A dataset's mesh (and dense points) -> per-building tiles (checkpoint; each meshed again from its points at full density) -> roof planes of each tile as
 # independent jobs (`rooftops segment`) -> joined roof planes of the dataset (`rooftops join`).
 
 
 checkpoint tiles:
     input:
-        mesh=mesh_of,
+        unpack(tiles_input),
         config_file=section_config("tiles"),
     output:
         directory("results/{dataset}/tiles"),
     params:
         rooftops=ROOFTOPS,
         settings=config["tiles"],  # a changed section re-runs the rule (params trigger)
+        points=lambda wildcards, input: f"--points {input.points}" if "points" in input.keys() else "",
     log:
         LOG["tiles"],
     benchmark:
         BENCHMARK["tiles"]
+    threads: 2
     conda:
         "../envs/rooftops.yaml"
     resources:
-        mem_mb=4000,
-        runtime=20,
+        mem_mb=8000,
+        runtime=60,
     shell:
-        "{params.rooftops} tiles {input.mesh} -o {output} --config {input.config_file} > {log} 2>&1"
+        "{params.rooftops} tiles {input.mesh} {params.points} -o {output} --threads {threads}"
+        " --config {input.config_file} > {log} 2>&1"
 
 
 rule segment:

@@ -58,6 +58,7 @@ properties:
           - repeated
           - street
           - tiny
+          - village
         uniqueItems: true
       images:
         type:
@@ -272,8 +273,21 @@ properties:
             type: integer
             minimum: 16
             maximum: 4096
-            description: SGBM disparity search range (a multiple of 16) [px]
-            default: 128
+            description: 'largest SGBM disparity search range of a pair (a multiple
+              of 16): a ceiling on time and memory; each pair searches the residual
+              parallax its sparse points need, at most ``max_disparity_share`` of
+              the image width; wider needs lower the pair''s rectified resolution
+              [px]'
+            default: 1024
+          max_disparity_share:
+            type: number
+            exclusiveMinimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: a pair's SGBM search range is at most this share of the reference
+              image's width (it scales with the image, not a pixel count; wider would
+              leave little of the rectified pair to match)
+            default: 0.75
           min_consistent_views:
             type: integer
             minimum: 0
@@ -401,13 +415,63 @@ properties:
         description: edge of the raster cells of the ground model and the footprints;
           it grows by itself where the mesh would need more than 25 million cells
         default: 0.5
+      ground:
+        type: string
+        enum:
+        - csf
+        - opening
+        description: 'ground model: csf, the cloth simulation filter (Zhang et al.
+          2016, as CloudCompare has it) on the mesh''s points, follows slopes and
+          embankments; opening, a grey opening of the lowest heights with a window
+          of ground_window (level ground only: it cuts slopes and banks into raised
+          terraces)'
+        default: csf
       ground_window:
         type: number
         exclusiveMinimum: 0
         $ref: '#/$defs/finite'
-        description: 'the ground is a grey opening of the lowest heights with a window
-          this wide: it must be wider than the widest building (courtyards aside)'
+        description: 'ground opening: the ground is a grey opening of the lowest heights
+          with a window this wide: it must be wider than the widest building (courtyards
+          aside)'
         default: 60.0
+      csf_cloth_resolution:
+        type: number
+        minimum: 0.05
+        maximum: 20
+        $ref: '#/$defs/finite'
+        description: 'ground csf: spacing of the cloth''s particles (about 2 x the
+          points'' spacing or coarser; coarser bridges wider buildings, finer follows
+          sharper banks) [m]'
+        default: 1.0
+      csf_rigidness:
+        type: integer
+        enum:
+        - 1
+        - 2
+        - 3
+        minimum: 1
+        maximum: 3
+        description: 'ground csf: stiffness of the cloth: 1 steep slopes, 2 terraced
+          or gently sloping ground, 3 flat ground'
+        default: 2
+      csf_class_threshold:
+        type: number
+        minimum: 0.01
+        maximum: 10
+        $ref: '#/$defs/finite'
+        description: 'ground csf: points within this of the settled cloth are ground
+          [m]'
+        default: 0.5
+      csf_iterations:
+        type: integer
+        minimum: 10
+        maximum: 5000
+        description: 'ground csf: cloth simulation steps [iterations]'
+        default: 500
+      csf_slope_smooth:
+        type: boolean
+        description: 'ground csf: post-process the cloth on steep slopes (CSF''s bSloopSmooth)'
+        default: true
       min_height:
         type: number
         minimum: 0
@@ -466,6 +530,30 @@ properties:
           tile of the nearest building: a ring of ground for the segmentation to find
           the ground'
         default: 4.0
+      remesh:
+        type: boolean
+        description: 'with the dense points (``rooftops tiles --points``; the workflow
+          passes the reconstruction''s fused.ply): every building''s tile is meshed
+          again from its own points at full density, the scene mesh (decimated to
+          reconstruct.mesh.target_faces) only finds the footprints; false, or without
+          points: the tiles are cut from the scene mesh'
+        default: true
+      mesh_edge:
+        type: number
+        minimum: 0
+        $ref: '#/$defs/finite'
+        description: 'target edge length of the tiles'' meshes from the points; 0:
+          three times the sampling distance of the points (the square root of the
+          surface area per point: the fusion voxel or the depth maps'' ground sample
+          distance, whichever is coarser), so the density follows the flight'
+        default: 0.0
+      max_tile_faces:
+        type: integer
+        minimum: 1000
+        description: 'a tile''s mesh from the points has at most about this many faces:
+          its edge grows where a large building would need more (the memory and time
+          of one segmentation job)'
+        default: 1000000
       render:
         type: boolean
         description: write tiles.png, the mesh coloured by tile
