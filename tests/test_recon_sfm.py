@@ -631,10 +631,17 @@ def test_brighton_every_stage(brighton, tmp_path):
     assert f"| {_fmt(s['mean_reprojection_error_px'], ' px')} |" in md
     # a park without a house: no building tile; its raised candidates (green crowns, 34-78 m²) are vegetation
     assert read_ply(run / "mesh" / "mesh.ply").vertex_colours is not None
-    assert main(["tiles", str(run / "mesh" / "mesh.ply"), "-o", str(tmp_path / "tiles"), "--quiet"]) == 0
+    # (as the workflow runs it: with the dense points, the slope-aware ground of the cloth simulation filter)
+    assert main(["tiles", str(run / "mesh" / "mesh.ply"), "--points", str(run / "mesh" / "fused.ply"),
+                 "-o", str(tmp_path / "tiles"), "--quiet"]) == 0
     tiles = json.loads((tmp_path / "tiles" / "tiles.json").read_text())
-    print(f"brighton tiles: {len(tiles['tiles'])}, rejected {tiles['rejected']}")
+    print(f"brighton tiles: {len(tiles['tiles'])}, rejected {tiles['rejected']}, raised faces {tiles['stats']['raised_faces']}")
     assert tiles["tiles"] == [] and all(r["reason"].startswith("vegetation") for r in tiles["rejected"])
+    # the ground filter alone keeps the raised terrain down: fewer raised faces than the flat-window opening leaves
+    assert main(["tiles", str(run / "mesh" / "mesh.ply"), "-o", str(tmp_path / "opening"), "--quiet",
+                 "--set", "ground=opening"]) == 0
+    opening = json.loads((tmp_path / "opening" / "tiles.json").read_text())
+    assert tiles["stats"]["raised_faces"] < opening["stats"]["raised_faces"]
 
 
 def test_choose_matching():

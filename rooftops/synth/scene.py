@@ -575,6 +575,24 @@ def _ring3(ring) -> np.ndarray:
     return np.c_[xy, np.zeros(len(xy))]
 
 
+def _scene_with_ground(mesh, ground_mesh, polys, ground, materials, owner, plane_ids, counts, footprints, spec) -> Scene:
+    """The :class:`Scene` of the meshed objects ``mesh`` = (vertices, faces, face polygon) of
+    ``polys`` (owner, plane id per polygon) and the ground's mesh ``ground_mesh`` of the polygons
+    ``ground``, appended; ``materials`` names one material per polygon, the ground's last."""
+    (vertices, faces, face_poly), (gv, gf, gp) = mesh, ground_mesh
+    polys = polys + ground
+    owner = owner + [-1] * len(ground)
+    plane_ids = plane_ids + [-1] * len(ground)
+    faces = np.concatenate([faces, gf + len(vertices)])
+    vertices = np.concatenate([vertices, gv])
+    face_poly = np.concatenate([face_poly, gp + len(polys) - len(ground)])
+    kind = np.array([SCENE_KINDS.index(p.kind) for p in polys])[face_poly]
+    return Scene(
+        vertices, faces, np.array(owner)[face_poly], kind, np.array(plane_ids)[face_poly],
+        np.array([MATERIALS.index(m) for m in materials])[face_poly], counts, footprints, spec,
+    )
+
+
 def build_scene(spec: SceneSpec, edge_length: float = 1.0) -> Scene:
     """Mesh a scene (triangles about ``edge_length`` metres) with per-face ground truth."""
     rng = np.random.default_rng(spec.seed + 104729)
@@ -664,18 +682,8 @@ def build_scene(spec: SceneSpec, edge_length: float = 1.0) -> Scene:
     vertices, faces, face_poly = mesh_polygons(polys, edge_length, seed=spec.seed, uneven=False)
     # the ground coarsely (it is flat; its texture comes from the renderer), joined at its edges
     gv, gf, gp = mesh_polygons(ground, max(edge_length, GROUND_EDGE), seed=spec.seed, uneven=False)
-    polys += ground
-    materials += ground_mat
-    owner += [-1] * len(ground)
-    plane_ids += [-1] * len(ground)
-    faces = np.concatenate([faces, gf + len(vertices)])
-    vertices = np.concatenate([vertices, gv])
-    face_poly = np.concatenate([face_poly, gp + len(polys) - len(ground)])
-    kind = np.array([SCENE_KINDS.index(p.kind) for p in polys])[face_poly]
-    return Scene(
-        vertices, faces, np.array(owner)[face_poly], kind, np.array(plane_ids)[face_poly],
-        np.array([MATERIALS.index(m) for m in materials])[face_poly], counts, footprints, spec,
-    )
+    return _scene_with_ground((vertices, faces, face_poly), (gv, gf, gp), polys, ground, materials + ground_mat, owner,
+                              plane_ids, counts, footprints, spec)
 
 
 def _mesh_groups(polys: list, groups: list, edge_length: float, seed: int):
@@ -775,18 +783,8 @@ def _build_village(spec: SceneSpec, edge_length: float, rng, polys, materials, o
     edge = max(edge_length, GROUND_EDGE) if level else (spec.ground_edge or TERRAIN_EDGE)
     gv, gf, gp = mesh_polygons(ground, edge, seed=spec.seed, uneven=False)
     gv[:, 2] = terrain.height(gv[:, :2])
-    polys += ground
-    materials += ground_mat
-    owner += [-1] * len(ground)
-    plane_ids += [-1] * len(ground)
-    faces = np.concatenate([faces, gf + len(vertices)])
-    vertices = np.concatenate([vertices, gv])
-    face_poly = np.concatenate([face_poly, gp + len(polys) - len(ground)])
-    kind = np.array([SCENE_KINDS.index(p.kind) for p in polys])[face_poly]
-    return Scene(
-        vertices, faces, np.array(owner)[face_poly], kind, np.array(plane_ids)[face_poly],
-        np.array([MATERIALS.index(m) for m in materials])[face_poly], counts, footprints, spec,
-    )
+    return _scene_with_ground((vertices, faces, face_poly), (gv, gf, gp), polys, ground, materials + ground_mat, owner,
+                              plane_ids, counts, footprints, spec)
 
 
 def scene_from_dict(data: dict, seed: int, config, where: str = "scene") -> SceneSpec:
