@@ -105,11 +105,11 @@ def mesh_tile(cloud, tiling, t: int, config: TileConfig) -> TileMesh | None:
     spacing = point_spacing(near.points)
     edge = target_edge(spacing, len(near), config)
     pad = CROP_PAD_EDGES * edge
-    crop = cloud.cropped(box + np.array([[-pad, -pad, 0.0], [pad, pad, 0.0]]))
+    padded = box + np.array([[-pad, -pad, 0.0], [pad, pad, 0.0]])
+    crop = cloud.cropped(padded)
     extent = float(np.max(crop.points.max(axis=0) - crop.points.min(axis=0)))
     depth = poisson_depth(extent, edge)
-    mesh_config = MeshConfig(voxel_size=spacing, poisson_depth=depth, target_faces=0)
-    vertices, faces = poisson_mesh(crop, mesh_config, aoi=box + np.array([[-pad, -pad, 0.0], [pad, pad, 0.0]]))
+    vertices, faces = poisson_mesh(crop, MeshConfig(voxel_size=spacing, poisson_depth=depth, target_faces=0), aoi=padded)
     if len(faces):
         keep = tiling.assign(vertices[faces], config.margin, config.min_height) == t
         if config.max_vegetation_share < 1:  # the crowns of trees beside the building, merged into its footprint

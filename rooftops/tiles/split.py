@@ -172,7 +172,9 @@ class Tiling:
 
     def raised(self, tri: np.ndarray, min_height: float) -> np.ndarray:
         """(k,) bool: triangles (k, 3, 3) whose centroid is ``min_height`` or more above the ground."""
-        centroid = np.asarray(tri, dtype=np.float64).reshape(-1, 3, 3).mean(axis=1)
+        return self._raised_at(np.asarray(tri, dtype=np.float64).reshape(-1, 3, 3).mean(axis=1), min_height)
+
+    def _raised_at(self, centroid: np.ndarray, min_height: float) -> np.ndarray:
         return centroid[:, 2] - self.ground.reshape(-1)[self.grid.index(centroid[:, :2])] >= min_height
 
     def assign(self, tri: np.ndarray, margin: float, min_height: float) -> np.ndarray:
@@ -192,10 +194,8 @@ class Tiling:
         best = np.argmin(d, axis=1)
         pick = probes[np.arange(k), best]
         label = np.where(d[np.arange(k), best] <= margin, self.nearest[pick], -1).astype(np.int64)
-        cell = self.grid.index(centroid[:, :2])
-        raised = self.raised(tri, min_height)
         # raised faces of small components (trees, cars, sheds) and of rejected ones stay out of every tile
-        label[raised & (self.building_cell[cell] < 0)] = -1
+        label[self._raised_at(centroid, min_height) & (self.building_cell[self.grid.index(centroid[:, :2])] < 0)] = -1
         return label
 
 
