@@ -140,7 +140,7 @@ segment:
   merge:  # region merging
     threshold: 0.25  # stop when the smallest D_ij exceeds this (dimensionless, see README)
     target_regions: 0  # or when this many regions remain (0 = no target)
-    small_area_fraction: 0.01  # S_ij reference area, as a fraction of the total mesh area
+    small_area: 10.0  # S_ij reference area (mesh units squared): merges that absorb a region smaller than this are cheaper (the thesis used 1 % of the mesh area, which made the result depend on how much ground and how many neighbours a tile holds) [m²]
     guard: true  # planarity guard: refuse merges of two regions whose plane normals differ by more than ``guard_angle_deg``, or whose merged plane's RMS distance exceeds sqrt((guard_rms_factor x median edge)^2 + (guard_rms_ratio x the two regions' own area-weighted RMS)^2) — the second term lets noisy meshes merge pieces of one plane
     guard_angle_deg: 12.0  # planarity guard: largest angle between the plane normals of two merged regions [deg]
     guard_rms_factor: 0.35  # planarity guard: RMS distance allowed on a clean mesh, x median edge length
@@ -149,25 +149,28 @@ segment:
     min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance
     min_width_factor: 2.0  # regions whose mean width (2 x area / perimeter) is below this factor x median edge length are slivers along creases and are merged the same way
     rectify_iterations: 24  # boundary rectification passes: boundary faces move to the adjacent planar region whose plane fits them better (0 disables)
-    planar_fraction: 0.8  # a region is planar for rectification when this share of its area has normals within ``guard_angle_deg`` of its plane
+    planar_fraction: 0.6  # a region is a plane model for rectification when this share of its area lies on its robust plane (normal within ``guard_angle_deg``, within 3 noise levels); a strip of a neighbour's faces along its border does not tilt that plane
+    split_sigmas: 3.0  # after rectification, connected faces of a plane region farther than this many noise levels from its plane become a region of their own (a dormer cheek, a step, an annex roof the merging took in); 0 disables
+    split_min_area: 1.0  # ... when they cover at least this area (mesh units squared), at least ``guard_min_faces`` faces and ``min_width_factor`` edges of mean width [m²]
     outlier_cost: 9.0  # rectification cost of keeping a face in a non-planar region
     smoothness: 1.0  # rectification cost per neighbour with another label
     rectify_sigma_factor: 0.1  # floor of the rectification's distance unit, x median edge length
     rectify_normal_weight: 0.02  # weight of normal disagreement against distance in rectification
   roof:  # roof planes
     max_tilt_deg: 80.0  # segments whose normal is within this of vertical (and that face up) are roof candidates [deg]
-    min_area_fraction: 0.005  # minimum roof-plane area as a fraction of the largest candidate's area
+    min_area: 1.0  # roof planes are at least this large (a dormer cheek is 2-3 m²; smaller segments are noise, chimney sides or clutter)
     min_area_edge_factor: 20.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit: 20 is about 46 triangles) [x median edge length²]
-    ground_height_fraction: 0.05  # ground: near-horizontal segments whose mean height is within this of the mesh's lowest point, as a fraction of the mesh height
+    ground_max_height: 1.0  # ground: near-horizontal segments whose lowest point is within this of the mesh's lowest point
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
-    max_normal_spread_deg: 30.0  # and their (filtered) face normals agree: the arccos of the length of the area-weighted mean normal is at most this (0 on a plane, 45 for two perpendicular walls; noisy synthetic roofs reach about 20) [deg]
+    max_normal_spread_deg: 20.0  # and their (filtered) face normals agree with the plane: the area-weighted median angle between them is at most this (a few degrees on a noisy plane, 45 for two perpendicular walls in one segment, more in a tree crown)
     min_height_above_ground: 2.0  # and their mean height is at least this above the ground (mesh units: metres; the roofs of cars in a reconstructed scene stay below it)
-    isolated_max_area_fraction: 0.1  # a roof candidate smaller than this fraction of the largest one must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown)
+    isolated_max_area: 20.0  # a roof candidate smaller than this must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown) [m²]
     min_carrier_contact: 0.25  # share of the border of a small roof candidate on walls or other roof candidates
     join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this [deg]
-    join_rms_factor: 0.5  # ... and the joined plane's RMS distance is at most this factor x median edge length
-    object_max_area_fraction: 0.1  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes whose total area is at most this fraction of the roof area
+    join_step_sigmas: 4.0  # ... unless their joint fit implies a step between them of more than this many noise levels (the median RMS of the roof segments): a lower annex, one level of a stepped flat roof
+    join_step_factor: 0.5  # ... or of this factor x median edge length, whichever is larger
+    object_max_area: 30.0  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes, of at most this total surface area [m²]
     outline_tolerance_factor: 1.5  # roof-plane outlines are simplified (Douglas-Peucker) with this factor x median edge length
     flat_slope_deg: 5.0  # planes within this of horizontal count as flat (slope 0) for the roof type [deg]
     type_angle_tolerance_deg: 15.0  # aspects / slopes within this count as the same direction / pitch for the roof type [deg]

@@ -1,4 +1,4 @@
-"""Command-line interface: ``rooftops reconstruct | tiles | segment | join | evaluate | evaluate-reconstruction | summary | synth | synth-building``."""
+"""Command-line interface: ``rooftops reconstruct | tiles | segment | join | evaluate | evaluate-reconstruction | summary | synth | synth-building | truth``."""
 
 from __future__ import annotations
 
@@ -239,6 +239,99 @@ def _synth_building(args) -> int:
     return 0
 
 
+def _safe_name(name: str, taken: set) -> str:
+    """A file name stem for a building id: [A-Za-z0-9._-] only, no leading dot, unique in ``taken``."""
+    import re
+
+    stem = re.sub(r"[^A-Za-z0-9._-]+", "_", name).lstrip(".")[:150] or "building"
+    out, k = stem, 2
+    while out.lower() in taken:
+        out, k = f"{stem}_{k}", k + 1
+    taken.add(out.lower())
+    return out
+
+
+def _truth(args) -> int:
+    import json
+    import re
+    import time
+
+    from rooftops import __version__
+    from rooftops.config import ConfigError
+    from rooftops.core.outputs import atomic_output
+    from rooftops.core.plyio import write_labelled_ply
+    from rooftops.core.progress import Progress
+    from rooftops.core.render import segment_colours
+    from rooftops.synth.buildings import KINDS
+    from rooftops.synth.citymodel import BuildingSkipped, CityModelError, city_model_format, labelled_mesh, read_city_buildings
+
+    if not args.edge > 0:
+        raise ConfigError(f"--edge {args.edge}: out of range: it must be > 0 (metres)")
+    if not args.noise >= 0:
+        raise ConfigError(f"--noise {args.noise}: out of range: it must be 0 or more (metres)")
+    if args.max_faces < 1:
+        raise ConfigError(f"--max-faces {args.max_faces}: out of range: it must be 1 or more")
+    _check(args.output)
+    source = Path(args.citymodel)
+    fmt = city_model_format(source)  # missing, empty or unknown files fail here, before any output
+    out = Path(args.output)
+    # this command's own outputs in OUT: index.json and the PLYs an earlier index lists
+    own = ["index.json"]
+    try:
+        earlier = json.loads((out / "index.json").read_text())
+        own += [b["file"] for b in earlier.get("buildings", []) if isinstance(b, dict) and isinstance(b.get("file"), str)
+                and re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9._-]*\.ply", b["file"])]
+    except (OSError, ValueError, AttributeError):
+        pass
+    params = {"edge": args.edge, "noise": args.noise, "seed": args.seed, "lod": args.lod, "max_faces": args.max_faces}
+    progress = Progress(quiet=args.quiet)
+    written, skipped, taken = [], [], set()
+    started = time.perf_counter()
+    try:
+        with atomic_output(out, own=tuple(own)) as tmp:
+            progress.stage(f"truth {source.name}")
+            for i, b in enumerate(read_city_buildings(source, lod=args.lod), 1):
+                t = time.perf_counter()
+                try:
+                    m = labelled_mesh(b, edge=args.edge, noise=args.noise, seed=args.seed, max_faces=args.max_faces)
+                except BuildingSkipped as exc:
+                    skipped.append({"name": b.name, "reason": str(exc)})
+                    progress.note(f"{i} {b.name}: skipped: {exc}")
+                    continue
+                stem = _safe_name(b.name, taken)
+                crs = " ".join(str(b.crs).split()) if b.crs else None
+                comments = [f"rooftops {__version__}", f"truth building {' '.join(b.name.split())}",
+                            f"truth origin {' '.join(repr(float(v)) for v in b.origin)}"] + ([f"truth crs {crs}"] if crs else [])
+                write_labelled_ply(tmp / f"{stem}.ply", m.vertices, m.faces, {"gt_plane": m.plane, "kind": m.kind},
+                                   segment_colours(m.plane), comments=comments)
+                areas = b.plane_areas()
+                written.append({"name": b.name, "file": f"{stem}.ply", "faces": int(len(m.faces)),
+                                "vertices": int(len(m.vertices)), "n_planes": int(b.n_planes),
+                                "roof_area": round(float(sum(areas)), 4), "plane_areas": [round(a, 4) for a in areas],
+                                "origin": [float(v) for v in b.origin], "crs": b.crs, "source": b.source})
+                progress.note(f"{i} {b.name}: {len(m.faces)} faces, {b.n_planes} roof planes, "
+                              f"{time.perf_counter() - t:.1f} s")
+            if not written:
+                why = f"; skipped: {skipped[0]['reason']}" + (f" (and {len(skipped) - 1} more)" if len(skipped) > 1 else "") if skipped else ""
+                raise CityModelError(f"{source}: no buildings with LoD{args.lod} roof surfaces ({len(skipped)} "
+                                     f"building(s) read{why})")
+            index = {"source": str(source), "format": fmt, "parameters": params,
+                     "kinds": list(KINDS),
+                     "buildings": written, "skipped": skipped,
+                     "seconds": round(time.perf_counter() - started, 3)}
+            (tmp / "index.json").write_text(json.dumps(index, indent=1) + "\n")
+        progress.done(f"({len(written)} buildings, {len(skipped)} skipped)")
+    except BaseException:
+        progress.fail()
+        raise
+    if not args.quiet:
+        faces = sum(w["faces"] for w in written)
+        planes = sum(w["n_planes"] for w in written)
+        print(f"[rooftops] {len(written)} building(s), {planes} roof planes, {faces} faces; {len(skipped)} skipped "
+              f"-> {out / 'index.json'}", file=sys.stderr)
+    return 0
+
+
 def _options(config: str | None = None, set_: str | None = None) -> argparse.ArgumentParser:
     """The options several subcommands share (--config, --set, --quiet), as a parent parser.
 
@@ -342,6 +435,17 @@ def build_parser() -> argparse.ArgumentParser:
     syn.add_argument("--noise", type=float, default=0.0, help="Gaussian vertex noise, fraction of the building size")
     syn.add_argument("--seed", type=int, default=0)
     syn.set_defaults(func=_synth_building)
+
+    tr = sub.add_parser("truth", help="labelled ground-truth meshes (PLY per building) of a LoD2 city model",
+                        parents=[_options()])
+    tr.add_argument("citymodel", type=Path, help="CityGML (.gml/.xml; 1.0, 2.0, 3.0), CityJSON (.json) or CityJSON Lines (.jsonl)")
+    tr.add_argument("-o", "--output", type=Path, required=True, help="output folder: <building>.ply per building, index.json")
+    tr.add_argument("--edge", type=float, default=0.1, help="target median edge length of the mesh (m; uneven: varies per polygon)")
+    tr.add_argument("--noise", type=float, default=0.0, help="Gaussian vertex noise, standard deviation in metres")
+    tr.add_argument("--seed", type=int, default=0, help="random seed (mesh sizing, noise)")
+    tr.add_argument("--lod", default="2", help="level of detail (CityJSON: '2' takes a building's highest 2.x, e.g. 2.2)")
+    tr.add_argument("--max-faces", type=int, default=3_000_000, help="skip a building whose mesh would have more faces")
+    tr.set_defaults(func=_truth)
     return parser
 
 
@@ -354,6 +458,7 @@ def main(argv=None) -> int:
     from rooftops.evaluate.labels import EvaluationError
     from rooftops.evaluate.manifest import SummaryError
     from rooftops.recon.errors import ReconstructError
+    from rooftops.synth.citymodel import CityModelError
     from rooftops.tiles.split import TileError
 
     parser = build_parser()
@@ -366,7 +471,7 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except (MeshError, ConfigError, EvaluationError, ReconstructError, SummaryError, TileError, OutputError,
-            ArtefactError, ScaleUnknownError, CRSError) as exc:
+            ArtefactError, ScaleUnknownError, CRSError, CityModelError) as exc:
         print(f"rooftops: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as exc:

@@ -24,6 +24,8 @@ import pytest
 from rooftops.cli import main
 from rooftops.core.outputs import OutputError, atomic_file, atomic_output, check_output
 
+from .test_truth import gable_citygml
+
 REPO = Path(__file__).resolve().parents[1]
 FACES = 3000  # the smallest building the segmentation handles quickly
 SYNTH = ["tiny", "--images", "5", "--size", "160x120", "--quiet"]
@@ -48,6 +50,7 @@ def inputs(tmp_path_factory):
     manifest = {"format": "rooftops.summary_manifest", "format_version": 1, "datasets": [{"name": "house", "kind": "mesh", "archetype": "gable", "results": str(d / "seg"),
                               "reconstruction": None, "manual_planes": 2, "logs": [], "benchmarks": {}}]}
     (d / "manifest.json").write_text(json.dumps(manifest))
+    (d / "city.gml").write_text(gable_citygml())
     return d
 
 
@@ -62,10 +65,11 @@ def _argv(command: str, d: Path, out: Path) -> list[str]:
         "reconstruct": ["reconstruct", str(d / "images"), "-o", str(out), "--quiet"],
         "synth": ["synth", *SYNTH, "-o", str(out)],
         "synth-building": ["synth-building", "gable", "-o", str(out), "--faces", "500", "--quiet"],
+        "truth": ["truth", str(d / "city.gml"), "-o", str(out), "--edge", "0.5", "--quiet"],
     }[command]
 
 
-COMMANDS = ["segment", "evaluate", "summary", "tiles", "join", "reconstruct", "synth", "synth-building"]
+COMMANDS = ["segment", "evaluate", "summary", "tiles", "join", "reconstruct", "synth", "synth-building", "truth"]
 
 
 # --- (1) an output path that cannot be written: exit 2 before any work ------------------------------
@@ -127,6 +131,7 @@ STALE = {
     "join": ("roofs_local.geojson", True),    # written only with --reconstruction
     "synth": ("images/nadir/9999.jpg", True),  # an image of a longer flight
     "synth-building": (None, False),
+    "truth": ("index.json", False),
 }
 
 

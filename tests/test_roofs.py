@@ -56,7 +56,7 @@ def test_gable_attributes():
     L, W, H, pitch = 16.0, 10.0, 6.0, 35.0
     ridge = H + W / 2 * np.tan(np.radians(pitch))
     true_area = L * (W / 2) / np.cos(np.radians(pitch))
-    assert sorted(round(p["aspect_deg"]) for p in planes) == [0, 180]
+    assert sorted(round(p["aspect_deg"]) % 360 for p in planes) == [0, 180]
     for p in planes:
         assert p["slope_deg"] == pytest.approx(pitch, abs=0.05)
         assert p["area"] == pytest.approx(true_area, rel=1e-3)
@@ -269,8 +269,9 @@ def test_small_candidates_must_border_walls_or_roofs():
     i, j = np.array([0, 1, 3, 1, 1, 5]), np.array([2, 2, 4, 5, 6, 6])
     adj = Adjacency(i, j, np.array([40.0, 20.0, 5.0, 3.0, 2.0, 2.0]), np.array([0.0, 5.0, 5.0, 6.0, 5.8, 6.6]),
                     np.zeros(7, dtype=bool) | (np.arange(7) == 0), np.array([80.0, 40.0, 20.0, 5.0, 6.0, 5.0, 5.0]))
-    cls = classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig())
+    cls, rules = classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig())
     assert cls[1] == ROOF and cls[5] == ROOF
+    assert not rules["carried"][3] and rules["carried"][5] and all(ok[3] for name, ok in rules.items() if name != "carried")
     assert cls[3] == OTHER
     # with the rule off the crown patch passes
-    assert classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig(isolated_max_area_fraction=0.0))[3] == ROOF
+    assert classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig(isolated_max_area=0.0))[0][3] == ROOF

@@ -85,8 +85,10 @@ class GrowConfig:
 class MergeConfig:
     threshold: float = param(0.25, min=0, doc="stop when the smallest D_ij exceeds this (dimensionless, see README)")
     target_regions: int = param(0, min=0, doc="or when this many regions remain (0 = no target)")
-    small_area_fraction: float = param(0.01, min=0, max=1,
-                                       doc="S_ij reference area, as a fraction of the total mesh area")
+    small_area: float = param(10.0, min=0, unit="m²",
+                              doc="S_ij reference area (mesh units squared): merges that absorb a region smaller "
+                                  "than this are cheaper (the thesis used 1 % of the mesh area, which made the "
+                                  "result depend on how much ground and how many neighbours a tile holds)")
     guard: bool = param(True,
                         doc="planarity guard: refuse merges of two regions whose plane normals differ by more than "
                             "``guard_angle_deg``, or whose merged plane's RMS distance exceeds "
@@ -110,9 +112,17 @@ class MergeConfig:
     rectify_iterations: int = param(24, min=0,
                                     doc="boundary rectification passes: boundary faces move to the adjacent planar "
                                         "region whose plane fits them better (0 disables)")
-    planar_fraction: float = param(0.8, min=0, max=1,
-                                   doc="a region is planar for rectification when this share of its area has normals "
-                                       "within ``guard_angle_deg`` of its plane")
+    planar_fraction: float = param(0.6, min=0, max=1,
+                                   doc="a region is a plane model for rectification when this share of its area lies "
+                                       "on its robust plane (normal within ``guard_angle_deg``, within 3 noise levels); "
+                                       "a strip of a neighbour's faces along its border does not tilt that plane")
+    split_sigmas: float = param(3.0, min=0,
+                                doc="after rectification, connected faces of a plane region farther than this many "
+                                    "noise levels from its plane become a region of their own (a dormer cheek, a "
+                                    "step, an annex roof the merging took in); 0 disables")
+    split_min_area: float = param(1.0, min=0, unit="m²",
+                                  doc="... when they cover at least this area (mesh units squared), at least "
+                                      "``guard_min_faces`` faces and ``min_width_factor`` edges of mean width")
     outlier_cost: float = param(9.0, min=0, doc="rectification cost of keeping a face in a non-planar region")
     smoothness: float = param(1.0, min=0, doc="rectification cost per neighbour with another label")
     rectify_sigma_factor: float = param(0.1, min=0, exclusive_min=True, unit=EDGE,
@@ -125,40 +135,44 @@ class MergeConfig:
 class RoofConfig:
     max_tilt_deg: float = param(80.0, min=0, max=90, unit="deg",
                                 doc="segments whose normal is within this of vertical (and that face up) are roof candidates")
-    min_area_fraction: float = param(0.005, min=0, max=1,
-                                     doc="minimum roof-plane area as a fraction of the largest candidate's area")
+    min_area: float = param(1.0, min=0, unit="m²",
+                            doc="roof planes are at least this large (a dormer cheek is 2-3 m²; smaller segments are "
+                                "noise, chimney sides or clutter)")
     min_area_edge_factor: float = param(20.0, min=0, unit="x median edge length²",
                                         doc="and at least this factor times the squared median edge length (about "
                                             "2.3 triangles of median size per unit: 20 is about 46 triangles)")
-    ground_height_fraction: float = param(0.05, min=0, max=1,
-                                          doc="ground: near-horizontal segments whose mean height is within this of "
-                                              "the mesh's lowest point, as a fraction of the mesh height")
+    ground_max_height: float = param(1.0, min=0, unit="m",
+                                     doc="ground: near-horizontal segments whose lowest point is within this of the "
+                                         "mesh's lowest point")
     ground_max_tilt_deg: float = param(10.0, min=0, max=90, unit="deg",
                                        doc="ground segments are at most this far from horizontal")
     min_width: float = param(0.5, min=0, unit="m",
                              doc="roof planes are at least this wide on average (2 x area / perimeter, in mesh units: "
                                  "metres), which keeps parapet caps and wall tops out")
-    max_normal_spread_deg: float = param(30.0, min=0, max=90, unit="deg",
-                                         doc="and their (filtered) face normals agree: the arccos of the length of the "
-                                             "area-weighted mean normal is at most this (0 on a plane, 45 for two "
-                                             "perpendicular walls; noisy synthetic roofs reach about 20)")
+    max_normal_spread_deg: float = param(20.0, min=0, max=90, unit="deg",
+                                         doc="and their (filtered) face normals agree with the plane: the area-weighted "
+                                             "median angle between them is at most this (a few degrees on a noisy "
+                                             "plane, 45 for two perpendicular walls in one segment, more in a tree crown)")
     min_height_above_ground: float = param(2.0, min=0, unit="m",
                                            doc="and their mean height is at least this above the ground (mesh units: "
                                                "metres; the roofs of cars in a reconstructed scene stay below it)")
-    isolated_max_area_fraction: float = param(0.1, min=0, max=1,
-                                              doc="a roof candidate smaller than this fraction of the largest one must "
-                                                  "share at least ``min_carrier_contact`` of its border with walls or "
-                                                  "other roof candidates (the planar bits of a tree crown are bordered "
-                                                  "by the crown)")
+    isolated_max_area: float = param(20.0, min=0, unit="m²",
+                                     doc="a roof candidate smaller than this must share at least "
+                                         "``min_carrier_contact`` of its border with walls or other roof candidates "
+                                         "(the planar bits of a tree crown are bordered by the crown)")
     min_carrier_contact: float = param(0.25, min=0, max=1,
                                        doc="share of the border of a small roof candidate on walls or other roof candidates")
     join_angle_deg: float = param(4.0, min=0, max=180, unit="deg",
                                   doc="adjacent roof segments are one plane when their normals differ by at most this")
-    join_rms_factor: float = param(0.5, min=0, unit=EDGE,
-                                   doc="... and the joined plane's RMS distance is at most this factor x median edge length")
-    object_max_area_fraction: float = param(0.1, min=0, max=1,
-                                            doc="roof objects (chimneys, tanks, antennas): raised parts bounded only by "
-                                                "roof planes whose total area is at most this fraction of the roof area")
+    join_step_sigmas: float = param(4.0, min=0,
+                                    doc="... unless their joint fit implies a step between them of more than this many "
+                                        "noise levels (the median RMS of the roof segments): a lower annex, one level "
+                                        "of a stepped flat roof")
+    join_step_factor: float = param(0.5, min=0, unit=EDGE,
+                                    doc="... or of this factor x median edge length, whichever is larger")
+    object_max_area: float = param(30.0, min=0, unit="m²",
+                                   doc="roof objects (chimneys, tanks, antennas): raised parts bounded only by roof "
+                                       "planes, of at most this total surface area")
     outline_tolerance_factor: float = param(1.5, min=0, unit=EDGE,
                                             doc="roof-plane outlines are simplified (Douglas-Peucker) with this factor "
                                                 "x median edge length")

@@ -47,3 +47,74 @@ def plane_fit(area, first, second):
     cov = second / area[..., None, None] - mu[..., :, None] * mu[..., None, :]
     w, v = np.linalg.eigh(cov)
     return v[..., :, 0], mu, np.sqrt(np.maximum(w[..., 0], 0.0))
+
+
+def weighted_median(values, weights, label, k: int) -> np.ndarray:
+    """(k,) weighted median of ``values`` (m,) per label 0..k-1 (0 for empty labels)."""
+    order = np.lexsort((values, label))
+    lab, w = label[order], weights[order]
+    cum = np.cumsum(w)
+    start = np.searchsorted(lab, np.arange(k))
+    end = np.searchsorted(lab, np.arange(k), side="right")
+    base = np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0)
+    half = base + 0.5 * np.where(end > start, cum[np.maximum(end - 1, 0)] - base, 0.0)
+    pos = np.minimum(np.searchsorted(cum, half), np.maximum(end - 1, 0))
+    return np.where(end > start, values[order][np.minimum(pos, len(order) - 1)], 0.0)
+
+
+def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_deg: float, sigma: float | None = None,
+                  iterations: int = 3):
+    """Plane models of regions that a minority of foreign faces does not tilt.
+
+    label (m,) region per face 0..n-1; face_moments the faces' :class:`Moments`;
+    normals (m, 3) face normals, oriented consistently within a region;
+    centres (m, 3) face centroids.  The dominant normal of each region is found
+    by mean shift on its face normals (kernels 30°, 20°, then
+    ``max_angle_deg``); the plane is the least-squares fit of the faces whose
+    normal agrees with it, then (``iterations`` times, starting from their
+    area-weighted median offset) of those also within 3 ``sigma`` of the plane (``sigma`` None: the median RMS of the regions'
+    normal-agreeing faces, the noise level).
+
+    Returns normal (n, 3), offset (n,), rms (n,) of the inliers, inlier (m,)
+    bool, inlier_share (n,) (inlier area / region area) and the sigma used.
+    """
+    label = np.asarray(label)
+    area = face_moments.area
+
+    def mean_normal(w):
+        s = np.stack([np.bincount(label, weights=w * normals[:, d], minlength=n) for d in range(3)], axis=1)
+        return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
+
+    est = mean_normal(area)
+    cos_own = np.einsum("ij,ij->i", normals, est[label])
+    for angle in (30.0, 20.0, max_angle_deg):
+        inlier = cos_own >= np.cos(np.radians(angle))
+        new = mean_normal(area * inlier)
+        est = np.where((np.linalg.norm(new, axis=1) > 0.5)[:, None], new, est)
+        cos_own = np.einsum("ij,ij->i", normals, est[label])
+    agree = cos_own >= np.cos(np.radians(max_angle_deg))
+
+    def fit(mask):
+        w = mask.astype(float)
+        mom = Moments(area * w, face_moments.first * w[:, None], face_moments.second * w[:, None, None]).reduce(label, n)
+        normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
+        normal *= np.where(np.einsum("ij,ij->i", normal, est) < 0, -1.0, 1.0)[:, None]
+        return normal, np.einsum("ij,ij->i", normal, mu), rms, mom.area
+
+    normal, offset, rms, in_area = fit(agree)
+    total = np.maximum(np.bincount(label, weights=area, minlength=n), 1e-300)
+    if sigma is None:
+        dist = np.einsum("ij,ij->i", centres, normal[label]) - offset[label]
+        measured = np.sqrt(np.bincount(label, weights=area * agree * dist**2, minlength=n) / np.maximum(in_area, 1e-300))
+        ok = in_area >= 0.5 * total
+        sigma = float(np.median(measured[ok])) if ok.any() else float(np.median(measured))
+    # start from the weighted median offset of the agreeing faces: of two parallel
+    # levels in one region (a step), the fit then settles on the larger one
+    along = np.einsum("ij,ij->i", centres, normal[label])
+    offset = weighted_median(np.where(agree, along, np.inf), area * agree, label, n)
+    inlier = agree
+    for _ in range(iterations):
+        dist = np.einsum("ij,ij->i", centres, normal[label]) - offset[label]
+        inlier = agree & (np.abs(dist) <= 3.0 * sigma)
+        normal, offset, rms, in_area = fit(inlier)
+    return normal, offset, rms, inlier, in_area / total, sigma

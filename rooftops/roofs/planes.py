@@ -2,30 +2,37 @@
 
 Every final segment gets a plane fit and one class of :data:`CLASSES`:
 
-- ``ground``: near-horizontal, at the level of the mesh's lowest points, at
-  least the minimum plane area, and touching the mesh border (terrain) or
-  facing down (the floor of a closed model);
+Every rule is in physical units (metres, m², degrees) or in units the mesh
+itself shows (its median edge, the noise level measured on its segments);
+none depends on the size of the largest plane or of the scene.
+
+- ``ground``: near-horizontal, its lowest point within ``ground_max_height``
+  of the mesh's lowest point, at least the minimum plane area, and touching
+  the mesh border (terrain) or facing down (the floor of a closed model);
 - ``object``: a raised part on the roof — a connected group of segments
   that are not ground, do not touch the mesh border, are bounded only by
-  roof planes which they rise above, and together are small (chimneys,
-  water tanks, antennas).  An up-facing segment belongs to such a group only
+  roof planes which they rise above, and together cover at most
+  ``object_max_area`` (chimneys, water tanks, antennas).  An up-facing segment belongs to such a group only
   when it touches nothing but the group (a chimney's cap, a tank's lid);
-- ``roof``: faces up, tilted at most ``max_tilt_deg``, at least the minimum
-  plane area — ``max(min_area_fraction x largest candidate,
-  min_area_edge_factor x median edge²)`` — and ``min_width`` wide on
-  average, with face normals that agree (spread at most
-  ``max_normal_spread_deg``: two walls merged into one segment are no roof),
-  and at least ``min_height_above_ground`` above the ground (cars are not roofs);
-  a candidate smaller than ``isolated_max_area_fraction`` of the largest must
-  share ``min_carrier_contact`` of its border with walls or other candidates
-  (planar bits of a tree crown are bordered by the crown);
+- ``roof``: faces up, tilted at most ``max_tilt_deg``, at least ``min_area``
+  (and ``min_area_edge_factor`` x median edge², enough triangles for a
+  plane) and ``min_width`` wide on average, with face normals that agree
+  with its plane (area-weighted median angle at most
+  ``max_normal_spread_deg``: two walls merged into one segment, or a tree
+  crown, are no roof), and at least ``min_height_above_ground`` above the
+  ground (cars are not roofs); a candidate smaller than ``isolated_max_area``
+  must share ``min_carrier_contact`` of its border with walls or other
+  candidates (planar bits of a tree crown are bordered by the crown).
+  :attr:`RoofPlanes.rules` tells which rules each segment passed;
 - ``wall``: within ``90 - max_tilt_deg`` of vertical;
 - ``other``: the rest (small fragments, downward-facing overhangs).
 
 Adjacent roof segments that lie on one plane (normals within
-``join_angle_deg``, joint RMS at most ``join_rms_factor`` x median edge
-above the larger of the two) become one roof plane.  A segment that spans
-two true planes stays one plane: the evaluation must see that defect.
+``join_angle_deg``) become one roof plane unless their joint fit implies a
+step between them (:func:`_step`) of more than ``join_step_sigmas`` noise
+levels or ``join_step_factor`` median edges: parallel planes at different
+heights stay two planes.  A segment that spans two true planes stays one
+plane: the evaluation must see that defect.
 
 Per roof plane the attributes of :func:`plane_records`; per building the
 count, areas and a roof-type guess from the planes' slopes, aspects and
@@ -34,7 +41,7 @@ adjacency (:func:`roof_type`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import scipy.sparse as sp
@@ -42,7 +49,7 @@ from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, plane_fit
+from rooftops.core.planes import Moments, plane_fit, weighted_median
 from rooftops.core.topology import region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
@@ -57,8 +64,9 @@ class SegmentPlanes:
 
     area (k,) 3D area, normal (k, 3) unit, facing the faces, centre (k, 3),
     offset (k,) with normal . x = offset, rms (k,) RMS distance of the faces,
-    spread (k,) degrees: arccos of the length of the area-weighted mean face
-    normal (0 for a plane; two perpendicular walls in one segment give 45)
+    spread (k,) degrees: the area-weighted median angle between the face
+    normals and the plane's (a few degrees on a noisy plane, whatever strip of
+    a neighbour's faces it holds; 45 for two perpendicular walls in one segment)
     """
 
     area: np.ndarray
@@ -89,8 +97,8 @@ def _fit_planes(label, face_moments: Moments, normals, areas) -> SegmentPlanes:
     normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
     facing = np.stack([np.bincount(label, weights=normals[:, d] * areas, minlength=k) for d in range(3)], axis=1)
     normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
-    coherence = np.linalg.norm(facing, axis=1) / np.maximum(mom.area, 1e-300)
-    spread = np.degrees(np.arccos(np.clip(coherence, 0.0, 1.0)))
+    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals, normal[label]), -1.0, 1.0)))
+    spread = weighted_median(angle, areas, label, k)
     return SegmentPlanes(mom.area, normal, centre, np.einsum("ij,ij->i", normal, centre), rms, spread, mom)
 
 
@@ -126,19 +134,22 @@ def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
     return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter)
 
 
-def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig) -> np.ndarray:
-    """Class (k,) of every segment, indices into :data:`CLASSES`."""
+def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None):
+    """Class (k,) of every segment, indices into :data:`CLASSES`, and the roof rules.
+
+    lowest : (k,) the lowest point of every segment (default its centre's height)
+
+    Returns ``(classes, rules)``: ``rules`` maps each roof rule's name to a
+    (k,) bool array, True where the segment passes it (a roof passes all).
+    """
     k = len(planes.area)
     nz = planes.normal[:, 2]
     zmin, zmax = z_range
     cls = np.full(k, OTHER, dtype=np.int64)
     up = nz >= np.cos(np.radians(config.max_tilt_deg))
     cls[np.abs(nz) < np.cos(np.radians(config.max_tilt_deg))] = WALL
-    min_area = config.min_area_edge_factor * scale**2
-    if up.any():
-        min_area = max(min_area, config.min_area_fraction * planes.area[up].max())
-    big = planes.area >= min_area
-    low = planes.centre[:, 2] - zmin <= config.ground_height_fraction * max(zmax - zmin, 1e-9)
+    big = planes.area >= max(config.min_area, config.min_area_edge_factor * scale**2)
+    low = (planes.centre[:, 2] if lowest is None else lowest) - zmin <= config.ground_max_height
     level = np.abs(nz) >= np.cos(np.radians(config.ground_max_tilt_deg))
     ground = level & low & big & (adj.border | (nz < 0))
     cls[ground] = GROUND
@@ -146,20 +157,23 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     planar = planes.spread <= config.max_normal_spread_deg
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
     raised = planes.centre[:, 2] - ground_z >= config.min_height_above_ground
-    roof = up & big & wide & planar & raised & ~ground
+    rules = {"faces up": up, "area": big, "width": wide, "normal spread": planar, "height": raised, "not ground": ~ground}
+    roof = np.logical_and.reduce(list(rules.values()))
     # small candidates bordered mostly by neither walls nor other candidates (tree crowns) are no roofs
+    carried = np.ones(k, dtype=bool)
     if roof.any():
         carrier = roof | (cls == WALL)
         contact = (np.bincount(adj.i, adj.length * carrier[adj.j], minlength=k)
                    + np.bincount(adj.j, adj.length * carrier[adj.i], minlength=k))
         inner = np.bincount(adj.i, adj.length, minlength=k) + np.bincount(adj.j, adj.length, minlength=k)
-        carried = contact >= config.min_carrier_contact * np.maximum(inner, 1e-12)
-        small = planes.area < config.isolated_max_area_fraction * planes.area[roof].max()
-        roof &= carried | ~small
+        small = planes.area < config.isolated_max_area
+        carried = (contact >= config.min_carrier_contact * np.maximum(inner, 1e-12)) | ~small
+        roof &= carried
+    rules["carried"] = carried
     cls[roof] = ROOF
     objects = _roof_objects(cls, planes, adj, config)
     cls[objects] = OBJECT
-    return cls
+    return cls, rules
 
 
 def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config: RoofConfig) -> np.ndarray:
@@ -190,8 +204,7 @@ def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config
         bad = ~roof[b[outside]] | (adj.height[outside] >= planes.centre[a[outside], 2])
         ok[g[bad]] = False
         np.add.at(base_len, g, adj.length[outside])
-    roof_area = planes.area[roof & ~part].sum()
-    ok &= (base_len > 0) & (area <= config.object_max_area_fraction * roof_area)
+    ok &= (base_len > 0) & (area <= config.object_max_area)
     return part & ok[np.maximum(comp, 0)]
 
 
@@ -218,12 +231,14 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
     pi, pj = adj.i[cand], adj.j[cand]
     cos = np.abs(np.einsum("ij,ij->i", normal[pi], normal[pj]))
     limit = np.cos(np.radians(config.join_angle_deg))
+    noise = float(np.median(rms[roof])) if roof.any() else 0.0
+    max_step = max(config.join_step_sigmas * noise, config.join_step_factor * scale)
     for t in np.argsort(-cos, kind="stable"):
         a, b = find(pi[t]), find(pj[t])
         if a == b or abs(normal[a] @ normal[b]) < limit:
             continue
         n_ab, _, rms_ab = plane_fit(area[a] + area[b], first[a] + first[b], second[a] + second[b])
-        if rms_ab > max(rms[a], rms[b]) + config.join_rms_factor * scale:
+        if _step(area[a], area[b], rms[a], rms[b], rms_ab) > max_step:
             continue
         parent[b] = a
         area[a] += area[b]
@@ -242,6 +257,18 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
     return ids
 
 
+def _step(area_a, area_b, rms_a, rms_b, rms_ab) -> float:
+    """The offset between two parallel planes that their joint fit implies.
+
+    Two planes of areas a, b (shares p, 1 - p) offset by s fit jointly with
+    rms_ab² = (a rms_a² + b rms_b²) / (a + b) + p (1 - p) s²: solved for s.
+    """
+    total = max(area_a + area_b, 1e-300)
+    p = area_a / total
+    own = (area_a * rms_a**2 + area_b * rms_b**2) / total
+    return float(np.sqrt(max(rms_ab**2 - own, 0.0) / max(p * (1.0 - p), 1e-12)))
+
+
 @dataclass
 class RoofPlanes:
     """Roof planes of a segmented mesh.
@@ -252,6 +279,7 @@ class RoofPlanes:
     planes        : per roof plane, the records of :func:`plane_records`
     objects       : per roof object: id, segments, faces, area, height range
     building      : roof-plane count, areas, heights, roof type
+    rules         : roof rule name -> (k,) bool, True where a segment passes it
     """
 
     segment_class: np.ndarray
@@ -261,6 +289,7 @@ class RoofPlanes:
     objects: list
     building: dict
     segment_outlines: dict
+    rules: dict = field(default_factory=dict)
 
 
 def find_roof_planes(
@@ -270,18 +299,19 @@ def find_roof_planes(
     normals: np.ndarray | None = None,
     offset: np.ndarray | None = None,
     max_tilt_deg: float = 80.0,
-    min_area_fraction: float = 0.005,
+    min_area: float = 1.0,
     min_area_edge_factor: float = 20.0,
-    ground_height_fraction: float = 0.05,
+    ground_max_height: float = 1.0,
     ground_max_tilt_deg: float = 10.0,
     min_width: float = 0.5,
-    max_normal_spread_deg: float = 30.0,
+    max_normal_spread_deg: float = 20.0,
     min_height_above_ground: float = 2.0,
-    isolated_max_area_fraction: float = 0.1,
+    isolated_max_area: float = 20.0,
     min_carrier_contact: float = 0.25,
     join_angle_deg: float = 4.0,
-    join_rms_factor: float = 0.5,
-    object_max_area_fraction: float = 0.1,
+    join_step_sigmas: float = 4.0,
+    join_step_factor: float = 0.5,
+    object_max_area: float = 30.0,
     outline_tolerance_factor: float = 1.5,
     flat_slope_deg: float = 5.0,
     type_angle_tolerance_deg: float = 15.0,
@@ -309,7 +339,9 @@ def find_roof_planes(
     adj = segment_adjacency(mesh, label)
     z = vertices[faces.reshape(-1), 2]
     z_range = (float(z.min()), float(z.max()))
-    cls = classify_segments(seg, adj, z_range, scale, config)
+    lowest = np.full(k, np.inf)
+    np.minimum.at(lowest, label, vertices[faces, 2].min(axis=1))
+    cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest)
     plane_of_segment = join_planes(cls, seg, adj, scale, config)
     face_plane = plane_of_segment[label]
     p = int(plane_of_segment.max()) + 1
@@ -366,7 +398,7 @@ def find_roof_planes(
     for s, rings in loops.items():
         outlines[int(s)], _ = plane_outline([vertices[r] for r in rings], seg.normal[s], seg.centre[s], tolerance, min_part)
         outlines[int(s)] = [(o + offset, [h + offset for h in hs]) for o, hs in outlines[int(s)]]
-    return RoofPlanes(cls, plane_of_segment, obj_id, planes, objects, building, outlines)
+    return RoofPlanes(cls, plane_of_segment, obj_id, planes, objects, building, outlines, rules)
 
 
 def plane_records(mesh: Mesh, face_plane, p, normals, tolerance, min_part, config: RoofConfig, offset) -> list:

@@ -143,7 +143,7 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
         "curvature_radius": float(curv.radius) if np.isfinite(curv.radius) else None,
         "curvature_unit": float(unit),
         "guard_rms_distance": config.merge.guard_rms_factor * scale,
-        "merge_reference_area": config.merge.small_area_fraction * float(enr.face_areas.sum()),
+        "merge_reference_area": config.merge.small_area,
         "denoise_applied": bool(denoise_info["applied"]),
         "median_dihedral_deg": denoise_info["median_dihedral_deg"],
         "clusters": [[float(a), float(b)] for a, b in centres],

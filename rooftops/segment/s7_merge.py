@@ -13,8 +13,8 @@ N_ij      nesting: 1 - L_ij / (2 min(P_i, P_j)), where L_ij is the length of
           the common border and P the perimeters.  From 1 (touching at a
           point) down to 0.5 (one region enclosed by the other): a long
           common border makes a merge cheaper.
-S_ij      size: min(1, min(A_i, A_j) / A_ref), A_ref a fraction of the mesh
-          area (``small_area_fraction``): merges that absorb a small region
+S_ij      size: min(1, min(A_i, A_j) / A_ref), A_ref an area in m²
+          (``small_area``): merges that absorb a small region
           are cheaper, so small patches go first.
 
 The pair with the smallest D_ij is merged until the smallest exceeds
@@ -37,7 +37,7 @@ import numpy as np
 
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, plane_fit
+from rooftops.core.planes import Moments, plane_fit, robust_planes
 from rooftops.core.topology import region_boundaries
 
 
@@ -59,7 +59,7 @@ def merge_regions(
     measured_vertices: np.ndarray | None = None,
     threshold: float = 0.25,
     target_regions: int = 0,
-    small_area_fraction: float = 0.01,
+    small_area: float = 10.0,
     guard: bool = True,
     guard_angle_deg: float = 12.0,
     guard_rms_factor: float = 0.35,
@@ -68,11 +68,13 @@ def merge_regions(
     min_region_faces: int = 30,
     min_width_factor: float = 2.0,
     rectify_iterations: int = 24,
-    planar_fraction: float = 0.8,
+    planar_fraction: float = 0.6,
     outlier_cost: float = 9.0,
     smoothness: float = 1.0,
     rectify_sigma_factor: float = 0.1,
     rectify_normal_weight: float = 0.02,
+    split_sigmas: float = 3.0,
+    split_min_area: float = 1.0,
 ) -> MergeResult:
     """Greedy RAG merging, small-region clean-up and boundary rectification.
 
@@ -110,6 +112,13 @@ def merge_regions(
         label, value, m2, r2 = _greedy(*_compact(label, value), *args)
         merges, refused = merges + m2, refused + r2
         label = rectify(label, judged, mesh.faces, topo, normals, face_moments, scale, config)
+        for _ in range(2 if config.split_sigmas > 0 else 0):  # twice: a split can reveal the next level
+            before = int(label.max())
+            label, value = split_outliers(label, value, judged, mesh.faces, topo, normals, face_moments,
+                                          mesh.edge_lengths, scale, config)
+            if int(label.max()) == before:
+                break
+            label = rectify(label, judged, mesh.faces, topo, normals, face_moments, scale, config)
     label, value = _compact(label, value)
     area = np.bincount(label, weights=areas)
     order = np.argsort(-area, kind="stable")
@@ -142,7 +151,7 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
         adj[a][b] = rec
         adj[b][a] = rec
 
-    a_ref = config.small_area_fraction * float(areas.sum())
+    a_ref = config.small_area
     max_cos = np.cos(np.radians(config.guard_angle_deg))
     rms_limit = config.guard_rms_factor * scale
     alive = np.ones(r, dtype=bool)
@@ -292,14 +301,10 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     for it in range(config.rectify_iterations):
         if it % 4 == 0:
             r = int(label.max()) + 1
-            mom = face_moments.reduce(label, r)
-            normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
-            agree = np.abs(np.einsum("ij,ij->i", normals, normal[label])) >= max_cos
-            share = np.bincount(label, weights=face_moments.area * agree, minlength=r) / np.maximum(mom.area, 1e-300)
-            count = np.bincount(label, minlength=r)
+            normal, offset, _, inlier, share, noise = robust_planes(
+                label, r, face_moments, normals, centre, config.guard_angle_deg)
+            count = np.bincount(label, weights=inlier, minlength=r)
             planar = (share >= config.planar_fraction) & (count >= config.guard_min_faces)
-            offset = np.einsum("ij,ij->i", normal, mu)
-            noise = float(np.median(rms[planar])) if planar.any() else 0.0
             sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
         nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
         border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
@@ -321,3 +326,73 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
             break
         label[border[move]] = cands[np.arange(len(border)), best][move]
     return label
+
+
+def split_outliers(label, value, vertices, faces, topo, normals, face_moments: Moments, lengths, scale, config: MergeConfig):
+    """Give the faces that stand off a plane region's robust plane a region of their own.
+
+    Faces of a region with a dominant plane (its robust plane, see
+    :func:`rectify`, holds ``1 - planar_fraction`` of its area) farther than
+    ``split_sigmas`` noise levels from that plane, connected within the region, become a new
+    region when they cover ``split_min_area``, ``guard_min_faces`` faces and a
+    mean width (2 area / perimeter) of ``min_width_factor`` edges, and are a
+    plane model themselves: the small planes (dormer cheeks, bay roofs, a
+    lower annex, one level of a stepped roof) that the merging gave to a large
+    neighbour.  Bands of bent faces at creases lie on the plane and stay.
+    Returns labels and values (new regions take their host's value).
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    r = int(label.max()) + 1
+    centre = vertices[faces].mean(axis=1)
+    normal, offset, _, inlier, share, noise = robust_planes(label, r, face_moments, normals, centre, config.guard_angle_deg)
+    count = np.bincount(label, weights=inlier, minlength=r)
+    # a host has a dominant plane (two levels of a step: the larger holds half or so)
+    host_ok = (share >= 1.0 - config.planar_fraction) & (count >= config.guard_min_faces)
+    sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
+    dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
+    out = host_ok[label] & (np.abs(dist) > config.split_sigmas * sigma)
+    if not out.any():
+        return label, value
+    # components of off-plane faces, within one region and on one side of its plane
+    nb = topo.neighbour
+    f, k = np.nonzero(nb >= 0)
+    g = nb[f, k]
+    side = np.sign(dist)
+    link = out[f] & out[g] & (label[f] == label[g]) & (side[f] == side[g])
+    m = len(label)
+    _, comp = connected_components(sp.coo_matrix((np.ones(int(link.sum())), (f[link], g[link])), shape=(m, m)), directed=False)
+    comp = np.where(out, comp, -1)
+    cid, comp_o = np.unique(comp[out], return_inverse=True)
+    c = len(cid)
+    cface = np.full(m, -1)
+    cface[out] = comp_o
+    area = np.bincount(comp_o, weights=face_moments.area[out], minlength=c)
+    n_faces = np.bincount(comp_o, minlength=c)
+    # perimeter: face edges whose neighbour is in another component (or none)
+    edge_len = lengths[topo.face_edges]
+    other = np.where(nb >= 0, cface[np.maximum(nb, 0)], -2) != cface[:, None]
+    perimeter = np.bincount(cface[out], weights=(edge_len * other)[out].sum(axis=1), minlength=c)
+    keep = (area >= config.split_min_area) & (n_faces >= config.guard_min_faces)
+    keep &= 2.0 * area >= config.min_width_factor * scale * perimeter
+    if not keep.any():
+        return label, value
+    new_id = np.full(c, -1)
+    new_id[keep] = r + np.arange(int(keep.sum()))
+    moved = out & keep[np.maximum(cface, 0)]
+    host = label.copy()
+    label = label.copy()
+    label[moved] = new_id[cface[moved]]
+    # the new regions must be plane models themselves, or they go back
+    n2 = int(label.max()) + 1
+    _, _, _, inlier2, share2, _ = robust_planes(label, n2, face_moments, normals, centre, config.guard_angle_deg,
+                                                sigma=sigma)
+    count2 = np.bincount(label, weights=inlier2, minlength=n2)
+    bad = (share2 < config.planar_fraction) | (count2 < config.guard_min_faces)
+    back = moved & bad[label]
+    label[back] = host[back]
+    hosts = np.zeros(n2, dtype=np.int64)
+    hosts[label[moved & ~back]] = host[moved & ~back]
+    value = np.concatenate([value, value[hosts[r:]]]) if n2 > r else value
+    return _compact(label, value)

@@ -1,5 +1,10 @@
 """Real roof-plane ground truth from 3D BAG LoD2.2 CityJSON buildings.
 
+Also the polygon building that the CityGML reader (:mod:`rooftops.synth.citygml`)
+shares: :class:`CityBuilding`, :func:`local_polygons` (world rings -> local
+polygons with roof-plane ids), :func:`roof_planes`; the common entry to both
+readers is :func:`rooftops.synth.citymodel.read_city_buildings`.
+
 Each LoD2.2 surface keeps its semantic (RoofSurface / WallSurface /
 GroundSurface); RoofSurface polygons that are coplanar and share an edge form
 one roof plane.  :func:`cityjson_building_meshes` meshes every building
@@ -12,89 +17,87 @@ Data: 3D BAG by tudelft3d and 3DGI, CC BY 4.0 (https://3dbag.nl).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from rooftops.synth.buildings import KINDS, BuildingMesh
-from rooftops.synth.polymesh import (
-    Polygon,
-    clean_ring,
-    mesh_polygons,
-    newell_normal,
-    polygon_area,
-)
+from rooftops.synth.polymesh import Polygon, clean_ring, mesh_polygons, newell_normal, polygon_area
 
 #: polygons smaller than this (m²) are dropped: reconstruction slivers
 MIN_POLYGON_AREA = 1e-3
 
-_KIND = {"RoofSurface": "roof", "WallSurface": "wall", "GroundSurface": "ground"}
+
+class CityModelError(ValueError):
+    """A city model file that cannot be read; the message names the file and the problem."""
 
 
-def read_cityjson(path) -> list[tuple[str, dict, np.ndarray]]:
-    """(building id, CityObjects of the building, world vertices (n, 3)) per building.
+@dataclass
+class CityBuilding:
+    """One building of a city model.
 
-    Reads CityJSON (.city.json) and CityJSON Lines (.city.jsonl).
+    name     : its id (gml:id, CityJSON object id)
+    polygons : :class:`Polygon` list in local coordinates (world = local + origin),
+               kinds roof / wall / ground, roof-plane ids (-1 off roofs)
+    n_planes : number of roof planes
+    origin   : (3,) world coordinates of the local frame's zero
+    crs      : the coordinate reference system's name (srsName, referenceSystem) or None
+    source   : the file it was read from
     """
-    path = Path(path)
-    text = path.read_text()
-    out = []
-    if path.suffix == ".jsonl":
-        lines = [json.loads(line) for line in text.splitlines() if line.strip()]
-        transform = lines[0]["transform"]
-        for feature in lines[1:]:
-            verts = np.asarray(feature["vertices"], float) * transform["scale"] + transform["translate"]
-            out.append((feature["id"], feature["CityObjects"], verts))
-    else:
-        doc = json.loads(text)
-        t = doc["transform"]
-        verts = np.asarray(doc["vertices"], float) * t["scale"] + t["translate"]
-        for key, obj in doc["CityObjects"].items():
-            if obj["type"] == "Building":
-                objs = {key: obj} | {c: doc["CityObjects"][c] for c in obj.get("children", [])}
-                out.append((key, objs, verts))
-    return out
+
+    name: str
+    polygons: list
+    n_planes: int
+    origin: np.ndarray
+    crs: str | None
+    source: str
+
+    def plane_areas(self) -> list[float]:
+        """Area (m²) of each roof plane, by plane id."""
+        areas = np.zeros(self.n_planes)
+        for p in self.polygons:
+            if p.plane >= 0:
+                areas[p.plane] += polygon_area(p)
+        return [float(a) for a in areas]
+
+    def area(self, kind: str | None = None) -> float:
+        """Total polygon area (m²), of one kind or all."""
+        return float(sum(polygon_area(p) for p in self.polygons if kind is None or p.kind == kind))
 
 
-def building_polygons(objects: dict, vertices: np.ndarray, lod: str = "2.2"):
-    """Polygons (local coordinates), their roof-plane ids and the local origin."""
-    polys, kinds = [], []
-    for obj in objects.values():
-        for geom in obj.get("geometry", []):
-            if str(geom.get("lod")) != lod or "semantics" not in geom:
-                continue
-            shells = geom["boundaries"] if geom["type"] == "Solid" else [geom["boundaries"]]
-            values = geom["semantics"]["values"] if geom["type"] == "Solid" else [geom["semantics"]["values"]]
-            surfaces = geom["semantics"]["surfaces"]
-            for shell, vals in zip(shells, values):
-                for rings, v in zip(shell, vals):
-                    kind = _KIND.get(surfaces[v]["type"], "wall") if v is not None else "wall"
-                    polys.append([np.asarray(r) for r in rings])
-                    kinds.append(kind)
-    if not polys:
+def local_polygons(surfaces: list, origin=None) -> tuple[list, int, np.ndarray]:
+    """Polygons of a building in a local frame, with roof-plane ids.
+
+    surfaces : (rings, kind) per polygon; rings are (n, 3) world coordinate
+               arrays, the outer ring first, counter-clockwise seen from outside
+    origin   : the local frame's zero (default: the minimum over all ring vertices)
+
+    Returns (polygons, n_planes, origin).  Degenerate polygons and slivers
+    under :data:`MIN_POLYGON_AREA` are dropped.
+    """
+    if not surfaces:
         return [], 0, np.zeros(3)
-    used = np.unique(np.concatenate([np.concatenate(p) for p in polys]))
-    origin = vertices[used].min(axis=0)
-    local = vertices - origin
+    if origin is None:
+        origin = np.concatenate([np.concatenate(rings) for rings, _ in surfaces]).min(axis=0)
     out = []
-    for rings, kind in zip(polys, kinds):
-        outer = clean_ring(local[rings[0]], 1e-4)
-        holes = [h for h in (clean_ring(local[r], 1e-4) for r in rings[1:]) if len(h) >= 3]
+    for rings, kind in surfaces:
+        outer = clean_ring(rings[0] - origin, 1e-4)
+        holes = [h for h in (clean_ring(r - origin, 1e-4) for r in rings[1:]) if len(h) >= 3]
         if len(outer) < 3:
             continue
         with np.errstate(invalid="ignore", divide="ignore"):
-            normal = newell_normal(outer)  # CityJSON rings face outwards
+            normal = newell_normal(outer)  # rings face outwards
         if not np.isfinite(normal).all():
             continue  # degenerate (zero-area) polygon
         poly = Polygon(outer, kind, normal, -1, holes)
         if polygon_area(poly) < MIN_POLYGON_AREA:
             continue  # slivers of the reconstruction, narrower than any mesh
         out.append(poly)
-    n_planes = _roof_planes(out)
-    return out, n_planes, origin
+    return out, roof_planes(out), origin
 
 
-def _roof_planes(polys: list[Polygon], angle_deg: float = 2.0, distance: float = 0.05) -> int:
+def roof_planes(polys: list[Polygon], angle_deg: float = 2.0, distance: float = 0.05) -> int:
     """Label roof polygons: coplanar ones sharing an edge get one plane id."""
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
@@ -126,6 +129,94 @@ def _roof_planes(polys: list[Polygon], angle_deg: float = 2.0, distance: float =
     for k, i in enumerate(roofs):
         polys[i].plane = int(comp[k])
     return int(n)
+
+
+_roof_planes = roof_planes  # its earlier name
+
+_KIND = {"RoofSurface": "roof", "WallSurface": "wall", "GroundSurface": "ground"}
+
+
+def _read(path) -> tuple[str | None, list[tuple[str, dict, np.ndarray]]]:
+    """(reference system or None, [(building id, CityObjects of the building, world vertices)])."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+        if path.suffix == ".jsonl":
+            lines = [json.loads(line) for line in text.splitlines() if line.strip()]
+            head = lines[0] if lines else {}
+        else:
+            head = json.loads(text)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CityModelError(f"{path}: not a CityJSON file: {exc}") from exc
+    if not isinstance(head, dict) or "transform" not in head:
+        raise CityModelError(f"{path}: not a CityJSON file (no CityJSON object with a 'transform')")
+    crs = (head.get("metadata") or {}).get("referenceSystem")
+    out = []
+    try:
+        if path.suffix == ".jsonl":
+            transform = head["transform"]
+            for feature in lines[1:]:
+                verts = np.asarray(feature["vertices"], float) * transform["scale"] + transform["translate"]
+                out.append((feature["id"], feature["CityObjects"], verts))
+        else:
+            t = head["transform"]
+            verts = np.asarray(head["vertices"], float) * t["scale"] + t["translate"]
+            for key, obj in head["CityObjects"].items():
+                if obj["type"] == "Building":
+                    objs = {key: obj} | {c: head["CityObjects"][c] for c in obj.get("children", [])}
+                    out.append((key, objs, verts))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CityModelError(f"{path}: not a valid CityJSON file ({type(exc).__name__}: {exc})") from exc
+    return crs, out
+
+
+def read_cityjson(path) -> list[tuple[str, dict, np.ndarray]]:
+    """(building id, CityObjects of the building, world vertices (n, 3)) per building.
+
+    Reads CityJSON (.city.json) and CityJSON Lines (.city.jsonl).
+    """
+    return _read(path)[1]
+
+
+def _surfaces(objects: dict, vertices: np.ndarray, lod: str) -> list:
+    """(world rings, kind) of every semantic surface of LoD ``lod``."""
+    out = []
+    for obj in objects.values():
+        for geom in obj.get("geometry", []):
+            if str(geom.get("lod")) != lod or "semantics" not in geom:
+                continue
+            shells = geom["boundaries"] if geom["type"] == "Solid" else [geom["boundaries"]]
+            values = geom["semantics"]["values"] if geom["type"] == "Solid" else [geom["semantics"]["values"]]
+            surfaces = geom["semantics"]["surfaces"]
+            for shell, vals in zip(shells, values):
+                for rings, v in zip(shell, vals):
+                    kind = _KIND.get(surfaces[v]["type"], "wall") if v is not None else "wall"
+                    out.append(([vertices[np.asarray(r)] for r in rings], kind))
+    return out
+
+
+def building_polygons(objects: dict, vertices: np.ndarray, lod: str = "2.2"):
+    """Polygons (local coordinates), their roof-plane ids and the local origin."""
+    return local_polygons(_surfaces(objects, vertices, lod))
+
+
+def _pick_lod(objects: dict, lod: str) -> str | None:
+    """``lod`` itself if it names a sub-level (``"2.2"``), else the highest ``lod.x`` (or ``lod``) present."""
+    if "." in lod:
+        return lod
+    found = {str(g.get("lod")) for o in objects.values() for g in o.get("geometry", []) if "semantics" in g}
+    found = [f for f in found if f == lod or f.startswith(lod + ".")]
+    return max(found, key=lambda f: [int(x) if x.isdigit() else 0 for x in f.split(".")]) if found else None
+
+
+def read_cityjson_buildings(path, lod: str = "2"):
+    """:class:`CityBuilding` per building of a CityJSON or CityJSON Lines file (LoD: see
+    :func:`rooftops.synth.citymodel.read_city_buildings`)."""
+    crs, buildings = _read(path)
+    for ident, objects, vertices in buildings:
+        chosen = _pick_lod(objects, str(lod))
+        polys, n_planes, origin = local_polygons(_surfaces(objects, vertices, chosen)) if chosen else ([], 0, np.zeros(3))
+        yield CityBuilding(ident, polys, n_planes, np.asarray(origin, float), crs, str(path))
 
 
 def cityjson_building_meshes(path, target_faces: int = 60_000, seed: int = 0, lod: str = "2.2"):

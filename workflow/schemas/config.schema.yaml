@@ -758,13 +758,15 @@ properties:
             minimum: 0
             description: or when this many regions remain (0 = no target)
             default: 0
-          small_area_fraction:
+          small_area:
             type: number
             minimum: 0
-            maximum: 1
             $ref: '#/$defs/finite'
-            description: S_ij reference area, as a fraction of the total mesh area
-            default: 0.01
+            description: 'S_ij reference area (mesh units squared): merges that absorb
+              a region smaller than this are cheaper (the thesis used 1 % of the mesh
+              area, which made the result depend on how much ground and how many neighbours
+              a tile holds) [m²]'
+            default: 10.0
           guard:
             type: boolean
             description: 'planarity guard: refuse merges of two regions whose plane
@@ -827,9 +829,27 @@ properties:
             minimum: 0
             maximum: 1
             $ref: '#/$defs/finite'
-            description: a region is planar for rectification when this share of its
-              area has normals within ``guard_angle_deg`` of its plane
-            default: 0.8
+            description: a region is a plane model for rectification when this share
+              of its area lies on its robust plane (normal within ``guard_angle_deg``,
+              within 3 noise levels); a strip of a neighbour's faces along its border
+              does not tilt that plane
+            default: 0.6
+          split_sigmas:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: after rectification, connected faces of a plane region farther
+              than this many noise levels from its plane become a region of their
+              own (a dormer cheek, a step, an annex roof the merging took in); 0 disables
+            default: 3.0
+          split_min_area:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: '... when they cover at least this area (mesh units squared),
+              at least ``guard_min_faces`` faces and ``min_width_factor`` edges of
+              mean width [m²]'
+            default: 1.0
           outlier_cost:
             type: number
             minimum: 0
@@ -868,14 +888,13 @@ properties:
             description: segments whose normal is within this of vertical (and that
               face up) are roof candidates [deg]
             default: 80.0
-          min_area_fraction:
+          min_area:
             type: number
             minimum: 0
-            maximum: 1
             $ref: '#/$defs/finite'
-            description: minimum roof-plane area as a fraction of the largest candidate's
-              area
-            default: 0.005
+            description: roof planes are at least this large (a dormer cheek is 2-3
+              m²; smaller segments are noise, chimney sides or clutter)
+            default: 1.0
           min_area_edge_factor:
             type: number
             minimum: 0
@@ -884,14 +903,13 @@ properties:
               (about 2.3 triangles of median size per unit: 20 is about 46 triangles)
               [x median edge length²]'
             default: 20.0
-          ground_height_fraction:
+          ground_max_height:
             type: number
             minimum: 0
-            maximum: 1
             $ref: '#/$defs/finite'
-            description: 'ground: near-horizontal segments whose mean height is within
-              this of the mesh''s lowest point, as a fraction of the mesh height'
-            default: 0.05
+            description: 'ground: near-horizontal segments whose lowest point is within
+              this of the mesh''s lowest point'
+            default: 1.0
           ground_max_tilt_deg:
             type: number
             minimum: 0
@@ -912,11 +930,11 @@ properties:
             minimum: 0
             maximum: 90
             $ref: '#/$defs/finite'
-            description: 'and their (filtered) face normals agree: the arccos of the
-              length of the area-weighted mean normal is at most this (0 on a plane,
-              45 for two perpendicular walls; noisy synthetic roofs reach about 20)
-              [deg]'
-            default: 30.0
+            description: 'and their (filtered) face normals agree with the plane:
+              the area-weighted median angle between them is at most this (a few degrees
+              on a noisy plane, 45 for two perpendicular walls in one segment, more
+              in a tree crown)'
+            default: 20.0
           min_height_above_ground:
             type: number
             minimum: 0
@@ -925,16 +943,14 @@ properties:
               (mesh units: metres; the roofs of cars in a reconstructed scene stay
               below it)'
             default: 2.0
-          isolated_max_area_fraction:
+          isolated_max_area:
             type: number
             minimum: 0
-            maximum: 1
             $ref: '#/$defs/finite'
-            description: a roof candidate smaller than this fraction of the largest
-              one must share at least ``min_carrier_contact`` of its border with walls
-              or other roof candidates (the planar bits of a tree crown are bordered
-              by the crown)
-            default: 0.1
+            description: a roof candidate smaller than this must share at least ``min_carrier_contact``
+              of its border with walls or other roof candidates (the planar bits of
+              a tree crown are bordered by the crown) [m²]
+            default: 20.0
           min_carrier_contact:
             type: number
             minimum: 0
@@ -951,22 +967,28 @@ properties:
             description: adjacent roof segments are one plane when their normals differ
               by at most this [deg]
             default: 4.0
-          join_rms_factor:
+          join_step_sigmas:
             type: number
             minimum: 0
             $ref: '#/$defs/finite'
-            description: '... and the joined plane''s RMS distance is at most this
-              factor x median edge length'
-            default: 0.5
-          object_max_area_fraction:
+            description: '... unless their joint fit implies a step between them of
+              more than this many noise levels (the median RMS of the roof segments):
+              a lower annex, one level of a stepped flat roof'
+            default: 4.0
+          join_step_factor:
             type: number
             minimum: 0
-            maximum: 1
+            $ref: '#/$defs/finite'
+            description: '... or of this factor x median edge length, whichever is
+              larger'
+            default: 0.5
+          object_max_area:
+            type: number
+            minimum: 0
             $ref: '#/$defs/finite'
             description: 'roof objects (chimneys, tanks, antennas): raised parts bounded
-              only by roof planes whose total area is at most this fraction of the
-              roof area'
-            default: 0.1
+              only by roof planes, of at most this total surface area [m²]'
+            default: 30.0
           outline_tolerance_factor:
             type: number
             minimum: 0
