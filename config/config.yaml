@@ -149,7 +149,8 @@ segment:
     min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance
     min_width_factor: 2.0  # regions whose mean width (2 x area / perimeter) is below this factor x median edge length are slivers along creases and are merged the same way
     rectify_iterations: 24  # boundary rectification passes: boundary faces move to the adjacent planar region whose plane fits them better (0 disables)
-    planar_fraction: 0.6  # a region is a plane model for rectification when this share of its area lies on its robust plane (normal within ``guard_angle_deg``, within 3 noise levels); a strip of a neighbour's faces along its border does not tilt that plane
+    planar_fraction: 0.8  # a region is a plane model for rectification when this share of its area lies on its robust plane (normal within ``guard_angle_deg``, within 3 noise levels); a strip of a neighbour's faces along its border does not tilt that plane
+    split_host_share: 0.4  # a region whose robust plane holds this share of its area is a host that faces off that plane split from (two levels of a step: the larger holds about half)
     split_sigmas: 3.0  # after rectification, connected faces of a plane region farther than this many noise levels from its plane become a region of their own (a dormer cheek, a step, an annex roof the merging took in); 0 disables
     split_min_area: 1.0  # ... when they cover at least this area (mesh units squared), at least ``guard_min_faces`` faces and ``min_width_factor`` edges of mean width [m²]
     outlier_cost: 9.0  # rectification cost of keeping a face in a non-planar region

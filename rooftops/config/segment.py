@@ -112,10 +112,14 @@ class MergeConfig:
     rectify_iterations: int = param(24, min=0,
                                     doc="boundary rectification passes: boundary faces move to the adjacent planar "
                                         "region whose plane fits them better (0 disables)")
-    planar_fraction: float = param(0.6, min=0, max=1,
+    planar_fraction: float = param(0.8, min=0, max=1,
                                    doc="a region is a plane model for rectification when this share of its area lies "
                                        "on its robust plane (normal within ``guard_angle_deg``, within 3 noise levels); "
                                        "a strip of a neighbour's faces along its border does not tilt that plane")
+    split_host_share: float = param(0.4, min=0, max=1,
+                                    doc="a region whose robust plane holds this share of its area is a host that "
+                                        "faces off that plane split from (two levels of a step: the larger holds "
+                                        "about half)")
     split_sigmas: float = param(3.0, min=0,
                                 doc="after rectification, connected faces of a plane region farther than this many "
                                     "noise levels from its plane become a region of their own (a dormer cheek, a "

@@ -63,7 +63,7 @@ def weighted_median(values, weights, label, k: int) -> np.ndarray:
 
 
 def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_deg: float, sigma: float | None = None,
-                  iterations: int = 3):
+                  iterations: int = 3, floor: float = 0.0):
     """Plane models of regions that a minority of foreign faces does not tilt.
 
     label (m,) region per face 0..n-1; face_moments the faces' :class:`Moments`;
@@ -71,9 +71,11 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     centres (m, 3) face centroids.  The dominant normal of each region is found
     by mean shift on its face normals (kernels 30°, 20°, then
     ``max_angle_deg``); the plane is the least-squares fit of the faces whose
-    normal agrees with it, then (``iterations`` times, starting from their
-    area-weighted median offset) of those also within 3 ``sigma`` of the plane (``sigma`` None: the median RMS of the regions'
-    normal-agreeing faces, the noise level).
+    normal agrees with it and lie within 3 noise levels of the plane (``iterations``
+    times, starting from the dominant normal and the agreeing faces' area-weighted
+    median offset along it).  The noise level is ``sigma`` (None: the median over
+    the regions of the agreeing faces' median absolute deviation from that start,
+    x 1.4826) combined with ``floor`` (exact meshes have none).
 
     Returns normal (n, 3), offset (n,), rms (n,) of the inliers, inlier (m,)
     bool, inlier_share (n,) (inlier area / region area) and the sigma used.
@@ -101,20 +103,24 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
         normal *= np.where(np.einsum("ij,ij->i", normal, est) < 0, -1.0, 1.0)[:, None]
         return normal, np.einsum("ij,ij->i", normal, mu), rms, mom.area
 
-    normal, offset, rms, in_area = fit(agree)
     total = np.maximum(np.bincount(label, weights=area, minlength=n), 1e-300)
-    if sigma is None:
-        dist = np.einsum("ij,ij->i", centres, normal[label]) - offset[label]
-        measured = np.sqrt(np.bincount(label, weights=area * agree * dist**2, minlength=n) / np.maximum(in_area, 1e-300))
-        ok = in_area >= 0.5 * total
-        sigma = float(np.median(measured[ok])) if ok.any() else float(np.median(measured))
-    # start from the weighted median offset of the agreeing faces: of two parallel
-    # levels in one region (a step), the fit then settles on the larger one
+    # start from the dominant normal and the area-weighted median offset of the agreeing
+    # faces along it: of two parallel levels in one region (a step) the fit then settles
+    # on the larger one (a least-squares start would tilt through both)
+    normal = est
     along = np.einsum("ij,ij->i", centres, normal[label])
     offset = weighted_median(np.where(agree, along, np.inf), area * agree, label, n)
+    if sigma is None:
+        dist = along - offset[label]
+        in_area = np.bincount(label, weights=area * agree, minlength=n)
+        measured = np.sqrt(weighted_median(np.where(agree, dist**2, np.inf), area * agree, label, n))
+        ok = in_area >= 0.5 * total
+        # median absolute deviation -> standard deviation
+        sigma = 1.4826 * float(np.median(measured[ok])) if ok.any() else 1.4826 * float(np.median(measured))
+    band = 3.0 * np.hypot(sigma, floor)
     inlier = agree
     for _ in range(iterations):
         dist = np.einsum("ij,ij->i", centres, normal[label]) - offset[label]
-        inlier = agree & (np.abs(dist) <= 3.0 * sigma)
+        inlier = agree & (np.abs(dist) <= band)
         normal, offset, rms, in_area = fit(inlier)
     return normal, offset, rms, inlier, in_area / total, sigma

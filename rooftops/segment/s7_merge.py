@@ -68,11 +68,12 @@ def merge_regions(
     min_region_faces: int = 30,
     min_width_factor: float = 2.0,
     rectify_iterations: int = 24,
-    planar_fraction: float = 0.6,
+    planar_fraction: float = 0.8,
     outlier_cost: float = 9.0,
     smoothness: float = 1.0,
     rectify_sigma_factor: float = 0.1,
     rectify_normal_weight: float = 0.02,
+    split_host_share: float = 0.4,
     split_sigmas: float = 3.0,
     split_min_area: float = 1.0,
 ) -> MergeResult:
@@ -301,10 +302,11 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     for it in range(config.rectify_iterations):
         if it % 4 == 0:
             r = int(label.max()) + 1
-            normal, offset, _, inlier, share, noise = robust_planes(
-                label, r, face_moments, normals, centre, config.guard_angle_deg)
+            normal, offset, rms, inlier, share, _ = robust_planes(
+                label, r, face_moments, normals, centre, config.guard_angle_deg, floor=config.rectify_sigma_factor * scale)
             count = np.bincount(label, weights=inlier, minlength=r)
             planar = (share >= config.planar_fraction) & (count >= config.guard_min_faces)
+            noise = float(np.median(rms[planar])) if planar.any() else 0.0
             sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
         nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
         border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
@@ -332,7 +334,7 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
     """Give the faces that stand off a plane region's robust plane a region of their own.
 
     Faces of a region with a dominant plane (its robust plane, see
-    :func:`rectify`, holds ``1 - planar_fraction`` of its area) farther than
+    :func:`rectify`, holds ``split_host_share`` of its area) farther than
     ``split_sigmas`` noise levels from that plane, connected within the region, become a new
     region when they cover ``split_min_area``, ``guard_min_faces`` faces and a
     mean width (2 area / perimeter) of ``min_width_factor`` edges, and are a
@@ -346,11 +348,14 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
 
     r = int(label.max()) + 1
     centre = vertices[faces].mean(axis=1)
-    normal, offset, _, inlier, share, noise = robust_planes(label, r, face_moments, normals, centre, config.guard_angle_deg)
+    # normals agree within twice the guard angle: on noisy meshes the filtered normals of one plane spread wide
+    angle = 2.0 * config.guard_angle_deg
+    floor = config.rectify_sigma_factor * scale
+    normal, offset, _, inlier, share, noise = robust_planes(label, r, face_moments, normals, centre, angle, floor=floor)
     count = np.bincount(label, weights=inlier, minlength=r)
     # a host has a dominant plane (two levels of a step: the larger holds half or so)
-    host_ok = (share >= 1.0 - config.planar_fraction) & (count >= config.guard_min_faces)
-    sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
+    host_ok = (share >= config.split_host_share) & (count >= config.guard_min_faces)
+    sigma = float(np.hypot(floor, noise))
     dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
     out = host_ok[label] & (np.abs(dist) > config.split_sigmas * sigma)
     if not out.any():
@@ -386,8 +391,7 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
     label[moved] = new_id[cface[moved]]
     # the new regions must be plane models themselves, or they go back
     n2 = int(label.max()) + 1
-    _, _, _, inlier2, share2, _ = robust_planes(label, n2, face_moments, normals, centre, config.guard_angle_deg,
-                                                sigma=sigma)
+    _, _, _, inlier2, share2, _ = robust_planes(label, n2, face_moments, normals, centre, angle, sigma=sigma)
     count2 = np.bincount(label, weights=inlier2, minlength=n2)
     bad = (share2 < config.planar_fraction) | (count2 < config.guard_min_faces)
     back = moved & bad[label]

@@ -833,7 +833,16 @@ properties:
               of its area lies on its robust plane (normal within ``guard_angle_deg``,
               within 3 noise levels); a strip of a neighbour's faces along its border
               does not tilt that plane
-            default: 0.6
+            default: 0.8
+          split_host_share:
+            type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: 'a region whose robust plane holds this share of its area
+              is a host that faces off that plane split from (two levels of a step:
+              the larger holds about half)'
+            default: 0.4
           split_sigmas:
             type: number
             minimum: 0

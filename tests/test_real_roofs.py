@@ -1,0 +1,95 @@
+"""The roof rules where they matter: real LoD2 buildings (../shared/data, 3 cm vertex noise,
+meshed by ``rooftops truth``) and a stepped flat roof.
+
+Each real building here lost a roof plane to one of the rules as they were before
+issue 14 (measured with ``benchmarks/real_roofs.py`` on the commit before it):
+
+- 3D BAG 0503100000012869, a 7 m² shed roof whose segment keeps a strip of wall faces
+  along its border: the mean-normal spread rule refused it; the median rule keeps it;
+- 3D BAG 0503100000033931 and 0503100000033933, single small roofs dropped the same way;
+- 3D BAG 0503100000028341: its 11 m² and 25 m² planes were taken into wall segments;
+  robust plane models in the boundary rectification give the 11 m² one back (the 25 m²
+  flat roof is still mostly in a wall segment, which then passes as a steep roof: a
+  known gap, see the README).
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rooftops.config import EvaluateConfig
+from rooftops.core.topology import face_normals
+from rooftops.evaluate.metrics import plane_scores
+from rooftops.segment.pipeline import segment_mesh
+from rooftops.synth.polymesh import Polygon, mesh_polygons
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+BAG = DATA / "3dbag" / "3dbag_v210908_tile901_trimmed.city.jsonl"
+NOISE = 0.03
+
+
+def _scores(vertices, faces, plane, seed=0):
+    rng = np.random.default_rng(seed)
+    seg = segment_mesh(vertices + rng.normal(scale=NOISE, size=vertices.shape), faces)
+    _, area = face_normals(vertices, faces)
+    ev = EvaluateConfig()
+    return seg, plane_scores(plane, seg.roof_plane, area, overlap=ev.overlap, relation=ev.relation,
+                             large_plane_area=ev.large_plane_area)
+
+
+@pytest.fixture(scope="module")
+def bag():
+    if not DATA.exists():
+        pytest.skip("../shared/data not present")
+    from rooftops.synth.citymodel import read_city_buildings
+
+    return {b.name.rsplit(".", 1)[-1]: b for path in sorted((DATA / "3dbag").glob("*.city.json*"))
+            for b in read_city_buildings(path)}
+
+
+@pytest.mark.parametrize("name", ["0503100000012869", "0503100000033931", "0503100000033933"])
+def test_small_real_roofs_are_found(bag, name):
+    from rooftops.synth.citymodel import labelled_mesh
+
+    m = labelled_mesh(bag[name], edge=0.25)
+    seg, s = _scores(m.vertices, m.faces, m.plane)
+    assert s["n_truth"] == 1 and s["tp"] == 1 and s["n_pred"] == 1
+    assert all(bool(ok[seg.segment[m.plane == 0]].mean() > 0.5) for ok in seg.roofs.rules.values())
+
+
+def test_planes_next_to_walls_are_won_back(bag):
+    from rooftops.synth.citymodel import labelled_mesh
+
+    m = labelled_mesh(bag["0503100000028341"], edge=0.25)
+    _, s = _scores(m.vertices, m.faces, m.plane)
+    assert s["n_truth"] == 5 and s["tp"] >= 4  # 3 before issue 14
+
+
+def _box(x0, x1, y0, y1, z, wall_sides):
+    """The roof (plane id) and the walls of an axis-aligned box part of height z."""
+    roof = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
+    walls = []
+    for side in wall_sides:
+        a, b, n = {"s": ((x0, y0), (x1, y0), (0, -1, 0)), "e": ((x1, y0), (x1, y1), (1, 0, 0)),
+                   "n": ((x1, y1), (x0, y1), (0, 1, 0)), "w": ((x0, y1), (x0, y0), (-1, 0, 0))}[side]
+        walls.append(Polygon(np.array([[*a, 0], [*b, 0], [*b, z], [*a, z]], float), "wall", np.array(n, float), -1, []))
+    return roof, walls
+
+
+@pytest.mark.parametrize("step", [0.4, 0.0])
+def test_a_step_between_parallel_roofs_is_a_boundary(step):
+    """Two flat roofs side by side, 0.4 m apart in height: two planes (one when level)."""
+    up = np.array([0.0, 0.0, 1.0])
+    low, walls_a = _box(0.0, 10.0, 0.0, 10.0, 6.0, "snw")
+    high, walls_b = _box(10.0, 20.0, 0.0, 10.0, 6.0 + step, "sen")
+    polys = [Polygon(low, "roof", up, 0, []), Polygon(high, "roof", up, 1 if step else 0, []), *walls_a, *walls_b]
+    if step:
+        polys.append(Polygon(np.array([[10, 10, 6], [10, 0, 6], [10, 0, 6 + step], [10, 10, 6 + step]], float),
+                             "wall", np.array([-1.0, 0, 0]), -1, []))
+    polys.append(Polygon(np.array([[0, 0, 0], [0, 10, 0], [20, 10, 0], [20, 0, 0]], float), "ground", -up, -1, []))
+    v, f, face_poly = mesh_polygons(polys, 0.5, seed=3, uneven=True, anchor_tolerance=2e-3)
+    plane = np.array([p.plane for p in polys])[face_poly]
+    _, s = _scores(v, f, plane)
+    assert s["n_truth"] == (2 if step else 1)
+    assert s["tp"] == s["n_truth"] == s["n_pred"]
