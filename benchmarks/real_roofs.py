@@ -20,7 +20,10 @@ relations, and the unmatched true planes by area and cause
     .venv/bin/python benchmarks/real_roofs.py [--edges 0.1 0.25] [--noise 0.03] [--sources 3dbag fuerth berlin tum]
         [--every N] [--jobs 2] [--json out.json]
 
-Not a test: the full run takes about an hour on 2 cores (``--every 4`` a quarter of it).
+Not a test.  On 2 cores ``--edges 0.25 --every 2`` takes about 5 minutes and
+``--edges 0.1 --every 3 --max-faces 600000`` about 15 (8 of its 81 buildings,
+mostly Berlin's, are over that cap at 10 cm); every building at 10 cm (Berlin's
+largest near 3 million faces) takes hours.
 """
 
 from __future__ import annotations
@@ -104,7 +107,7 @@ def summarise(rows: list[dict]) -> dict:
     return {
         "buildings": len(rows), "planes_true": nt, "planes_found": npred, "tp": tp,
         "completeness": ratio(tp, nt), "correctness": ratio(tp, npred),
-        "large_completeness": ratio(lt, lnt), "large_correctness": ratio(lp, lnp),
+        "large_completeness": ratio(lt, lnt), "large_correctness": ratio(lp, lnp), "large_true": lnt, "large_found": lnp,
         "exact_count_share": ratio(sum(r["count_true"] == r["count_found"] for r in rows), len(rows)),
         "relations": dict(sum((Counter(r["scores"]["relations"]) for r in rows), Counter())),
         "causes": cause_table(misses),
@@ -117,9 +120,12 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def print_summary(name: str, s: dict) -> None:
+    if not s["buildings"]:
+        print(f"  {name:8s}    0 bldgs")
+        return
     print(f"  {name:8s} {s['buildings']:4d} bldgs  planes {s['planes_true']:4d} found {s['planes_found']:4d}"
           f"  C {s['completeness']:.3f} R {s['correctness']:.3f}  >10 m² C {s['large_completeness']:.3f}"
-          f" R {s['large_correctness']:.3f}  exact {s['exact_count_share']:.1%}"
+          f" R {s['large_correctness']:.3f} ({s['large_true']}/{s['large_found']})  exact {s['exact_count_share']:.1%}"
           f"  faces~{s['faces_median']} {s['seconds_median']:.1f} s/bldg")
 
 

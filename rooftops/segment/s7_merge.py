@@ -23,9 +23,10 @@ refuses a merge of two regions (each with at least ``guard_min_faces``
 faces) whose planes differ by more than ``guard_angle_deg`` or whose merged
 plane has an RMS above a limit (an absolute part, scale-relative, and a part
 relative to the two regions' own RMS, for noisy meshes).  Afterwards regions below
-``min_region_faces`` join their cheapest neighbour, and boundary
+``min_region_faces`` join their cheapest neighbour, boundary
 rectification moves boundary faces to the adjacent region whose plane fits
-them better.
+them better, and faces standing off their region's plane split off into
+regions of their own (:func:`split_outliers`).
 """
 
 from __future__ import annotations
@@ -280,8 +281,11 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
 
     The thesis dropped the boundary rectification of Lavoué et al. (2005);
     this is a planar version of it.  Every *planar* region (at least
-    ``guard_min_faces`` faces, ``planar_fraction`` of its area with normals
-    within ``guard_angle_deg`` of its plane) is a plane model.  Each face on
+    ``guard_min_faces`` faces on its plane, and ``planar_fraction`` of its
+    area) is a plane model; the plane is robust
+    (:func:`rooftops.core.planes.robust_planes`: the dominant normal, then the
+    faces that agree with it within ``guard_angle_deg`` and lie within 3 noise
+    levels), so a strip of a neighbour's faces does not tilt it.  Each face on
     a region border takes, among its own and its neighbours' labels, the one
     with the lowest cost::
 
