@@ -165,11 +165,14 @@ segment:
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
     max_normal_spread_deg: 20.0  # and their (filtered) face normals agree with the plane: the area-weighted median angle between them is at most this (a few degrees on a noisy plane, 45 for two perpendicular walls in one segment, more in a tree crown)
+    max_rms_sigmas: 10.0  # and they are planes: RMS distance of their faces at most this many noise levels (the robust noise level of the mesh's segments; a tree crown's facets lie metres off any plane) ...
+    max_rms_factor: 0.5  # ... or this factor x median edge length, whichever is larger
+    max_rms: 0.3  # ... and never above this: no roof plane is rougher (a tree crown is) [m]
     min_height_above_ground: 2.0  # and their mean height is at least this above the ground (mesh units: metres; the roofs of cars in a reconstructed scene stay below it)
-    isolated_max_area: 20.0  # a roof candidate smaller than this must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown) [m²]
+    isolated_max_area: 50.0  # a roof candidate smaller than this must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown) [m²]
     min_carrier_contact: 0.25  # share of the border of a small roof candidate on walls or other roof candidates
     join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this [deg]
-    join_step_sigmas: 4.0  # ... unless their joint fit implies a step between them of more than this many noise levels (the median RMS of the roof segments): a lower annex, one level of a stepped flat roof
+    join_step_sigmas: 4.0  # ... unless their joint fit implies a step between them of more than this many noise levels (robust: see rooftops.roofs.planes.noise_level): a lower annex, one level of a stepped flat roof
     join_step_factor: 0.5  # ... or of this factor x median edge length, whichever is larger
     object_max_area: 30.0  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes, of at most this total surface area [m²]
     outline_tolerance_factor: 1.5  # roof-plane outlines are simplified (Douglas-Peucker) with this factor x median edge length

@@ -135,7 +135,7 @@ def test_coplanar_segments_join_and_a_spanning_segment_stays():
     s = plane_scores(b.plane, r.segment_plane[label], area, overlap=0.5, relation=0.1, large_plane_area=10.0)
     assert s["tp"] == 0 and s["fn"] == 2 and s["relations"]["1:0"] == 2
     # taken as a plane nevertheless, it is an under-segmentation
-    r = _roofs_for(label, b, RoofConfig(max_normal_spread_deg=90.0))
+    r = _roofs_for(label, b, RoofConfig(max_normal_spread_deg=90.0, max_rms=1e9, max_rms_factor=1e9))
     s = plane_scores(b.plane, r.segment_plane[label], area, overlap=0.5, relation=0.1, large_plane_area=10.0)
     assert s["relations"]["N:1"] == 1 and s["tp"] <= 1 and s["fn"] >= 1
 

@@ -157,10 +157,18 @@ class RoofConfig:
                                          doc="and their (filtered) face normals agree with the plane: the area-weighted "
                                              "median angle between them is at most this (a few degrees on a noisy "
                                              "plane, 45 for two perpendicular walls in one segment, more in a tree crown)")
+    max_rms_sigmas: float = param(10.0, min=0,
+                                  doc="and they are planes: RMS distance of their faces at most this many noise levels "
+                                      "(the robust noise level of the mesh's segments; a tree crown's facets lie metres off "
+                                      "any plane) ...")
+    max_rms_factor: float = param(0.5, min=0, unit=EDGE,
+                                  doc="... or this factor x median edge length, whichever is larger")
+    max_rms: float = param(0.3, min=0, unit="m",
+                           doc="... and never above this: no roof plane is rougher (a tree crown is)")
     min_height_above_ground: float = param(2.0, min=0, unit="m",
                                            doc="and their mean height is at least this above the ground (mesh units: "
                                                "metres; the roofs of cars in a reconstructed scene stay below it)")
-    isolated_max_area: float = param(20.0, min=0, unit="m²",
+    isolated_max_area: float = param(50.0, min=0, unit="m²",
                                      doc="a roof candidate smaller than this must share at least "
                                          "``min_carrier_contact`` of its border with walls or other roof candidates "
                                          "(the planar bits of a tree crown are bordered by the crown)")
@@ -170,7 +178,7 @@ class RoofConfig:
                                   doc="adjacent roof segments are one plane when their normals differ by at most this")
     join_step_sigmas: float = param(4.0, min=0,
                                     doc="... unless their joint fit implies a step between them of more than this many "
-                                        "noise levels (the median RMS of the roof segments): a lower annex, one level "
+                                        "noise levels (robust: see rooftops.roofs.planes.noise_level): a lower annex, one level "
                                         "of a stepped flat roof")
     join_step_factor: float = param(0.5, min=0, unit=EDGE,
                                     doc="... or of this factor x median edge length, whichever is larger")

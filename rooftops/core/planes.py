@@ -73,9 +73,9 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     ``max_angle_deg``); the plane is the least-squares fit of the faces whose
     normal agrees with it and lie within 3 noise levels of the plane (``iterations``
     times, starting from the dominant normal and the agreeing faces' area-weighted
-    median offset along it).  The noise level is ``sigma`` (None: the median over
-    the regions of the agreeing faces' median absolute deviation from that start,
-    x 1.4826) combined with ``floor`` (exact meshes have none).
+    median offset along it).  The noise level is ``sigma`` (None: the
+    median over the regions of the agreeing faces' median absolute deviation from
+    that start, x 1.4826) combined with ``floor`` (exact meshes have none).
 
     Returns normal (n, 3), offset (n,), rms (n,) of the inliers, inlier (m,)
     bool, inlier_share (n,) (inlier area / region area) and the sigma used.
@@ -114,11 +114,13 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
         dist = along - offset[label]
         in_area = np.bincount(label, weights=area * agree, minlength=n)
         measured = np.sqrt(weighted_median(np.where(agree, dist**2, np.inf), area * agree, label, n))
-        ok = in_area >= 0.5 * total
-        # median absolute deviation -> standard deviation
-        sigma = 1.4826 * float(np.median(measured[ok])) if ok.any() else 1.4826 * float(np.median(measured))
+        ok = (in_area >= 0.5 * total) & np.isfinite(measured)
+        ok = ok if ok.any() else np.isfinite(measured)
+        # median over the regions of their median absolute deviation -> standard deviation
+        sigma = 1.4826 * float(np.median(measured[ok])) if ok.any() else 0.0
     band = 3.0 * np.hypot(sigma, floor)
     inlier = agree
+    rms, in_area = np.zeros(n), np.bincount(label, weights=area * agree, minlength=n)
     for _ in range(iterations):
         dist = np.einsum("ij,ij->i", centres, normal[label]) - offset[label]
         inlier = agree & (np.abs(dist) <= band)

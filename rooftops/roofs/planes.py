@@ -19,7 +19,9 @@ none depends on the size of the largest plane or of the scene.
   plane) and ``min_width`` wide on average, with face normals that agree
   with its plane (area-weighted median angle at most
   ``max_normal_spread_deg``: two walls merged into one segment, or a tree
-  crown, are no roof), and at least ``min_height_above_ground`` above the
+  crown, are no roof), an RMS distance to the plane of at most
+  ``max_rms_sigmas`` noise levels (the median RMS of the candidates) or
+  ``max_rms_factor`` median edges (whichever is larger), never above ``max_rms``, and at least ``min_height_above_ground`` above the
   ground (cars are not roofs); a candidate smaller than ``isolated_max_area``
   must share ``min_carrier_contact`` of its border with walls or other
   candidates (planar bits of a tree crown are bordered by the crown).
@@ -49,7 +51,7 @@ from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, plane_fit, weighted_median
+from rooftops.core.planes import Moments, plane_fit, robust_planes, weighted_median
 from rooftops.core.topology import region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
@@ -134,10 +136,12 @@ def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
     return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter)
 
 
-def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None):
+def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None,
+                      noise: float = 0.0):
     """Class (k,) of every segment, indices into :data:`CLASSES`, and the roof rules.
 
     lowest : (k,) the lowest point of every segment (default its centre's height)
+    noise  : the mesh's noise level (:func:`noise_level`)
 
     Returns ``(classes, rules)``: ``rules`` maps each roof rule's name to a
     (k,) bool array, True where the segment passes it (a roof passes all).
@@ -157,7 +161,10 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     planar = planes.spread <= config.max_normal_spread_deg
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
     raised = planes.centre[:, 2] - ground_z >= config.min_height_above_ground
-    rules = {"faces up": up, "area": big, "width": wide, "normal spread": planar, "height": raised, "not ground": ~ground}
+    # planarity against the mesh's noise level (a tree crown's facets are metres off a plane)
+    flat = planes.rms <= min(max(config.max_rms_sigmas * noise, config.max_rms_factor * scale), config.max_rms)
+    rules = {"faces up": up, "area": big, "width": wide, "normal spread": planar, "planarity": flat, "height": raised,
+             "not ground": ~ground}
     roof = np.logical_and.reduce(list(rules.values()))
     # small candidates bordered mostly by neither walls nor other candidates (tree crowns) are no roofs
     carried = np.ones(k, dtype=bool)
@@ -208,7 +215,18 @@ def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config
     return part & ok[np.maximum(comp, 0)]
 
 
-def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: float, config: RoofConfig) -> np.ndarray:
+def noise_level(mesh: Mesh, labels: np.ndarray, normals: np.ndarray, angle_deg: float) -> float:
+    """The mesh's noise level: the median over its segments of the faces' median
+    absolute deviation from their robust plane, x 1.4826
+    (:func:`rooftops.core.planes.robust_planes`); segments that are no planes
+    (tree crowns) do not count."""
+    k = int(labels.max()) + 1
+    centres = mesh.vertices[mesh.faces].mean(axis=1)
+    return float(robust_planes(labels, k, mesh.face_moments, normals, centres, angle_deg, iterations=0)[5])
+
+
+def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: float, config: RoofConfig,
+                noise: float = 0.0) -> np.ndarray:
     """Roof-plane id (k,) per segment (-1 off roof planes), 0..p-1 by decreasing area.
 
     Adjacent roof segments are joined greedily, most parallel pair first,
@@ -231,7 +249,6 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
     pi, pj = adj.i[cand], adj.j[cand]
     cos = np.abs(np.einsum("ij,ij->i", normal[pi], normal[pj]))
     limit = np.cos(np.radians(config.join_angle_deg))
-    noise = float(np.median(rms[roof])) if roof.any() else 0.0
     max_step = max(config.join_step_sigmas * noise, config.join_step_factor * scale)
     for t in np.argsort(-cos, kind="stable"):
         a, b = find(pi[t]), find(pj[t])
@@ -305,8 +322,11 @@ def find_roof_planes(
     ground_max_tilt_deg: float = 10.0,
     min_width: float = 0.5,
     max_normal_spread_deg: float = 20.0,
+    max_rms_sigmas: float = 10.0,
+    max_rms_factor: float = 0.5,
+    max_rms: float = 0.3,
     min_height_above_ground: float = 2.0,
-    isolated_max_area: float = 20.0,
+    isolated_max_area: float = 50.0,
     min_carrier_contact: float = 0.25,
     join_angle_deg: float = 4.0,
     join_step_sigmas: float = 4.0,
@@ -341,8 +361,9 @@ def find_roof_planes(
     z_range = (float(z.min()), float(z.max()))
     lowest = np.full(k, np.inf)
     np.minimum.at(lowest, label, vertices[faces, 2].min(axis=1))
-    cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest)
-    plane_of_segment = join_planes(cls, seg, adj, scale, config)
+    noise = noise_level(mesh, label, normals, config.max_normal_spread_deg)
+    cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise)
+    plane_of_segment = join_planes(cls, seg, adj, scale, config, noise)
     face_plane = plane_of_segment[label]
     p = int(plane_of_segment.max()) + 1
 

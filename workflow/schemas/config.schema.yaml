@@ -944,6 +944,27 @@ properties:
               on a noisy plane, 45 for two perpendicular walls in one segment, more
               in a tree crown)'
             default: 20.0
+          max_rms_sigmas:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: 'and they are planes: RMS distance of their faces at most
+              this many noise levels (the robust noise level of the mesh''s segments;
+              a tree crown''s facets lie metres off any plane) ...'
+            default: 10.0
+          max_rms_factor:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: '... or this factor x median edge length, whichever is larger'
+            default: 0.5
+          max_rms:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: '... and never above this: no roof plane is rougher (a tree
+              crown is) [m]'
+            default: 0.3
           min_height_above_ground:
             type: number
             minimum: 0
@@ -959,7 +980,7 @@ properties:
             description: a roof candidate smaller than this must share at least ``min_carrier_contact``
               of its border with walls or other roof candidates (the planar bits of
               a tree crown are bordered by the crown) [m²]
-            default: 20.0
+            default: 50.0
           min_carrier_contact:
             type: number
             minimum: 0
@@ -981,7 +1002,7 @@ properties:
             minimum: 0
             $ref: '#/$defs/finite'
             description: '... unless their joint fit implies a step between them of
-              more than this many noise levels (the median RMS of the roof segments):
+              more than this many noise levels (robust: see rooftops.roofs.planes.noise_level):
               a lower annex, one level of a stepped flat roof'
             default: 4.0
           join_step_factor:
