@@ -165,7 +165,7 @@ segment:
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
     max_normal_spread_deg: 20.0  # and their (filtered) face normals agree with the plane: the area-weighted median angle between them is at most this (a few degrees on a noisy plane, 45 for two perpendicular walls in one segment, more in a tree crown)
-    max_rms_sigmas: 10.0  # and they are planes: RMS distance of their faces at most this many noise levels (the robust noise level of the mesh's segments; a tree crown's facets lie metres off any plane) ...
+    max_rms_sigmas: 20.0  # and they are planes: RMS distance of their faces at most this many noise levels (the robust noise level of the mesh's segments; a tree crown's facets lie metres off any plane) ...
     max_rms_factor: 0.5  # ... or this factor x median edge length, whichever is larger
     max_rms: 0.3  # ... and never above this: no roof plane is rougher (a tree crown is) [m]
     min_height_above_ground: 2.0  # and their mean height is at least this above the ground (mesh units: metres; the roofs of cars in a reconstructed scene stay below it)

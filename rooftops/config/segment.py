@@ -157,7 +157,7 @@ class RoofConfig:
                                          doc="and their (filtered) face normals agree with the plane: the area-weighted "
                                              "median angle between them is at most this (a few degrees on a noisy "
                                              "plane, 45 for two perpendicular walls in one segment, more in a tree crown)")
-    max_rms_sigmas: float = param(10.0, min=0,
+    max_rms_sigmas: float = param(20.0, min=0,
                                   doc="and they are planes: RMS distance of their faces at most this many noise levels "
                                       "(the robust noise level of the mesh's segments; a tree crown's facets lie metres off "
                                       "any plane) ...")

@@ -20,7 +20,7 @@ none depends on the size of the largest plane or of the scene.
   with its plane (area-weighted median angle at most
   ``max_normal_spread_deg``: two walls merged into one segment, or a tree
   crown, are no roof), an RMS distance to the plane of at most
-  ``max_rms_sigmas`` noise levels (the median RMS of the candidates) or
+  ``max_rms_sigmas`` noise levels (:func:`noise_level`) or
   ``max_rms_factor`` median edges (whichever is larger), never above ``max_rms``, and at least ``min_height_above_ground`` above the
   ground (cars are not roofs); a candidate smaller than ``isolated_max_area``
   must share ``min_carrier_contact`` of its border with walls or other
@@ -322,7 +322,7 @@ def find_roof_planes(
     ground_max_tilt_deg: float = 10.0,
     min_width: float = 0.5,
     max_normal_spread_deg: float = 20.0,
-    max_rms_sigmas: float = 10.0,
+    max_rms_sigmas: float = 20.0,
     max_rms_factor: float = 0.5,
     max_rms: float = 0.3,
     min_height_above_ground: float = 2.0,

@@ -951,7 +951,7 @@ properties:
             description: 'and they are planes: RMS distance of their faces at most
               this many noise levels (the robust noise level of the mesh''s segments;
               a tree crown''s facets lie metres off any plane) ...'
-            default: 10.0
+            default: 20.0
           max_rms_factor:
             type: number
             minimum: 0
