@@ -110,9 +110,9 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     normal = est
     along = np.einsum("ij,ij->i", centres, normal[label])
     offset = weighted_median(np.where(agree, along, np.inf), area * agree, label, n)
+    rms, in_area = np.zeros(n), np.bincount(label, weights=area * agree, minlength=n)
     if sigma is None:
         dist = along - offset[label]
-        in_area = np.bincount(label, weights=area * agree, minlength=n)
         measured = np.sqrt(weighted_median(np.where(agree, dist**2, np.inf), area * agree, label, n))
         ok = (in_area >= 0.5 * total) & np.isfinite(measured)
         ok = ok if ok.any() else np.isfinite(measured)
@@ -120,7 +120,6 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
         sigma = 1.4826 * float(np.median(measured[ok])) if ok.any() else 0.0
     band = 3.0 * np.hypot(sigma, floor)
     inlier = agree
-    rms, in_area = np.zeros(n), np.bincount(label, weights=area * agree, minlength=n)
     for _ in range(iterations):
         dist = np.einsum("ij,ij->i", centres, normal[label]) - offset[label]
         inlier = agree & (np.abs(dist) <= band)
