@@ -11,6 +11,8 @@ from pathlib import Path
 from rooftops import __version__
 
 EXIT_BAD_INPUT = 2
+#: the largest ``synth-building --faces`` (2.6 GiB of memory and half a minute at 5 million faces)
+MAX_SYNTH_FACES = 5_000_000
 
 
 class Interrupted(KeyboardInterrupt):
@@ -229,6 +231,15 @@ def _synth_building(args) -> int:
     from rooftops.core.render import segment_colours
     from rooftops.synth.buildings import KINDS, building_mesh
 
+    from rooftops.config import ConfigError
+
+    if not 1 <= args.faces <= MAX_SYNTH_FACES:
+        raise ConfigError(f"--faces {args.faces}: out of range: it must be in [1, {MAX_SYNTH_FACES:,}] (approximate face count)")
+    if not 0 <= args.noise <= 1:  # also refuses nan
+        raise ConfigError(f"--noise {args.noise}: out of range: it must be a finite number in [0, 1] (fraction of the "
+                          "building size)")
+    if args.seed < 0:
+        raise ConfigError(f"--seed {args.seed}: out of range: it must be 0 or more")
     _check(args.output, "file")
     b = building_mesh(args.archetype, target_faces=args.faces, seed=args.seed, noise=args.noise)
     out = Path(args.output)
@@ -431,9 +442,10 @@ def build_parser() -> argparse.ArgumentParser:
                          parents=[_options()])
     syn.add_argument("archetype", choices=ARCHETYPES)
     syn.add_argument("-o", "--output", type=Path, required=True, help="output PLY")
-    syn.add_argument("--faces", type=int, default=50_000, help="approximate face count")
-    syn.add_argument("--noise", type=float, default=0.0, help="Gaussian vertex noise, fraction of the building size")
-    syn.add_argument("--seed", type=int, default=0)
+    syn.add_argument("--faces", type=int, default=50_000, help=f"approximate face count, 1 to {MAX_SYNTH_FACES:,} "
+                     "(small buildings have a few dozen at least)")
+    syn.add_argument("--noise", type=float, default=0.0, help="Gaussian vertex noise, fraction of the building size (0 to 1)")
+    syn.add_argument("--seed", type=int, default=0, help="random seed (0 or more)")
     syn.set_defaults(func=_synth_building)
 
     tr = sub.add_parser("truth", help="labelled ground-truth meshes (PLY per building) of a LoD2 city model",

@@ -12,7 +12,6 @@ buildings, image_folders, samples) are described here.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from dataclasses import fields
 from pathlib import Path
@@ -25,6 +24,8 @@ if str(REPO) not in sys.path:
 
 from rooftops.config import EvaluateConfig, ReconstructConfig, SegmentConfig, TileConfig, json_schema  # noqa: E402
 from rooftops.config.base import SCHEMA_DEFS, doc_with_unit  # noqa: E402
+from rooftops.cli import MAX_SYNTH_FACES  # noqa: E402
+from rooftops.synth.flight import MAX_IMAGES  # noqa: E402
 
 WORKFLOW_CONFIG = REPO / "config" / "config.yaml"
 WORKFLOW_SCHEMA = REPO / "workflow" / "schemas" / "config.schema.yaml"
@@ -61,12 +62,13 @@ buildings:
   seed: 0
   noise: 0.0      # Gaussian vertex noise, fraction of the building size
 
-# Your own image folders, one dataset each (named after the folder), e.g. [flights/north, flights/south].
+# Your own image folders, one dataset each, named after the folder (a folder called images after its parent, as
+# OpenDroneMap does: flights/north/images -> north; not summary, benchmarks or config), e.g. [flights/north, flights/south].
 image_folders: []
 
 # Or a sample sheet (tab-separated, header row, one dataset per row;
 # checked by workflow/schemas/samples.schema.yaml):
-#   name           the dataset's name (results/<name>/)
+#   name           the dataset's name (results/<name>/; not summary, benchmarks or config)
 #   images         a folder of images (nadir + obliques, GPS EXIF used)  } exactly one
 #   mesh           a ready mesh (PLY/OBJ/OFF/STL/glTF): no reconstruction } of the two
 #   rig            optional: COLMAP rig configuration (JSON) of the images
@@ -128,7 +130,7 @@ def workflow_schema() -> dict:
                 "required": ["presets", "images", "size", "gsd", "seed"],
                 "properties": {
                     "presets": {"type": "array", "items": {"enum": scenes}, "uniqueItems": True},
-                    "images": {"type": ["integer", "null"], "minimum": 1},
+                    "images": {"type": ["integer", "null"], "minimum": 1, "maximum": MAX_IMAGES},
                     "size": {"type": ["string", "null"], "pattern": "^[0-9]+x[0-9]+$"},
                     "gsd": {"type": ["number", "null"], "exclusiveMinimum": 0, "$ref": "#/$defs/finite"},
                     "seed": {"type": "integer", "minimum": 0},
@@ -140,7 +142,7 @@ def workflow_schema() -> dict:
                 "required": ["archetypes", "faces", "seed", "noise"],
                 "properties": {
                     "archetypes": {"type": "array", "items": {"enum": list(ARCHETYPES)}, "uniqueItems": True},
-                    "faces": {"type": "integer", "minimum": 100},
+                    "faces": {"type": "integer", "minimum": 100, "maximum": MAX_SYNTH_FACES},
                     "seed": {"type": "integer", "minimum": 0},
                     "noise": {"type": "number", "minimum": 0, "maximum": 1, "$ref": "#/$defs/finite"},
                 },

@@ -186,14 +186,14 @@ def test_errors_name_the_file(tmp_path):
     write_ply(tmp_path / "t.ply", v, f)
     data = (tmp_path / "t.ply").read_bytes()
     (tmp_path / "t.ply").write_bytes(data[:-5])
-    fails(tmp_path / "t.ply", "early end-of-file")
+    fails(tmp_path / "t.ply", "truncated: the header declares 2 faces, the file ends after 1")
     (tmp_path / "t.ply").write_bytes(data[: data.index(b"end_header")])
-    fails(tmp_path / "t.ply", "cannot be read as PLY")
+    fails(tmp_path / "t.ply", "not a valid PLY file: bad header")
     # ASCII with a bad line, and with lines missing
     (tmp_path / "bad.ply").write_text(HAND_WRITTEN.replace("1 1 0.5", "1 one 0.5"))
     fails(tmp_path / "bad.ply", "malformed input in element 'vertex', row 2")
     (tmp_path / "short.ply").write_text(HAND_WRITTEN.rsplit("3 0 2 3", 1)[0])
-    fails(tmp_path / "short.ply", "early end-of-file in element 'face'")
+    fails(tmp_path / "short.ply", "truncated: the header declares 2 faces, the file ends after 1")
     # face index out of range, binary and ASCII
     write_ply(tmp_path / "range.ply", v, f)
     data = bytearray((tmp_path / "range.ply").read_bytes())

@@ -174,6 +174,7 @@ def test_dry_run_plans_image_folders_a_sample_sheet_and_meshes(tmp_path):
     """A realistic mix: two flights given as folders, a sheet with a flight (with rig, GCPs and counts) and a mesh."""
     for name in ("north", "south", "block7"):
         (tmp_path / "flights" / name).mkdir(parents=True)
+        (tmp_path / "flights" / name / "0001.jpg").write_bytes(b"")  # an image file (an empty folder is refused)
     (tmp_path / "rig.json").write_text("[]")
     (tmp_path / "house.ply").write_text("ply")
     (tmp_path / "gcp_list.txt").write_text("EPSG:32631\n")

@@ -213,7 +213,9 @@ def from_dict(cls, data: dict, where: str = ""):
     for key, value in data.items():
         path = f"{where}.{key}" if where else str(key)
         if key not in by_name:
-            raise ConfigError(f"unknown configuration key {path!r} (known: {', '.join(sorted(by_name))})")
+            close = difflib.get_close_matches(str(key), list(by_name), n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise ConfigError(f"unknown configuration key {path!r} ({hint}known: {', '.join(sorted(by_name))})")
         f = by_name[key]
         kwargs[key] = _coerce(cls, f, value, path)
         if not _is_section(f):

@@ -38,8 +38,9 @@ class FlightConfig:
                                doc="direction of the flight lines, degrees clockwise from north")
     position_noise_m: float = param(0.0, min=0, unit="m", doc="Gaussian noise of the exposure positions")
     attitude_noise_deg: float = param(0.0, min=0, max=90, unit="deg", doc="Gaussian noise of the exposure attitudes")
-    images: int = param(0, min=0, unit="images",
-                        doc="images wanted (0: as the overlaps give); the spacings scale to come closest")
+    images: int = param(0, min=0, max=10_000, unit="images",
+                        doc="images wanted (0: as the overlaps give); the spacings scale to come closest (a plan of "
+                            "more than 10,000 images is refused)")
     gps: bool = param(True, doc="write the exposure positions as GPS EXIF (false: a flight without GPS; "
                                 "dataset.json still records the true positions)")
 

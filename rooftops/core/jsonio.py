@@ -53,7 +53,12 @@ def read_json(path, error=ArtefactError, missing: str = "missing"):
 def check_artefact(record, path, kind: str, version: int, schema: str | None = None, error=ArtefactError,
                    hint: str | None = None) -> dict:
     """``record`` (read from ``path``) if it is a ``kind`` artefact of ``version`` (and matches ``schema``)."""
-    got = (record.get("format"), record.get("format_version")) if isinstance(record, dict) else (None, None)
+    if not isinstance(record, dict):
+        what = {list: "a JSON list", str: "a JSON string", bool: "a JSON boolean", type(None): "JSON null"}.get(
+            type(record), "a JSON number")
+        raise error(f"{path}: holds {what}, expected a JSON object (a {kind!r} version {version} artefact)"
+                    + (f"; {hint}" if hint else ""))
+    got = (record.get("format"), record.get("format_version"))
     if got != (kind, version):
         raise error(f"{path}: format {got[0]!r} version {got[1]!r}, expected {kind!r} version {version}"
                     + (f"; {hint}" if hint else ""))

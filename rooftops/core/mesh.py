@@ -1,8 +1,14 @@
 """The triangle mesh of rooftops (:class:`Mesh`, derived data cached once) and mesh reading.
 
 The reading goes through :func:`rooftops.core.plyio.read_ply` for PLY (ASCII or
-binary, float64) and through trimesh for the other formats (OBJ, OFF, STL,
-GLB/glTF); the repair for segmentation is :mod:`rooftops.segment.s1_intake`.
+binary, float64), :func:`rooftops.core.objio.read_obj` for OBJ and trimesh for
+the other formats (OFF, STL, GLB/glTF); the repair for segmentation is
+:mod:`rooftops.segment.s1_intake`.  Every reader refuses, naming the file: a
+file whose content is another format than its suffix says (a PLY named .obj),
+a truncated file (against the counts its header declares), NaN or infinite
+coordinates, coordinates beyond ±1e9 m, and coordinates stored too coarsely
+for the mesh's edges (float32 at UTM northings:
+:func:`rooftops.core.errors.check_coordinates`).
 """
 
 from __future__ import annotations
@@ -13,7 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from rooftops.core.errors import MeshError, check_input_file  # noqa: F401  (defined there, used from here)
+from rooftops.core.errors import (  # MeshError: defined there, imported from here
+    MeshError,
+    check_coordinates,
+    check_input_file,
+    rounding_step,
+)
 from rooftops.core.topology import Topology, face_normals, topology, vertex_face_matrix
 
 
@@ -124,9 +135,7 @@ class Mesh:
     @cached_property
     def median_edge_length(self) -> float:
         """Median length of the faces' non-zero edges (each face's three sides)."""
-        v, f = self.vertices, self.faces
-        lengths = np.linalg.norm(v[f[:, [1, 2, 0]]] - v[f], axis=2)
-        return float(np.median(lengths[lengths > 0])) if np.any(lengths > 0) else 0.0
+        return median_edge_length(self.vertices, self.faces)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -145,17 +154,30 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     import trimesh
 
     path = check_input_file(path)
-    if path.suffix.lower() == ".ply":
+    suffix = path.suffix.lower()
+    if suffix == ".ply":
         from rooftops.core.plyio import read_ply
 
         ply = read_ply(path)
         return ply.vertices, ply.faces
+    _check_content(path, suffix)
+    if suffix == ".obj":
+        from rooftops.core.objio import read_obj
+
+        vertices, faces = read_obj(path)
+        check_coordinates(path, vertices, faces)
+        return vertices, faces
     try:
         loaded = trimesh.load(str(path), process=False, force=None)
     except Exception as exc:  # trimesh raises many types for broken files
-        raise MeshError(f"{path}: cannot be read as a mesh ({type(exc).__name__}: {exc})") from None
+        if suffix == ".off":
+            _check_off_lines(path)
+        raise MeshError(f"{path}: not a valid {FORMATS[suffix]} file: damaged or truncated (the reader said "
+                        f"{type(exc).__name__}: {exc})") from None
     if isinstance(loaded, trimesh.Scene):
         geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+        if not geoms and suffix == ".stl":
+            raise MeshError(f"{path}: not a valid STL file: no complete triangle (an ASCII STL cut short or damaged?)")
         if not geoms:
             raise MeshError(f"{path}: the scene holds no triangle mesh (point cloud or empty scene?)")
         loaded = trimesh.util.concatenate(geoms)
@@ -165,7 +187,92 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     faces = np.asarray(loaded.faces, dtype=np.int64)
     if len(faces) == 0:
         raise MeshError(f"{path}: the mesh has no faces (a point cloud?)")
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise MeshError(f"{path}: faces index vertices that do not exist (the file holds {len(vertices)} vertices)")
+    if suffix == ".off":
+        _check_off_counts(path, len(vertices), len(faces))
+    float32 = suffix in (".glb", ".gltf") or (suffix == ".stl" and _binary_stl(path))
+    step = rounding_step(np.abs(vertices).max(axis=0), np.float32) if float32 and len(vertices) else None
+    check_coordinates(path, vertices, faces, step)
     return vertices, faces
+
+
+#: the formats of :func:`read_mesh` other than PLY, by suffix
+FORMATS = {".obj": "OBJ", ".off": "OFF", ".stl": "STL", ".glb": "binary glTF (GLB)", ".gltf": "glTF"}
+#: the first bytes of formats that a wrong suffix can hide: (magic, format, its suffix)
+_MAGIC = ((b"ply", "PLY", ".ply"), (b"glTF", "binary glTF (GLB)", ".glb"), (b"OFF", "OFF", ".off"),
+          (b"\x89PNG", "a PNG image", None), (b"\xff\xd8\xff", "a JPEG image", None), (b"PK\x03\x04", "a ZIP archive", None))
+
+
+def _check_content(path: Path, suffix: str) -> None:
+    """Refuse a file whose first bytes say it is another format than its suffix (a PLY renamed .obj)."""
+    if suffix not in FORMATS:
+        raise MeshError(f"{path}: unknown mesh format {path.suffix!r} (expected .ply, {', '.join(FORMATS)})")
+    with open(path, "rb") as fh:
+        head = fh.read(84)
+    if suffix == ".stl" and _binary_stl(path):
+        return  # the 80-byte header of a binary STL may start with anything
+    if suffix == ".stl" and not head.lstrip().lower().startswith(b"solid"):
+        size = path.stat().st_size
+        n = int.from_bytes(head[80:84], "little") if len(head) >= 84 else None
+        declared = f"its header declares {n} triangles ({84 + 50 * n} bytes)" if n is not None else "it has no complete header"
+        raise MeshError(f"{path}: not a valid STL file: truncated or damaged (a binary STL, {declared}; the file has "
+                        f"{size} bytes)")
+    for magic, name, own in _MAGIC:
+        if head.startswith(magic) and own != suffix:
+            hint = f"; rename it {own}" if own else ""
+            raise MeshError(f"{path}: not a valid {FORMATS[suffix]} file (its content looks like {name}{hint})")
+    if suffix == ".glb" and not head.startswith(b"glTF"):
+        raise MeshError(f"{path}: not a valid binary glTF (GLB) file (it does not start with 'glTF')")
+
+
+def _off_counts(path: Path) -> tuple[int, int, list[str]]:
+    """The vertex and face counts of an OFF header and the data lines after it (no comments, no blank lines)."""
+    lines = [w for w in (line.split("#", 1)[0].strip() for line in path.read_bytes().decode("latin-1").splitlines()) if w]
+    words, k = [], 0
+    while k < len(lines) and len(words) < 3:
+        words += lines[k].split()
+        k += 1
+    if words and words[0].upper().endswith("OFF"):
+        words = words[1:]
+        if len(words) < 2 and k < len(lines):
+            words += lines[k].split()
+            k += 1
+    try:
+        return int(words[0]), int(words[1]), lines[k:]
+    except (IndexError, ValueError):
+        raise MeshError(f"{path}: not a valid OFF file (no vertex and face counts after 'OFF')") from None
+
+
+def _check_off_lines(path: Path) -> None:
+    """Refuse an OFF file with fewer data lines than its header declares, or a line cut short."""
+    nv, nf, data = _off_counts(path)
+    if len(data) < nv + nf:
+        have_v, have_f = min(len(data), nv), max(len(data) - nv, 0)
+        raise MeshError(f"{path}: truncated: the header declares {nv} vertices and {nf} faces, the file ends after "
+                        f"{have_v} vertices and {have_f} faces")
+    for i, line in enumerate(data[:nv]):
+        if len(line.split()) < 3:
+            raise MeshError(f"{path}: vertex {i} has fewer than 3 coordinates ({line[:60]!r})")
+
+
+def _check_off_counts(path: Path, n_vertices: int, n_triangles: int) -> None:
+    """Refuse an OFF file that holds fewer vertices or faces than its header declares (a truncated file)."""
+    nv, nf, _ = _off_counts(path)
+    if n_vertices < nv or n_triangles < nf:  # polygons give more triangles than faces, never fewer
+        raise MeshError(f"{path}: truncated: the header declares {nv} vertices and {nf} faces, the file holds "
+                        f"{n_vertices} vertices and {n_triangles} triangles")
+
+
+def _binary_stl(path: Path) -> bool:
+    """True when the file's size is that of a binary STL with the face count of its header."""
+    size = path.stat().st_size
+    if size < 84:
+        return False
+    with open(path, "rb") as fh:
+        fh.seek(80)
+        n = int.from_bytes(fh.read(4), "little")
+    return size == 84 + 50 * n
 
 
 def read_georeferenced_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray, object]:
@@ -201,6 +308,12 @@ def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     inverse = np.empty(len(a), dtype=np.int64)
     inverse[order] = np.cumsum(new) - 1
     return order[new], inverse
+
+
+def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Median length of the non-zero sides of the faces (m, 3) of vertices (n, 3); 0 when none."""
+    lengths = np.linalg.norm(vertices[faces[:, [1, 2, 0]]] - vertices[faces], axis=2)
+    return float(np.median(lengths[lengths > 0])) if np.any(lengths > 0) else 0.0
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

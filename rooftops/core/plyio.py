@@ -13,9 +13,12 @@ Every PLY that rooftops reads or writes goes through :func:`read_ply` and
   (corner 0 with every following pair), their face properties repeated for
   each triangle; :attr:`PlyMesh.polygon` maps every triangle to its input face;
 - every problem (missing, empty, truncated or non-PLY file, no vertex or face
-  element, NaN or infinite coordinates, face indices out of range, a missing
-  or non-integer label property) raises :class:`PlyError` (a
-  :class:`rooftops.core.mesh.MeshError`) whose message names the file.
+  element, NaN or infinite coordinates, coordinates beyond ±1e9 m or stored
+  in a type too coarse for the mesh's edges, e.g. float32 at UTM northings,
+  face indices out of range, a missing, non-integer or too large label
+  property) raises :class:`PlyError` (a :class:`rooftops.core.mesh.MeshError`)
+  whose message names the file; a truncated file's says what its header
+  declares and where the file ends.
 
 Binary files are read by :meth:`plyfile.PlyData.read` (memory-mapped when all
 faces are triangles, element by element otherwise).  ASCII files whose lines
@@ -34,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from rooftops import __version__
-from rooftops.core.errors import MeshError, check_input_file
+from rooftops.core.errors import MeshError, check_coordinates, check_input_file, rounding_step
 
 #: PLY type names -> numpy type codes (both spellings of the PLY spec)
 PLY_TYPES = {
@@ -51,6 +54,7 @@ COLOUR_NAMES = ("red", "green", "blue", "alpha")
 FACE_LIST_NAMES = ("vertex_indices", "vertex_index")
 
 _INT32 = np.iinfo(np.int32)
+_INT53 = 2**53  # the largest integers a float64 holds exactly
 
 
 class PlyError(MeshError):
@@ -100,7 +104,12 @@ class PlyMesh:
 
 def _as_labels(values: np.ndarray, what: str) -> np.ndarray:
     values = np.asarray(values)
-    if np.issubdtype(values.dtype, np.integer) or values.dtype == bool:
+    if values.dtype == bool:
+        return values.astype(np.int64)
+    if np.issubdtype(values.dtype, np.integer):
+        if values.dtype.kind == "u" and values.dtype.itemsize == 8 and len(values) and values.max() > _INT53:
+            i = int(np.argmax(values))
+            raise PlyError(f"{what}: label {values[i].item()} (face {i}) is too large (at most {_INT53})")
         return values.astype(np.int64)
     if not np.issubdtype(values.dtype, np.floating):
         raise PlyError(f"{what}: {values.dtype} values, expected integer labels")
@@ -108,6 +117,11 @@ def _as_labels(values: np.ndarray, what: str) -> np.ndarray:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise PlyError(f"{what}: {int(bad.sum())} non-integer value(s) (face {i}: {values[i].item()!r}), expected integer labels")
+    huge = np.abs(values) > _INT53
+    if huge.any():
+        i = int(np.flatnonzero(huge)[0])
+        raise PlyError(f"{what}: {int(huge.sum())} label(s) too large to be exact integers (face {i}: {values[i].item()!r}; "
+                       f"at most {_INT53})")
     return values.astype(np.int64)
 
 
@@ -140,16 +154,20 @@ def _read_elements(path: Path) -> tuple[dict, bool, tuple]:
         fast = _read_ascii_regular(path, header)
         if fast is not None:
             return fast, True, tuple(header["comments"])
+    import warnings
+
     known = {"face": {name: 3 for name in FACE_LIST_NAMES}}
     try:
-        try:
-            ply = plyfile.PlyData.read(str(path), known_list_len=known)
-        except plyfile.PlyElementParseError as exc:
-            if exc.message != "unexpected list length":
-                raise
-            ply = plyfile.PlyData.read(str(path), mmap=False)  # polygons: row by row
-    except (plyfile.PlyParseError, ValueError, UnicodeDecodeError, OSError, EOFError) as exc:
-        raise PlyError(f"{path}: cannot be read as PLY ({_plyfile_message(exc)})") from None
+        with warnings.catch_warnings():  # numpy's "input contained no data" of a truncated ASCII body: the error says it
+            warnings.simplefilter("ignore")
+            try:
+                ply = plyfile.PlyData.read(str(path), known_list_len=known)
+            except plyfile.PlyElementParseError as exc:
+                if exc.message != "unexpected list length":
+                    raise
+                ply = plyfile.PlyData.read(str(path), mmap=False)  # polygons: row by row
+    except (plyfile.PlyParseError, ValueError, UnicodeDecodeError, OSError, EOFError, IndexError, MemoryError) as exc:
+        raise PlyError(f"{path}: {_plyfile_message(exc)}") from None
     elements = {}
     for el in ply.elements:
         data = el.data
@@ -161,15 +179,23 @@ def _plyfile_message(exc: Exception) -> str:
     import plyfile
 
     if isinstance(exc, plyfile.PlyElementParseError):
-        where = f"element {exc.element.name!r}" if exc.element is not None else "data"
+        el = exc.element
+        if exc.message in ("early end-of-file", "early end-of-line") and el is not None and exc.row is not None:
+            # a row cut short: the file ends (or, in ASCII, the line ends) before the header's count
+            what = {"vertex": "vertices", "face": "faces"}.get(el.name, f"{el.name!r} elements")
+            return (f"truncated: the header declares {el.count} {what}, the file ends after {exc.row}"
+                    + (f" (the next lacks {exc.prop.name!r})" if exc.prop is not None else ""))
+        where = f"element {el.name!r}" if el is not None else "data"
         if exc.row is not None:
             where += f", row {exc.row}"
         if exc.prop is not None:
             where += f", property {exc.prop.name!r}"
-        return f"{exc.message} in {where}"
+        return f"not a valid PLY file: {exc.message} in {where}"
     if isinstance(exc, plyfile.PlyHeaderParseError):
-        return f"bad header: {exc.message}" + (f" (line {exc.line})" if exc.line else "")
-    return f"{type(exc).__name__}: {exc}"
+        return f"not a valid PLY file: bad header: {exc.message}" + (f" (line {exc.line})" if exc.line else "")
+    if isinstance(exc, MemoryError):
+        return "not a valid PLY file: its header declares more data than memory holds (a damaged header?)"
+    return f"not a valid PLY file: damaged or truncated (the reader said {type(exc).__name__}: {exc})"
 
 
 def read_ply_comments(path) -> tuple:
@@ -301,11 +327,10 @@ def _to_mesh(path: Path, elements: dict, text: bool, comments: tuple, require_fa
     missing = [c for c in "xyz" if c not in vprops]
     if missing:
         raise PlyError(f"{path}: the vertex element has no {', '.join(missing)} property")
+    types = [np.asarray(vprops[c]).dtype for c in "xyz"]
     vertices = np.stack([np.asarray(vprops.pop(c), np.float64).reshape(-1) for c in "xyz"], axis=1)
     n = len(vertices)
-    bad = ~np.isfinite(vertices).all(axis=1)
-    if bad.any():
-        raise PlyError(f"{path}: {int(bad.sum())} vertices with NaN or infinite coordinates (first: vertex {int(np.flatnonzero(bad)[0])})")
+    check_coordinates(path, vertices, error=PlyError)
     normals = None
     if all(c in vprops for c in NORMAL_NAMES):
         normals = np.stack([np.asarray(vprops.pop(c), np.float64) for c in NORMAL_NAMES], axis=1)
@@ -330,6 +355,9 @@ def _to_mesh(path: Path, elements: dict, text: bool, comments: tuple, require_fa
         bad = np.flatnonzero(((faces < 0) | (faces >= n)).any(axis=1))
         k = int(bad[0] if polygon is None else polygon[bad[0]])
         raise PlyError(f"{path}: {len(bad)} face(s) index vertices outside 0..{n - 1} (first: face {k}, {faces[bad[0]].tolist()})")
+    coarsest = min(types, key=lambda t: (t.kind == "f", t.itemsize))  # integers, then the narrowest float
+    if n and not (coarsest.kind == "f" and coarsest.itemsize >= 8):
+        check_coordinates(path, vertices, faces, rounding_step(np.abs(vertices).max(axis=0), coarsest), error=PlyError)
     face_colours = _pop_colours(fprops)
     face_properties = _scalars(fprops)
     if polygon is not None:

@@ -38,6 +38,10 @@ class EvaluationError(ValueError):
     """The inputs of an evaluation are missing or inconsistent; the message names the file."""
 
 
+#: the most cells of the (true x predicted planes) overlap table an evaluation builds (8 bytes each)
+MAX_TABLE = 50_000_000
+
+
 @dataclass
 class Predicted:
     """A ``rooftops segment`` OUTDIR: the mesh (world coordinates), roof plane per face, roofs.json."""
@@ -65,6 +69,7 @@ def read_outdir(outdir) -> Predicted:
         raise EvaluationError(str(exc).strip("'\"")) from None
     if len(roof_plane) != len(faces):
         raise EvaluationError(f"{ply}: {len(roof_plane)} roof_plane values for {len(faces)} faces")
+    check_labels(roof_plane, f"{ply}: face property 'roof_plane'")
     return Predicted(outdir, vertices, faces, roof_plane, roofs)
 
 
@@ -78,6 +83,19 @@ def plane_normals(vertices: np.ndarray, faces: np.ndarray, label: np.ndarray) ->
     mom = Moments.of_faces(vertices[faces[on]], area).reduce(inv, len(ids))
     normal, _, _ = plane_fit(mom.area, mom.first, mom.second)
     return {int(i): n for i, n in zip(ids, normal)}
+
+
+def check_labels(label: np.ndarray, what: str) -> None:
+    """Refuse plane ids below -1 (-1 alone marks "not a roof plane"), naming ``what`` and the first such face.
+
+    Any other integer id is accepted, however large: every table of the
+    evaluation is sized by the number of distinct ids, never by their values.
+    """
+    bad = label < -1
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise EvaluationError(f"{what}: {int(bad.sum())} id(s) below -1 (face {i}: {int(label[i])}); plane ids are "
+                              "0 or more, -1 marks a face on no roof plane")
 
 
 @dataclass
@@ -118,6 +136,7 @@ def read_truth(path, pred: Predicted, config: EvaluateConfig) -> Truth:
         if len(label) != m:
             raise EvaluationError(f"{path}: {len(label)} labels for the {m} faces of {pred.path / 'segments.ply'}")
         label = label.astype(np.int64)
+        check_labels(label, str(path))
         return Truth(label, pred_area, plane_normals(pred.vertices, pred.faces, label), {"labels": str(path), "transfer": "none"})
     if path.suffix.lower() != ".ply":
         raise EvaluationError(f"{path}: labels must be a .npy array or a .ply mesh with a face property")
@@ -130,12 +149,16 @@ def read_truth(path, pred: Predicted, config: EvaluateConfig) -> Truth:
         raise EvaluationError(str(exc).strip("'\"")) from None
     if len(gt_label) != len(gt_faces):
         raise EvaluationError(f"{path}: {len(gt_label)} {config.label_property} values for {len(gt_faces)} faces")
+    check_labels(gt_label, f"{path}: face property {config.label_property!r}")
     normals = plane_normals(gt_vertices, gt_faces, gt_label)
     if gt_faces.shape == pred.faces.shape and np.array_equal(gt_faces, pred.faces):
         # the same mesh (perhaps with clean vertex positions): areas of the labelled geometry
+        offset = np.linalg.norm(gt_vertices[gt_faces].mean(axis=1) - pred.vertices[pred.faces].mean(axis=1), axis=1)
+        _no_overlap(path, pred, offset, config.transfer_max_distance)
         _, area = face_normals(gt_vertices, gt_faces)
         return Truth(gt_label, area, normals, {"labels": str(path), "transfer": "none"})
     label, distance = transfer_labels(gt_vertices, gt_faces, gt_label, pred.vertices, pred.faces, config.transfer_max_distance)
+    _no_overlap(path, pred, distance, config.transfer_max_distance)
     source = {
         "labels": str(path), "transfer": "closest point",
         "max_distance": config.transfer_max_distance,
@@ -143,6 +166,15 @@ def read_truth(path, pred: Predicted, config: EvaluateConfig) -> Truth:
         "faces_beyond_max_distance": int((distance > config.transfer_max_distance).sum()),
     }
     return Truth(label, pred_area, normals, source)
+
+
+def _no_overlap(path, pred: Predicted, distance: np.ndarray, max_distance: float) -> None:
+    """Refuse ground truth none of whose faces lies within ``max_distance`` of a predicted face (another frame)."""
+    if len(distance) and not (distance <= max_distance).any():
+        raise EvaluationError(
+            f"{path}: no face of {pred.path / 'segments.ply'} lies within transfer_max_distance ({max_distance:g}) "
+            f"of the labelled mesh (nearest {float(distance.min()):.4g}, median {float(np.median(distance)):.4g} mesh "
+            "units): the meshes do not overlap (another frame or another building?); nothing to score")
 
 
 def transfer_labels(src_vertices, src_faces, src_label, dst_vertices, dst_faces, max_distance: float):
@@ -171,6 +203,12 @@ def evaluate_labels(outdir, labels, config: EvaluateConfig = EvaluateConfig()) -
     """Per-plane scores of OUTDIR's roof planes against ground-truth labels."""
     pred = read_outdir(outdir)
     truth = read_truth(labels, pred, config)
+    n_truth, n_pred = (len(np.unique(x[x >= 0])) for x in (truth.label, pred.roof_plane))
+    if n_truth * n_pred > MAX_TABLE:
+        raise EvaluationError(
+            f"{labels}: {n_truth} distinct true plane ids against {n_pred} predicted planes on {len(pred.faces)} faces: "
+            f"the overlap table would hold {n_truth * n_pred:.3g} cells (at most {MAX_TABLE:.0e}); "
+            "are these plane labels (not face or vertex ids)?")
     pred_normals = plane_normals(pred.vertices, pred.faces, pred.roof_plane)
     scores = plane_scores(
         truth.label, pred.roof_plane, truth.area,
@@ -202,10 +240,18 @@ STATE_COLOURS = np.array([[60, 170, 75], [215, 50, 40], [245, 150, 30], [175, 17
 def face_states(truth: np.ndarray, pred: np.ndarray, matches: list) -> np.ndarray:
     """(m,) per face: MATCHED (in the matched partner of its true plane), WRONG
     (predicted roof elsewhere), MISSED (true roof, predicted not roof), NOT_ROOF."""
-    want = np.full(max(int(truth.max()), 0) + 1 if len(truth) else 1, -2, dtype=np.int64)
-    for m in matches:
-        want[m["truth"]] = m["pred"]
-    want = np.where(truth >= 0, want[np.maximum(truth, 0)], -2)
+    # the matched partner of each face's true plane (-2: none), through the sorted matched ids: no
+    # table is sized by the ids' values (they may be as large as 1e12)
+    truth = np.asarray(truth, dtype=np.int64)
+    ids = np.array([m["truth"] for m in matches], dtype=np.int64)
+    partner = np.array([m["pred"] for m in matches], dtype=np.int64)
+    order = np.argsort(ids)
+    ids, partner = ids[order], partner[order]
+    want = np.full(len(truth), -2, dtype=np.int64)
+    if len(ids):
+        k = np.minimum(np.searchsorted(ids, truth), len(ids) - 1)
+        hit = (truth >= 0) & (ids[k] == truth)
+        want[hit] = partner[k[hit]]
     state = np.full(len(truth), NOT_ROOF, dtype=np.int64)
     state[(pred >= 0) | (truth >= 0)] = WRONG
     state[(truth >= 0) & (pred < 0)] = MISSED

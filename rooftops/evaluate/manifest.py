@@ -37,6 +37,8 @@ current directory.
 from __future__ import annotations
 
 import math
+import os
+import re
 from pathlib import Path
 
 #: the manifest's format name and version (``format`` / ``format_version``)
@@ -53,6 +55,45 @@ STAGE_KEYS = ("stage", "benchmark", "seconds", "peak_rss_gib", "log", "parts")
 
 class SummaryError(ValueError):
     """The manifest of a summary is missing or invalid; the message names the file."""
+
+
+# --- dataset names (the workflow's results/<name>/) ------------------------------------
+
+#: a dataset's name: results/<name>/ and the summary's row
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+#: names of the workflow's own folders beside the datasets' in results/ (results/summary, ...)
+RESERVED_NAMES = ("summary", "benchmarks", "config")
+
+
+def dataset_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a dataset (None when it can): not a valid name, or one of :data:`RESERVED_NAMES`."""
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        return f"{name!r} is not a valid dataset name (letters, digits, _ . -; starting with a letter or digit)"
+    if name.lower() in RESERVED_NAMES:
+        return (f"{name!r} is reserved: results/{name.lower()} holds the workflow's own "
+                f"{'report' if name.lower() == 'summary' else name.lower()} (reserved: {', '.join(RESERVED_NAMES)})")
+    return None
+
+
+def flight_name(folder) -> str:
+    """The dataset name of an image folder, as OpenDroneMap names a project: the folder's own name, or
+    its parent's when the folder is called ``images`` (ODM's layout ``PROJECT/images``: flight/images -> flight)."""
+    path = Path(folder).resolve()
+    return path.parent.name if path.name.lower() == "images" and path.parent.name else path.name
+
+
+def count_images(folder, extensions=(".jpg", ".jpeg", ".png", ".tif", ".tiff"), stop: int | None = None) -> int:
+    """The number of files under ``folder`` (recursively) whose extension is one of ``extensions``
+    (case-insensitive; a comma-separated string or a sequence); counting stops at ``stop``."""
+    if isinstance(extensions, str):
+        extensions = extensions.split(",")
+    exts = {e.strip().lower() if e.strip().startswith(".") else "." + e.strip().lower() for e in extensions if e.strip()}
+    n = 0
+    for dirpath, _, filenames in os.walk(folder):
+        n += sum(1 for f in filenames if os.path.splitext(f)[1].lower() in exts)
+        if stop is not None and n >= stop:
+            break
+    return n
 
 
 def _number(x) -> bool:

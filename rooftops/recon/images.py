@@ -286,6 +286,9 @@ def _gps(path: Path) -> tuple[float, float, float] | None:
 def _inspect(path: Path, name: str, min_size: int) -> tuple[ImageInfo, str | None]:
     """ImageInfo of one file (status set when it is unusable on its own) and its content hash."""
     info = ImageInfo(name=name, path=path, camera=camera_group(name))
+    if path.is_symlink() and not path.exists():
+        info.status = f"broken link (to {os.readlink(path)}, which does not exist)"
+        return info, None
     try:
         digest = _file_hash(path)
     except OSError as exc:
@@ -313,10 +316,11 @@ def _candidates(root: Path, extensions: set[str]) -> tuple[list[tuple[str, Path]
         dirnames.sort()
         for fn in filenames:
             path = Path(dirpath) / fn
-            if not path.is_file():
+            broken = path.is_symlink() and not path.exists()  # kept: skipped by name, not silently
+            if not path.is_file() and not broken:
                 continue
             if path.suffix.lower() in extensions:
-                found.append((path.relative_to(root).as_posix(), path.resolve()))
+                found.append((path.relative_to(root).as_posix(), path if broken else path.resolve()))
             else:
                 others += 1
     return sorted(found), others

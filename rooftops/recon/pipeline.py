@@ -52,20 +52,20 @@ def reconstruct(image_dir, run_dir, config: ReconstructConfig = ReconstructConfi
     from rooftops.recon.views import load_views
 
     image_dir, run_dir = Path(image_dir), Path(run_dir)
+    # the inputs are checked before RUN_DIR is made: a bad image folder, rig or GCP file leaves no run folder
+    image_set = scan_images(image_dir, config.images)
+    rig, rig_note = resolve_rig(image_set, image_dir, config.images)
+    gcps, gcp_note = resolve_gcps(image_dir, config)
     runner = StageRunner(run_dir, quiet)
 
-    image_set = scan_images(image_dir, config.images)
     for name, reason in image_set.skipped:
         runner.log(f"warning: skipped {name}: {reason}")
     runner.log(f"{len(image_set.images)} usable images in {image_dir} ({len(image_set.skipped)} skipped)")
     if image_set.orientation_note():
         runner.log(image_set.orientation_note())
     write_image_list(run_dir / "images.json", image_set)
-    rig, rig_note = resolve_rig(image_set, image_dir, config.images)
     write_rig_config(run_dir / RIG_CONFIG_NAME, rig)
     runner.log(rig_note + (f" -> {run_dir / RIG_CONFIG_NAME}" if rig is not None else ""))
-
-    gcps, gcp_note = resolve_gcps(image_dir, config)
     runner.log(gcp_note)
     key = _key(image_dir, config, "images", "features", "matching", "mapping", "georeference")
     key["rig"] = rig.configs if rig is not None else None

@@ -20,11 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rooftops.config import FlightConfig, RigConfig
+from rooftops.config import ConfigError, FlightConfig, RigConfig
 from rooftops.core.camera import Camera, Pose
 
 #: the rig's cameras, in order; the first is the rig's reference sensor
 CAMERAS = ("nadir", "forward", "backward", "left", "right")
+#: the most images a flight plan may hold (the largest ``flight.images``)
+MAX_IMAGES = 10_000
 #: spacing scale factors tried when a number of images is asked for
 SCALE_GRID = np.exp(np.linspace(np.log(0.2), np.log(5.0), 400))
 
@@ -104,7 +106,8 @@ def flight_plan(xy_min, xy_max, rig: RigConfig, config: FlightConfig, seed: int 
     target = int(round(config.images / len(CAMERAS)))
     if config.images > 0 and n_lines * n_shots > target:
         # fewer images than the area needs: keep the overlaps, fly a smaller grid about the centre
-        pairs = [(lines, min(n_shots, max(target // lines, 1))) for lines in range(1, n_lines + 1)]
+        # (grids of more lines than the target hold more images than it: never the choice)
+        pairs = [(lines, min(n_shots, max(target // lines, 1))) for lines in range(1, min(n_lines, max(target, 1)) + 1)]
         n_lines, n_shots = max(pairs, key=lambda p: (p[0] * p[1] <= max(target, 1), p[0] * p[1], -abs(p[0] * across - p[1] * along)))
     elif config.images > 0:
         # more images than the area needs: denser exposures (more overlap)
@@ -112,6 +115,11 @@ def flight_plan(xy_min, xy_max, rig: RigConfig, config: FlightConfig, seed: int 
         scale = float(SCALE_GRID[np.argmin(np.abs(counts - target) + 1e-9 * (SCALE_GRID > 1))])
         along, across = along0 * scale, across0 * scale
         n_lines, n_shots = _grid(ext_along, ext_across, along, across)
+    if n_lines * n_shots * len(CAMERAS) > MAX_IMAGES:
+        raise ConfigError(
+            f"the flight plan needs {n_lines * n_shots * len(CAMERAS):,} images ({n_lines} lines of {n_shots} exposures "
+            f"x {len(CAMERAS)} cameras at flight.gsd {config.gsd:g} m/px), more than {MAX_IMAGES:,}: raise flight.gsd, "
+            "lower the overlaps or set flight.images")
     rng = np.random.default_rng(seed + 7)
     exposures = []
     dirs_fwd = _directions(config.heading_deg, rig.oblique_tilt_deg)

@@ -55,7 +55,8 @@ def resolve(scene: str, seed=None, images=None, size=None, gsd=None, overrides=(
     extra = list(overrides)
     if images is not None:
         if isinstance(images, bool) or not isinstance(images, int) or images < 1:
-            raise ConfigError(f"--images {images!r}: out of range: it must be an integer >= 1 (flight.images)")
+            raise ConfigError(f"--images {images!r}: out of range: it must be an integer in [1, 10000] (flight.images; "
+                              "leave it out for as many as the overlaps give)")
         extra.append(f"flight.images={images}")
     if gsd is not None:
         extra.append(f"flight.gsd={gsd}")

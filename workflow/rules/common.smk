@@ -1,7 +1,6 @@
 # Shared definitions: the datasets of the configuration, where each one's inputs
 # come from, and small helpers of the rules.  No processing happens here.
 import json
-import re
 import sys
 from pathlib import Path
 
@@ -10,6 +9,8 @@ import pandas as pd
 import yaml
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
+
+from rooftops.evaluate.manifest import count_images, dataset_name_problem, flight_name
 
 # the package's command: run by the interpreter that runs this workflow (the .venv of
 # `make setup`), or by the rule's own environment with --software-deployment-method conda
@@ -94,16 +95,27 @@ def read_samples(path):
         row = {k: v for k, v in record.items() if pd.notna(v) and k != "name"}
         if name in rows:
             raise WorkflowError(f"{where}: dataset name {name!r} is used twice")
+        problem = dataset_name_problem(name)
+        if problem:
+            raise WorkflowError(f"{where}, column 'name': {problem}")
         for column, want_dir in (("images", True), ("mesh", False), ("rig", False), ("gcp", False), ("labels", False)):
             if column in row and not (Path(row[column]).is_dir() if want_dir else Path(row[column]).is_file()):
                 kind = "folder" if want_dir else "file"
                 raise WorkflowError(f"{where} (dataset {name!r}), column '{column}': {kind} {row[column]} not found")
+        if "images" in row and not count_images(row["images"], _extensions(), stop=1):
+            raise WorkflowError(f"{where} (dataset {name!r}), column 'images': folder {row['images']} holds no images "
+                                f"(extensions read: {_extensions()}; reconstruct.images.extensions)")
         if "gcp" in row and "images" not in row:
             raise WorkflowError(f"{where} (dataset {name!r}), column 'gcp': ground control points need a dataset "
                                 "with images (column images), not a ready mesh")
         row["kind"] = "images" if "images" in row else "mesh"
         rows[name] = row
     return rows
+
+
+def _extensions():
+    """The image extensions `rooftops reconstruct` reads (reconstruct.images.extensions)."""
+    return ((config.get("reconstruct") or {}).get("images") or {}).get("extensions") or ".jpg,.jpeg,.png,.tif,.tiff"
 
 
 def configured_datasets():
@@ -116,12 +128,17 @@ def configured_datasets():
         mesh = f"resources/synthetic/building_{archetype}.ply"
         out[f"building_{archetype}"] = {"kind": "mesh", "archetype": archetype, "mesh": mesh, "labels": mesh}
     for i, folder in enumerate(config.get("image_folders") or []):
-        name = Path(folder).resolve().name
+        key = f"config key 'image_folders[{i}]'"
         if not Path(folder).is_dir():
-            raise WorkflowError(f"config key 'image_folders[{i}]': folder {folder} not found")
-        if name in out or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
-            raise WorkflowError(f"config key 'image_folders[{i}]': {folder} gives the dataset name {name!r}, "
-                                "which is taken or not a valid name (letters, digits, _ . -); use the sample sheet to name it")
+            raise WorkflowError(f"{key}: folder {folder} not found")
+        name = flight_name(folder)  # flight/images -> flight, as OpenDroneMap names a project
+        problem = "it is taken by another dataset" if name in out else dataset_name_problem(name)
+        if problem:
+            raise WorkflowError(f"{key}: {folder} gives the dataset name {name!r}: {problem}; use the sample sheet "
+                                "(config key samples) to name it")
+        if not count_images(folder, _extensions(), stop=1):
+            raise WorkflowError(f"{key}: folder {folder} holds no images (extensions read: {_extensions()}; "
+                                "reconstruct.images.extensions)")
         out[name] = {"kind": "images", "images": folder}
     if config.get("samples"):
         for name, row in read_samples(config["samples"]).items():
