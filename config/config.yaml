@@ -20,12 +20,13 @@ buildings:
   seed: 0
   noise: 0.0      # Gaussian vertex noise, fraction of the building size
 
-# Your own image folders, one dataset each (named after the folder), e.g. [flights/north, flights/south].
+# Your own image folders, one dataset each, named after the folder (a folder called images after its parent, as
+# OpenDroneMap does: flights/north/images -> north; not summary, benchmarks or config), e.g. [flights/north, flights/south].
 image_folders: []
 
 # Or a sample sheet (tab-separated, header row, one dataset per row;
 # checked by workflow/schemas/samples.schema.yaml):
-#   name           the dataset's name (results/<name>/)
+#   name           the dataset's name (results/<name>/; not summary, benchmarks or config)
 #   images         a folder of images (nadir + obliques, GPS EXIF used)  } exactly one
 #   mesh           a ready mesh (PLY/OBJ/OFF/STL/glTF): no reconstruction } of the two
 #   rig            optional: COLMAP rig configuration (JSON) of the images
@@ -117,7 +118,9 @@ segment:
   denoise:  # normal filtering of noisy meshes
     mode: auto  # "auto": filter only meshes whose median dihedral angle exceeds ``auto_threshold_deg`` (noisy photogrammetric meshes); "on" / "off" force it.
     auto_threshold_deg: 6.0  # median dihedral angle above which "auto" filters the normals [deg]
-    patch_radius_factor: 4.0  # radius of the plane patches of the robust normals, x median edge length
+    normal_error_deg: 1.5  # the plane patches of the robust normals are as wide as a plane fit needs to have this normal error at the mesh's measured vertex noise and density (radius sqrt(2 sigma / (error sqrt(pi rho))), sigma the noise, rho vertices per m²) [deg]
+    min_patch_radius_factor: 1.5  # the patch radius is at least this, x median edge length
+    max_patch_radius_factor: 6.0  # the patch radius is at most this, x median edge length (a ceiling on the cost on very noisy meshes)
     normal_iterations: 5  # bilateral normal filtering iterations after the patch normals
     sigma_spatial: 2.0  # spatial Gaussian width, as a factor of the median edge length
     sigma_normal: 0.2  # range Gaussian width on normal differences (|n_i - n_j|, 0..2)

@@ -29,8 +29,15 @@ class DenoiseConfig:
                           '(noisy photogrammetric meshes); "on" / "off" force it.')
     auto_threshold_deg: float = param(6.0, min=0, max=180, unit="deg",
                                       doc='median dihedral angle above which "auto" filters the normals')
-    patch_radius_factor: float = param(4.0, min=0, exclusive_min=True, unit=EDGE,
-                                       doc="radius of the plane patches of the robust normals, x median edge length")
+    normal_error_deg: float = param(1.5, min=0, max=45, exclusive_min=True, unit="deg",
+                                    doc="the plane patches of the robust normals are as wide as a plane fit needs to "
+                                        "have this normal error at the mesh's measured vertex noise and density "
+                                        "(radius sqrt(2 sigma / (error sqrt(pi rho))), sigma the noise, rho vertices per m²)")
+    min_patch_radius_factor: float = param(1.5, min=0, exclusive_min=True, unit=EDGE,
+                                           doc="the patch radius is at least this, x median edge length")
+    max_patch_radius_factor: float = param(6.0, min=0, exclusive_min=True, unit=EDGE,
+                                           doc="the patch radius is at most this, x median edge length (a ceiling on the "
+                                               "cost on very noisy meshes)")
     normal_iterations: int = param(5, min=0, doc="bilateral normal filtering iterations after the patch normals")
     sigma_spatial: float = param(2.0, min=0, exclusive_min=True, unit=EDGE,
                                  doc="spatial Gaussian width, as a factor of the median edge length")

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 from rooftops.config import DenoiseConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import dihedral_angles
+from rooftops.core.topology import dihedral_angles, vertex_adjacency
 
 
 def _median_dihedral(mesh: Mesh, normals) -> float:
@@ -30,7 +30,41 @@ def _median_dihedral(mesh: Mesh, normals) -> float:
     return float(np.degrees(np.median(beta))) if len(beta) else 0.0
 
 
-def patch_normals(mesh: Mesh, radius: float):
+def vertex_noise(mesh: Mesh, max_samples: int = 200_000) -> float:
+    """Robust standard deviation (m) of the vertices' noise across the surface.
+
+    Each vertex's distance to the least-squares plane of its 1-ring
+    neighbours (the vertex itself left out); the median absolute distance x
+    1.4826 (a Gaussian's sigma), corrected for the ring plane's own offset
+    error (sigma^2 / k over k neighbours).  Creases and corners are a minority
+    of the vertices and leave the median alone; 0 on a clean piecewise-planar
+    mesh.  Up to ``max_samples`` vertices are used, evenly spread over the
+    vertex order (deterministic).
+    """
+    n = len(mesh.vertices)
+    edges = mesh.topology.edges  # unique vertex pairs
+    src, dst = np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]]
+    step = max(1, n // max_samples)
+    if step > 1:
+        keep = src % step == 0
+        src, dst = src[keep], dst[keep]
+    k = np.bincount(src, minlength=n)
+    rows = np.flatnonzero(k >= 4)
+    if not len(rows):
+        return 0.0
+    x = mesh.vertices - mesh.vertices[rows].mean(axis=0)
+    xd = x[dst]
+    sums = np.stack([np.bincount(src, weights=c, minlength=n) for c in
+                     (*xd.T, *np.einsum("ei,ej->eij", xd, xd).reshape(-1, 9).T)], axis=1)[rows]
+    k = k[rows].astype(np.float64)
+    mu = sums[:, :3] / k[:, None]
+    cov = sums[:, 3:].reshape(-1, 3, 3) / k[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
+    normal = np.linalg.eigh(cov)[1][:, :, 0]
+    d = np.abs(np.einsum("ij,ij->i", x[rows] - mu, normal))
+    return float(1.4826 * np.median(d) / np.sqrt(1.0 + 1.0 / np.median(k)))
+
+
+def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0):
     """Robust face normals (m, 3) from the most planar nearby patch, and
     vertices (n, 3) projected onto their best patch's plane.
 
@@ -49,7 +83,16 @@ def patch_normals(mesh: Mesh, radius: float):
     vertices, faces = mesh.vertices, mesh.faces
     n = len(vertices)
     vnormal = mesh.vertex_face_matrix @ (mesh.face_normals * mesh.face_areas[:, None])
-    w = neighbourhoods(mesh, radius, vnormal, neighbourhood="geodesic")
+    # the ball, and at least the 1-ring: where the triangles are larger than the radius
+    # (uneven meshes) a ball alone would hold the vertex by itself and no plane
+    # which side of the surface a vertex is on, for the other-sheet test of the ball: the
+    # vertex normals smoothed twice over the rings (single noisy normals flip: at a third
+    # of an edge of noise half the balls would "catch another sheet" and be walked)
+    vf = mesh.vertex_face_matrix
+    side = vf @ (vf.T @ (vf @ (vf.T @ vnormal)))
+    w = neighbourhoods(mesh, radius, side, neighbourhood="geodesic")
+    w = (w + vertex_adjacency(mesh.topology.edges, n).astype(w.dtype)).tocsr()
+    w.data[:] = 1.0
     count = np.asarray(w.sum(axis=1)).reshape(-1)
     x = vertices - vertices.mean(axis=0)
     mu = (w @ x) / count[:, None]
@@ -64,18 +107,42 @@ def patch_normals(mesh: Mesh, radius: float):
     # best patch among each vertex's neighbours (sparse row-wise argmin): the
     # patch residual plus the squared distance of the vertex to that plane, so
     # that a vertex keeps to patches on its own side of a crease
-    rows = np.repeat(np.arange(n), np.diff(w.indptr))
+    rows = np.repeat(np.arange(n), np.diff(w.indptr))  # every row holds its own vertex
     off = np.einsum("ij,ij->i", x[rows] - mu[w.indices], normal[w.indices])
-    order = np.lexsort((residual[w.indices] + off * off, rows))
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = rows[order][1:] != rows[order][:-1]
+    cost = residual[w.indices] + off * off
+    # the first minimum of each row, in one pass over the rows' runs (no sort)
+    at_min = np.flatnonzero(cost == np.minimum.reduceat(cost, w.indptr[:-1])[rows])
+    first = np.ones(len(at_min), dtype=bool)
+    first[1:] = rows[at_min[1:]] != rows[at_min[:-1]]
     best = np.empty(n, dtype=np.int64)
-    best[rows[order][first]] = w.indices[order][first]
+    best[rows[at_min[first]]] = w.indices[at_min[first]]
+    # each face takes the best of its three vertices' patches by residual plus the squared
+    # distance of the face's centroid to the patch plane beyond what the noise explains
+    # (3 sigma / sqrt 3): a face whose corners all lie on a crease keeps to a patch on its own side
     cand = best[faces]
-    pick = cand[np.arange(len(faces)), np.argmin(residual[cand], axis=1)]
+    centroid = x[faces].mean(axis=1)
+    off_face = np.abs(np.einsum("fkj,fkj->fk", centroid[:, None, :] - mu[cand], normal[cand]))
+    off_face = np.maximum(off_face - np.sqrt(3.0) * sigma, 0.0)
+    pick = cand[np.arange(len(faces)), np.argmin(residual[cand] + off_face**2, axis=1)]
     offset = np.einsum("ij,ij->i", x - mu[best], normal[best])
     projected = vertices - offset[:, None] * normal[best]
     return normal[pick], projected
+
+
+def patch_radius(mesh: Mesh, config: DenoiseConfig) -> float:
+    """(radius (m) of the plane patches of :func:`patch_normals` on ``mesh``, the vertex noise sigma (m)).
+
+    A least-squares plane over a disc of radius r holding N = rho pi r² vertices
+    with noise sigma has a slope error of 2 sigma / (r sqrt(N)) per axis; the
+    radius is the one where that is ``config.normal_error_deg``, with sigma from
+    :func:`vertex_noise` and rho the vertices per m², kept within
+    [``min_patch_radius_factor``, ``max_patch_radius_factor``] median edges.
+    """
+    scale = mesh.median_edge_length
+    sigma = vertex_noise(mesh)
+    rho = len(np.unique(mesh.faces)) / max(float(mesh.face_areas.sum()), 1e-300)
+    r = np.sqrt(2.0 * sigma / (np.radians(config.normal_error_deg) * np.sqrt(np.pi * rho)))
+    return float(np.clip(r, config.min_patch_radius_factor * scale, config.max_patch_radius_factor * scale)), sigma
 
 
 def filter_normals(
@@ -83,7 +150,9 @@ def filter_normals(
     *,
     mode: str = "auto",
     auto_threshold_deg: float = 6.0,
-    patch_radius_factor: float = 4.0,
+    normal_error_deg: float = 1.5,
+    min_patch_radius_factor: float = 1.5,
+    max_patch_radius_factor: float = 6.0,
     normal_iterations: int = 5,
     sigma_spatial: float = 2.0,
     sigma_normal: float = 0.2,
@@ -96,7 +165,8 @@ def filter_normals(
     iterations.  The options are those of :class:`~rooftops.config.DenoiseConfig`
     (lengths x ``mesh.median_edge_length``).
     """
-    config = DenoiseConfig(mode=mode, auto_threshold_deg=auto_threshold_deg, patch_radius_factor=patch_radius_factor,
+    config = DenoiseConfig(mode=mode, auto_threshold_deg=auto_threshold_deg, normal_error_deg=normal_error_deg,
+                           min_patch_radius_factor=min_patch_radius_factor, max_patch_radius_factor=max_patch_radius_factor,
                            normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal)
     scale = mesh.median_edge_length
     normals, topo = mesh.face_normals, mesh.topology
@@ -110,7 +180,9 @@ def filter_normals(
     if not apply:
         return mesh, normals, info
     areas = mesh.face_areas  # of the measured faces
-    normals, projected = patch_normals(mesh, config.patch_radius_factor * scale)
+    radius, sigma = patch_radius(mesh, config)
+    info.update(patch_radius=radius, vertex_noise=sigma)
+    normals, projected = patch_normals(mesh, radius, sigma)
     denoised = mesh.with_vertices(projected)
     vertices, faces = denoised.vertices, denoised.faces
     m = len(faces)

@@ -19,6 +19,7 @@ from typing import Iterator
 
 import numpy as np
 
+from rooftops.core.mesh import median_edge_length
 from rooftops.synth.buildings import KINDS, BuildingMesh
 
 # the polygon building shared by the CityGML and CityJSON readers lives in rooftops.synth.cityjson
@@ -87,6 +88,13 @@ def read_city_buildings(path, lod: str = "2") -> Iterator[CityBuilding]:
 #: median mesh edge / the point spacing :func:`mesh_polygons` is given (measured on
 #: Fürth and Delft buildings at spacings 0.3 and 0.7 m: median 0.35, 10-90 % 0.29-0.42)
 EDGE_PER_SPACING = 0.35
+#: a mesh whose median edge misses the target by more than this factor is meshed again,
+#: at a spacing scaled by sqrt(target / measured) (at most :data:`EDGE_RETRIES` times; the
+#: closest mesh is kept): small
+#: buildings' polygons come out coarser than :data:`EDGE_PER_SPACING` says (a 6 x 4 m
+#: garage at a 0.25 m target had a 0.55 m median edge)
+EDGE_TOLERANCE = 1.2
+EDGE_RETRIES = 3
 
 
 def estimate_faces(polygons: list, edge: float) -> int:
@@ -106,7 +114,8 @@ def labelled_mesh(building: CityBuilding, edge: float = 0.1, noise: float = 0.0,
     """A dense, unevenly triangulated mesh of a building with per-face labels.
 
     edge  : target median edge length (m) of the mesh; :func:`mesh_polygons` gets a
-        point spacing of ``edge / EDGE_PER_SPACING`` (uneven: sizes vary per polygon)
+        point spacing of ``edge / EDGE_PER_SPACING`` (uneven: sizes vary per polygon),
+        meshed again where the measured median edge misses it by over :data:`EDGE_TOLERANCE` x
     noise : standard deviation (m) of Gaussian vertex noise (``np.random.default_rng(seed)``)
     Labels: ``plane`` (roof-plane id, -1 off roofs), ``kind`` (index into :data:`KINDS`).
     Raises :class:`BuildingSkipped` on a building with no roof, or one whose mesh
@@ -130,10 +139,22 @@ def labelled_mesh(building: CityBuilding, edge: float = 0.1, noise: float = 0.0,
     if (bad := next((p for p in polys if _self_touching(p)), None)) is not None:
         # Triangle crashes (SIGSEGV) on the repeated vertex of a ring that touches itself
         raise BuildingSkipped(f"a {bad.kind} polygon's rings touch themselves (a repeated vertex)")
-    try:
-        v, f, face_poly = mesh_polygons(polys, spacing, seed=seed, uneven=True, anchor_tolerance=2e-3)
-    except Exception as exc:  # Triangle or shapely on a broken polygon of the source
-        raise BuildingSkipped(f"meshing failed: {type(exc).__name__}: {exc}") from exc
+    best = None
+    for _ in range(1 + EDGE_RETRIES):
+        try:
+            v, f, face_poly = mesh_polygons(polys, spacing, seed=seed, uneven=True, anchor_tolerance=2e-3)
+        except Exception as exc:  # Triangle or shapely on a broken polygon of the source
+            raise BuildingSkipped(f"meshing failed: {type(exc).__name__}: {exc}") from exc
+        median = median_edge_length(v, f)
+        miss = abs(np.log(median / edge))
+        if best is None or miss < best[0]:
+            best = (miss, v, f, face_poly)
+        if miss <= np.log(EDGE_TOLERANCE) or len(f) > max_faces:
+            break
+        # small polygons (a garage's walls) come out coarser than the calibration says, and
+        # the mesher answers a finer spacing more than in proportion: a damped step
+        spacing *= np.sqrt(edge / median)
+    _, v, f, face_poly = best
     if len(f) > max_faces:  # the uneven sizing makes up to ~1.6x the estimate (2.5x at the very worst)
         raise BuildingSkipped(f"{len(f)} faces at edge {edge} m, over the cap of {max_faces}")
     if noise > 0:

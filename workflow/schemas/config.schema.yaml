@@ -65,6 +65,7 @@ properties:
         - integer
         - 'null'
         minimum: 1
+        maximum: 10000
       size:
         type:
         - string
@@ -104,6 +105,7 @@ properties:
       faces:
         type: integer
         minimum: 100
+        maximum: 5000000
       seed:
         type: integer
         minimum: 0
@@ -618,13 +620,29 @@ properties:
             description: median dihedral angle above which "auto" filters the normals
               [deg]
             default: 6.0
-          patch_radius_factor:
+          normal_error_deg:
+            type: number
+            exclusiveMinimum: 0
+            maximum: 45
+            $ref: '#/$defs/finite'
+            description: the plane patches of the robust normals are as wide as a
+              plane fit needs to have this normal error at the mesh's measured vertex
+              noise and density (radius sqrt(2 sigma / (error sqrt(pi rho))), sigma
+              the noise, rho vertices per m²) [deg]
+            default: 1.5
+          min_patch_radius_factor:
             type: number
             exclusiveMinimum: 0
             $ref: '#/$defs/finite'
-            description: radius of the plane patches of the robust normals, x median
-              edge length
-            default: 4.0
+            description: the patch radius is at least this, x median edge length
+            default: 1.5
+          max_patch_radius_factor:
+            type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: the patch radius is at most this, x median edge length (a
+              ceiling on the cost on very noisy meshes)
+            default: 6.0
           normal_iterations:
             type: integer
             minimum: 0
@@ -1106,7 +1124,7 @@ properties:
         default: 0.5
       relation:
         type: number
-        minimum: 0
+        exclusiveMinimum: 0
         maximum: 1
         $ref: '#/$defs/finite'
         description: overlaps of at least this share of either plane's area relate
