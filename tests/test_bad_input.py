@@ -1,4 +1,4 @@
-"""Bad input never crashes, blows up or lies (issue 16, the parts outside the segmentation).
+"""Bad input never crashes, blows up or lies (issue 16).
 
 Every case: exit code 2, one ``rooftops: error:`` line naming the file or key
 and the problem, no traceback, nothing written to the output path; the cases
@@ -463,3 +463,51 @@ def test_end_to_end_no_traceback(seg, tmp_path):
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("rooftops: error: ") and "Traceback" not in proc.stderr, proc.stderr
     assert not (tmp_path / "ev").exists() and not (tmp_path / "out").exists()
+
+
+# --- the segmentation: a fan of slivers, a mesh read with the wrong up axis -------------------------
+
+FAN_CHILD = textwrap.dedent('''
+    import resource, sys
+    resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+    import numpy as np
+    from rooftops.segment.pipeline import segment_mesh
+
+    n = 20000  # a disc fan-triangulated around its centre: one vertex of 20,000 faces
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    v = np.vstack([[0.0, 0.0, 3.0], np.c_[10 * np.cos(t), 10 * np.sin(t), np.full(n, 3.0)]])
+    f = np.c_[np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n]
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    seg = segment_mesh(v, f)
+    grown = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) / 1024
+    print(len(seg.segments), round(grown))
+''')
+
+
+def test_a_fan_of_slivers_is_segmented_in_bounded_memory():
+    """A fan of 20,000 slivers around one vertex (the median edge is a 10 m spoke: balls of a few median
+    edges held the whole mesh, and the bilateral filter 4e8 face pairs; over 6 GB): bounded, one plane."""
+    proc = subprocess.run([sys.executable, "-c", FAN_CHILD], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    segments, grown_mib = map(int, proc.stdout.split())
+    assert segments == 1
+    assert grown_mib < 1500
+
+
+def test_a_y_up_mesh_read_as_z_up_gets_a_hint(capsys):
+    from rooftops.core.progress import Progress
+    from rooftops.segment.pipeline import segment_mesh, up_axis_hint
+    from rooftops.segment.s1_intake import intake
+
+    from rooftops.core.topology import face_normals
+
+    b = building_mesh("gable", target_faces=2000, seed=1)
+    n, _ = face_normals(b.vertices, b.faces)
+    faces = b.faces[n[:, 2] > -0.5]  # open, as a reconstruction is: no ground surface facing down
+    y_up = b.vertices @ np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # (x, y, z) -> (x, z, -y)
+    assert up_axis_hint(intake(b.vertices, faces).mesh, "z") is None
+    assert up_axis_hint(intake(y_up, faces, up="y").mesh, "y") is None
+    hint = up_axis_hint(intake(y_up, faces).mesh, "z")
+    assert hint is not None and "--up y" in hint
+    segment_mesh(y_up, faces, progress=Progress(), name="gable_y_up.ply")
+    assert "warning: gable_y_up.ply:" in capsys.readouterr().err

@@ -59,7 +59,39 @@ def segment_mesh(vertices, faces, config: SegmentConfig = SegmentConfig(), progr
     taken = intake(vertices, faces, **asdict(config.intake), up=config.up, name=name, georeference=georeference)
     mesh = taken.mesh
     progress.done(f"({len(mesh.faces)} faces, median edge {mesh.median_edge_length:.4g})")
+    if (hint := up_axis_hint(mesh, config.up)) is not None:
+        progress.note(f"warning: {name}: {hint}")
     return _segment_intake(taken, config, progress)
+
+
+def up_axis_hint(mesh, up: str) -> str | None:
+    """A hint when the mesh looks like it has another up axis than ``up``, else None.
+
+    The ground and the roofs of a reconstructed scene face up, and little faces
+    down, while walls face both ways of every horizontal axis: the area facing
+    +axis less the area facing -axis (within 60°: steep roofs too), as a share of the whole,
+    is large along the true up axis and small across it.  When that share is
+    over a third along the local y axis and larger than along the up axis, the
+    mesh is likely y-up (glTF and many exporters) read as z-up, or the reverse.
+    A closed model (ground faces down) gives no hint either way.
+    """
+    n, a = mesh.face_normals, mesh.face_areas
+    total = float(a.sum())
+    if total <= 0:
+        return None
+    cos = np.cos(np.radians(60.0))
+    lean = [float(a[n[:, k] > cos].sum() - a[n[:, k] < -cos].sum()) / total for k in (2, 1)]  # up, local y
+    if abs(lean[1]) > max(1.0 / 3.0, lean[0]):
+        axis, other = ("y", "y") if up == "z" else ("z", "z")
+        return (f"{abs(lean[1]):.0%} more of its surface faces one way of the {axis} axis than the other, and "
+                f"{lean[0]:.0%} up ({up}): is it {other}-up? (--up {other})")
+    return None
+    facing = [float(a[np.abs(n[:, k]) > np.cos(np.radians(20.0))].sum()) / total for k in (2, 1)]  # up, y
+    if facing[1] > max(facing[0], 1.0 / 3.0):
+        other = "y" if up == "z" else "z"
+        return (f"{facing[1]:.0%} of the surface faces the {'y' if up == 'z' else 'z'} axis and {facing[0]:.0%} the up "
+                f"axis ({up}): is it {other}-up? (--up {other})")
+    return None
 
 
 def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) -> Segmentation:

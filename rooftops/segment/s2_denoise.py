@@ -129,6 +129,26 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0):
     return normal[pick], projected
 
 
+#: faces around a vertex of more than this many faces are neighbours of each other only
+#: across edges in the bilateral filtering (a fan of 20,000 slivers would make 4e8 pairs)
+MAX_VALENCE = 64
+
+
+def _face_neighbours(mesh: Mesh) -> sp.csr_matrix:
+    """(m, m) CSR pattern of the faces that share a vertex with each face (itself included),
+    through vertices of at most :data:`MAX_VALENCE` faces, and the faces across its edges."""
+    vf = mesh.vertex_face_matrix
+    valence = np.diff(vf.indptr)
+    low = sp.diags((valence <= MAX_VALENCE).astype(np.float64)) @ vf
+    nb = mesh.topology.neighbour
+    m = len(mesh.faces)
+    ok = nb >= 0
+    across = sp.csr_matrix((np.ones(int(ok.sum())), (np.repeat(np.arange(m), 3)[ok.reshape(-1)], nb[ok])), shape=(m, m))
+    ff = (low.T @ low + across + sp.identity(m, format="csr")).tocsr()
+    ff.sum_duplicates()
+    return ff
+
+
 def patch_radius(mesh: Mesh, config: DenoiseConfig) -> float:
     """(radius (m) of the plane patches of :func:`patch_normals` on ``mesh``, the vertex noise sigma (m)).
 
@@ -186,16 +206,15 @@ def filter_normals(
     denoised = mesh.with_vertices(projected)
     vertices, faces = denoised.vertices, denoised.faces
     m = len(faces)
-    vf = denoised.vertex_face_matrix
-    ff = (vf.T @ vf).tocoo()  # faces sharing at least one vertex (incl. itself)
-    i, j = ff.row, ff.col
+    ff = _face_neighbours(denoised)
+    i, j = np.repeat(np.arange(m), np.diff(ff.indptr)), ff.indices
     centre = vertices[faces].mean(axis=1)
     ds2 = np.einsum("ij,ij->i", centre[i] - centre[j], centre[i] - centre[j])
     ws = areas[j] * np.exp(-ds2 / (2.0 * (config.sigma_spatial * scale) ** 2))
     for _ in range(config.normal_iterations):
         dn2 = np.einsum("ij,ij->i", normals[i] - normals[j], normals[i] - normals[j])
         w = ws * np.exp(-dn2 / (2.0 * config.sigma_normal**2))
-        normals = sp.csr_matrix((w, (i, j)), shape=(m, m)) @ normals
+        normals = sp.csr_matrix((w, ff.indices, ff.indptr), shape=(m, m)) @ normals
         normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
     info["filtered_median_dihedral_deg"] = _median_dihedral(denoised, normals)
     return denoised, normals, info

@@ -52,12 +52,27 @@ class Curvature:
         return np.stack([np.abs(self.k_min), np.abs(self.k_max)], axis=1)
 
 
+#: a ball holds about this many vertices at most on average (:func:`ball_radius`): the
+#: balls of the default radii hold 20-130 on a mesh whose median edge is its spacing
+MAX_BALL_VERTICES = 400
+
+
+def ball_radius(mesh: Mesh, radius: float) -> float:
+    """``radius`` capped where a ball would hold over :data:`MAX_BALL_VERTICES` vertices
+    on average (rho pi r², rho the used vertices per m² of surface): on a fan of
+    slivers around one vertex the median edge is a spoke and a ball of a few median
+    edges holds the whole mesh, every stage built on balls quadratic in its size."""
+    rho = len(np.unique(mesh.faces)) / max(float(mesh.face_areas.sum()), 1e-300)
+    return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * rho))))
+
+
 def _ball(mesh: Mesh, radius, vnormal):
     """Pairs (k, 2) of vertices closer than ``radius`` (KD-tree), the rows
     whose ball also catches another sheet of the surface (vertices with
     opposite normals), and those rows recomputed by the mesh walk (COO)."""
     from scipy.spatial import cKDTree
 
+    radius = ball_radius(mesh, radius)
     pairs = cKDTree(mesh.vertices).query_pairs(radius, output_type="ndarray")
     vn = vnormal.astype(np.float32)
     other_sheet = np.einsum("ij,ij->i", vn[pairs[:, 0]], vn[pairs[:, 1]]) < 0
@@ -179,7 +194,7 @@ def curvature_tensor(
         raise ValueError(f"curvature_tensor: normals must be ({len(faces)}, 3), got {normals.shape}")
     areas = mesh.face_areas
     n = len(vertices)
-    radius = config.radius_factor * mesh.median_edge_length if config.neighbourhood == "geodesic" else np.inf
+    radius = ball_radius(mesh, config.radius_factor * mesh.median_edge_length) if config.neighbourhood == "geodesic" else np.inf
     vf = mesh.vertex_face_matrix
     vnormal = vf @ (normals * areas[:, None])
     vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
