@@ -382,6 +382,25 @@ def test_workflow_refuses_a_reserved_dataset_name(tmp_path):
     assert "line 2, column 'name': 'benchmarks' is reserved: results/benchmarks" in out, out[-2000:]
 
 
+
+@pytest.mark.parametrize("value, message", [(-1.0, "tiles.cell_size: -1"), (float("nan"), "tiles.cell_size: nan")])
+def test_workflow_config_ranges_and_nan_stop_the_dry_run(tmp_path, value, message):
+    """The generated schema refuses out-of-range values and NaN (a finite-number clause: NaN compares false
+    with every bound) at the dry run, before any job."""
+    import yaml
+
+    cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
+    cfg["synthetic"].update(presets=["tiny"], images=None, size=None, gsd=None)
+    cfg["tiles"]["cell_size"] = value
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "--directory", str(tmp_path),
+                           "--cores", "1", "--dry-run", "--configfile", str(tmp_path / "config.yaml")],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode != 0
+    assert "cell_size" in out and ("nan" in out or "-1" in out), out[-2000:]
+    assert not (tmp_path / "results").exists()
+
 # --- end to end: a real process, no traceback; the blow-up cases under a memory limit -----------------
 
 

@@ -82,6 +82,9 @@ class _NoProgress:
 
 #: COLMAP messages below this level are hidden during :func:`run_sfm`
 COLMAP_LOG_LEVEL = int(pycolmap.logging.WARNING)
+#: and below this one with ``--quiet`` (COLMAP's W.../E... lines are its own; what stops a run is
+#: reported by rooftops in one line)
+COLMAP_QUIET_LOG_LEVEL = int(pycolmap.logging.FATAL)
 
 
 def _round(value):
@@ -182,7 +185,7 @@ def run_sfm(image_set: ImageSet, image_dir, work_dir, config, progress=None, rig
         return time.perf_counter()
 
     try:
-        with colmap_log_level(COLMAP_LOG_LEVEL):
+        with colmap_log_level(COLMAP_QUIET_LOG_LEVEL if getattr(progress, "quiet", False) else COLMAP_LOG_LEVEL):
             t0 = step("features")
             reset_database(database)
             ext = extract_features(database, image_dir, image_set, config, progress=progress.note)
