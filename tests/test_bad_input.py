@@ -364,6 +364,18 @@ def test_dataset_names_of_the_workflow(tmp_path):
     assert count_images(tmp_path / "north", ".jpg,.png") == 1
 
 
+def _refused_dry_run(tmp_path, cfg: dict) -> str:
+    """The output of a dry run of the workflow with configuration ``cfg`` in ``tmp_path``, which must fail."""
+    import yaml
+
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    proc = subprocess.run([sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "--directory", str(tmp_path),
+                           "--cores", "1", "--dry-run", "--configfile", str(tmp_path / "config.yaml")],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    return proc.stdout + proc.stderr
+
+
 def test_workflow_refuses_a_reserved_dataset_name(tmp_path):
     import yaml
 
@@ -373,12 +385,7 @@ def test_workflow_refuses_a_reserved_dataset_name(tmp_path):
     (tmp_path / "flight" / "images" / "0001.jpg").write_bytes(b"")
     (tmp_path / "samples.tsv").write_text("name\timages\nbenchmarks\tflight/images\n")
     cfg["samples"] = str(tmp_path / "samples.tsv")
-    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
-    proc = subprocess.run([sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "--directory", str(tmp_path),
-                           "--cores", "1", "--dry-run", "--configfile", str(tmp_path / "config.yaml")],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
-    out = proc.stdout + proc.stderr
-    assert proc.returncode != 0
+    out = _refused_dry_run(tmp_path, cfg)
     assert "line 2, column 'name': 'benchmarks' is reserved: results/benchmarks" in out, out[-2000:]
 
 
@@ -392,12 +399,7 @@ def test_workflow_config_ranges_and_nan_stop_the_dry_run(tmp_path, value, messag
     cfg = yaml.safe_load((REPO / "config" / "config.yaml").read_text())
     cfg["synthetic"].update(presets=["tiny"], images=None, size=None, gsd=None)
     cfg["tiles"]["cell_size"] = value
-    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
-    proc = subprocess.run([sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "--directory", str(tmp_path),
-                           "--cores", "1", "--dry-run", "--configfile", str(tmp_path / "config.yaml")],
-                          cwd=REPO, capture_output=True, text=True, timeout=120)
-    out = proc.stdout + proc.stderr
-    assert proc.returncode != 0
+    out = _refused_dry_run(tmp_path, cfg)
     assert "cell_size" in out and ("nan" in out or "-1" in out), out[-2000:]
     assert not (tmp_path / "results").exists()
 
