@@ -35,7 +35,7 @@ class DenoiseConfig:
                                         "(radius sqrt(2 sigma / (error sqrt(pi rho))), sigma the noise, rho vertices per m²)")
     min_patch_radius_factor: float = param(1.5, min=0, exclusive_min=True, unit=EDGE,
                                            doc="the patch radius is at least this, x median edge length")
-    max_patch_radius_factor: float = param(6.0, min=0, exclusive_min=True, unit=EDGE,
+    max_patch_radius_factor: float = param(4.0, min=0, exclusive_min=True, unit=EDGE,
                                            doc="the patch radius is at most this, x median edge length (a ceiling on the "
                                                "cost on very noisy meshes)")
     normal_iterations: int = param(5, min=0, doc="bilateral normal filtering iterations after the patch normals")

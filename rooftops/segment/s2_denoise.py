@@ -172,7 +172,7 @@ def filter_normals(
     auto_threshold_deg: float = 6.0,
     normal_error_deg: float = 1.5,
     min_patch_radius_factor: float = 1.5,
-    max_patch_radius_factor: float = 6.0,
+    max_patch_radius_factor: float = 4.0,
     normal_iterations: int = 5,
     sigma_spatial: float = 2.0,
     sigma_normal: float = 0.2,

@@ -642,7 +642,7 @@ properties:
             $ref: '#/$defs/finite'
             description: the patch radius is at most this, x median edge length (a
               ceiling on the cost on very noisy meshes)
-            default: 6.0
+            default: 4.0
           normal_iterations:
             type: integer
             minimum: 0
