@@ -133,6 +133,11 @@ class Mesh:
         return vertex_face_matrix(self.faces, len(self.vertices))
 
     @cached_property
+    def vertex_density(self) -> float:
+        """Vertices used by the faces per unit of surface area (per m² on a metric mesh)."""
+        return len(np.unique(self.faces)) / max(float(self.face_areas.sum()), 1e-300)
+
+    @cached_property
     def median_edge_length(self) -> float:
         """Median length of the faces' non-zero edges (each face's three sides)."""
         return median_edge_length(self.vertices, self.faces)

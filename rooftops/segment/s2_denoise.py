@@ -160,8 +160,7 @@ def patch_radius(mesh: Mesh, config: DenoiseConfig) -> float:
     """
     scale = mesh.median_edge_length
     sigma = vertex_noise(mesh)
-    rho = len(np.unique(mesh.faces)) / max(float(mesh.face_areas.sum()), 1e-300)
-    r = np.sqrt(2.0 * sigma / (np.radians(config.normal_error_deg) * np.sqrt(np.pi * rho)))
+    r = np.sqrt(2.0 * sigma / (np.radians(config.normal_error_deg) * np.sqrt(np.pi * mesh.vertex_density)))
     return float(np.clip(r, config.min_patch_radius_factor * scale, config.max_patch_radius_factor * scale)), sigma
 
 

@@ -62,8 +62,7 @@ def ball_radius(mesh: Mesh, radius: float) -> float:
     on average (rho pi r², rho the used vertices per m² of surface): on a fan of
     slivers around one vertex the median edge is a spoke and a ball of a few median
     edges holds the whole mesh, every stage built on balls quadratic in its size."""
-    rho = len(np.unique(mesh.faces)) / max(float(mesh.face_areas.sum()), 1e-300)
-    return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * rho))))
+    return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * mesh.vertex_density))))
 
 
 def _ball(mesh: Mesh, radius, vnormal):
