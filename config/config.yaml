@@ -167,6 +167,8 @@ segment:
     ground_max_height: 1.0  # ground: near-horizontal segments whose lowest point is within this of the mesh's lowest point
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
+    release_angle_deg: 30.0  # before the rules: faces of a segment with a dominant plane that face more than this away from it and lie off it (``release_sigmas``) leave it as segments of their own (a dormer's wall strip taken in by its roof slope; 0 = off) [deg]
+    release_sigmas: 3.0  # ... farther than this many noise levels (the robust noise level of the mesh's segments, with a floor of a tenth of the median edge)
     max_normal_spread_deg: 20.0  # and their (filtered) face normals agree with the plane: the area-weighted median angle between them is at most this (a few degrees on a noisy plane, 45 for two perpendicular walls in one segment, more in a tree crown)
     max_rms_sigmas: 20.0  # and they are planes: RMS distance of their faces at most this many noise levels (the robust noise level of the mesh's segments; a tree crown's facets lie metres off any plane) ...
     max_rms_factor: 0.5  # ... or this factor x median edge length, whichever is larger

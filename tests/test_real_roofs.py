@@ -93,3 +93,33 @@ def test_a_step_between_parallel_roofs_is_a_boundary(step):
     _, s = _scores(v, f, plane)
     assert s["n_truth"] == (2 if step else 1)
     assert s["tp"] == s["n_truth"] == s["n_pred"]
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.02])
+def test_a_wall_strip_leaves_the_roof_slope_it_was_merged_into(noise):
+    """A 3 m² dormer slope whose segment took in the dormer's 1 m² cheek (the demo's
+    Poisson-meshed dormer lost both its slopes to the planarity rule this way):
+    the cheek leaves as a segment of its own, the slope keeps its faces."""
+    from rooftops.core.mesh import Mesh
+    from rooftops.roofs.planes import release_off_plane
+    from rooftops.segment.s2_denoise import filter_normals
+
+    t = np.radians(35.0)
+    slope = np.array([[0, 0, 3], [2, 0, 3], [2, 1.5 * np.cos(t), 3 + 1.5 * np.sin(t)],
+                      [0, 1.5 * np.cos(t), 3 + 1.5 * np.sin(t)]], float)
+    cheek = np.array([[2, 0, 3], [2, 0, 2.5], [2, 1.5 * np.cos(t), 2.5], [2, 1.5 * np.cos(t), 3 + 1.5 * np.sin(t)]],
+                     float)
+    polys = [Polygon(slope, "roof", np.array([0, -np.sin(t), np.cos(t)]), 0, []),
+             Polygon(cheek, "wall", np.array([1.0, 0, 0]), -1, [])]
+    v, f, face_poly = mesh_polygons(polys, 0.1, seed=1, uneven=True)
+    v = v + np.random.default_rng(0).normal(scale=noise, size=v.shape)
+    mesh, normals, _ = filter_normals(Mesh(v, f))  # as the pipeline does: denoised, filtered when noisy
+    one = np.zeros(len(f), dtype=np.int64)
+    out = release_off_plane(mesh, one, normals)
+    area = mesh.face_areas
+    on_roof = face_poly == 0
+    assert np.isin(out, [0, 1]).all()  # the cheek is one new segment, whole
+    assert area[on_roof & (out == 0)].sum() >= 0.97 * area[on_roof].sum()
+    assert area[~on_roof & (out == 1)].sum() >= 0.8 * area[~on_roof].sum()
+    # off: nothing changes
+    assert np.array_equal(release_off_plane(mesh, one, angle_deg=0.0), one)

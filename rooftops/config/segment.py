@@ -160,6 +160,13 @@ class RoofConfig:
     min_width: float = param(0.5, min=0, unit="m",
                              doc="roof planes are at least this wide on average (2 x area / perimeter, in mesh units: "
                                  "metres), which keeps parapet caps and wall tops out")
+    release_angle_deg: float = param(30.0, min=0, max=180, unit="deg",
+                                     doc="before the rules: faces of a segment with a dominant plane that face more than "
+                                         "this away from it and lie off it (``release_sigmas``) leave it as segments of "
+                                         "their own (a dormer's wall strip taken in by its roof slope; 0 = off)")
+    release_sigmas: float = param(3.0, min=0,
+                                  doc="... farther than this many noise levels (the robust noise level of the mesh's "
+                                      "segments, with a floor of a tenth of the median edge)")
     max_normal_spread_deg: float = param(20.0, min=0, max=90, unit="deg",
                                          doc="and their (filtered) face normals agree with the plane: the area-weighted "
                                              "median angle between them is at most this (a few degrees on a noisy "

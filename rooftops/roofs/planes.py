@@ -215,6 +215,62 @@ def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config
     return part & ok[np.maximum(comp, 0)]
 
 
+def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None = None, *,
+                      angle_deg: float = 30.0, sigmas: float = 3.0, spread_deg: float = 20.0,
+                      min_share: float = 0.5, min_area_edges: float = 4.0) -> np.ndarray:
+    """Labels (m,) 0..k'-1 where the faces that lie off their segment's plane and
+    face away from it have left it, as segments of their own.
+
+    labels  : (m,) segment per face, 0..k-1; normals : (m, 3) face normals
+        (filtered on noisy meshes), the geometric ones if None.
+
+    A segment whose robust plane (:func:`rooftops.core.planes.robust_planes`:
+    faces within ``spread_deg`` of the dominant normal and 3 noise levels of
+    the plane) holds ``min_share`` of its area keeps the faces that are within
+    ``sigmas`` noise levels of that plane or face it within ``angle_deg``.
+    The others, connected within the segment, become new segments when they
+    cover ``min_area_edges`` median edges² (a speckle of a few faces stays:
+    it hardly moves the plane, and a hole would lengthen the border that the
+    width rule measures): a strip of wall, or the cheek of a small dormer, that the
+    merging gave to a roof slope is not part of that slope (with it, the
+    slope's RMS distance fails the planarity rule, and the slope is lost).
+    The noise level is the segments' robust one with a floor of a tenth of
+    the median edge.  Old segments keep their ids; new ones follow.
+    """
+    label = np.asarray(labels)
+    normals = mesh.face_normals if normals is None else normals
+    if angle_deg <= 0 or len(label) == 0:
+        return label
+    k = int(label.max()) + 1
+    centre = mesh.vertices[mesh.faces].mean(axis=1)
+    floor = 0.1 * mesh.median_edge_length
+    normal, offset, _, _, share, sigma = robust_planes(label, k, mesh.face_moments, normals, centre, spread_deg,
+                                                       floor=floor)
+    dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
+    facing = np.einsum("ij,ij->i", normals, normal[label])
+    off = (share >= min_share)[label] & (np.abs(dist) > sigmas * np.hypot(sigma, floor))
+    off &= facing < np.cos(np.radians(angle_deg))
+    if not off.any():
+        return label
+    nb = mesh.topology.neighbour
+    f, e = np.nonzero(nb >= 0)
+    g = nb[f, e]
+    link = off[f] & off[g] & (label[f] == label[g])
+    m = len(label)
+    _, comp = connected_components(sp.coo_matrix((np.ones(int(link.sum())), (f[link], g[link])), shape=(m, m)),
+                                   directed=False)
+    _, new = np.unique(comp[off], return_inverse=True)
+    area = np.bincount(new, weights=mesh.face_areas[off])
+    big = area >= min_area_edges * mesh.median_edge_length**2
+    if not big.any():
+        return label
+    rank = np.cumsum(big) - 1
+    out = label.copy()
+    moved = np.flatnonzero(off)[big[new]]
+    out[moved] = k + rank[new[big[new]]]
+    return out
+
+
 def noise_level(mesh: Mesh, labels: np.ndarray, normals: np.ndarray, angle_deg: float) -> float:
     """The mesh's noise level: the median over its segments of the faces' median
     absolute deviation from their robust plane, x 1.4826
@@ -321,6 +377,8 @@ def find_roof_planes(
     ground_max_height: float = 1.0,
     ground_max_tilt_deg: float = 10.0,
     min_width: float = 0.5,
+    release_angle_deg: float = 30.0,
+    release_sigmas: float = 3.0,
     max_normal_spread_deg: float = 20.0,
     max_rms_sigmas: float = 20.0,
     max_rms_factor: float = 0.5,
@@ -344,7 +402,8 @@ def find_roof_planes(
     normals : (m, 3) face normals (filtered on noisy meshes); geometric if None
     offset  : (3,) added to every output coordinate; default the local
         origin in the z-up world frame, ``mesh.rotation @ mesh.origin``
-    The other options are those of :class:`~rooftops.config.RoofConfig`.
+    The other options are those of :class:`~rooftops.config.RoofConfig`; ``release_*`` are
+    :func:`release_off_plane`'s, which the caller applies to ``labels`` first.
     """
     options = locals()
     config = RoofConfig(**{f.name: options[f.name] for f in fields(RoofConfig)})

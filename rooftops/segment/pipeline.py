@@ -14,7 +14,7 @@ import numpy as np
 from rooftops import config as cfgmod
 from rooftops.config import SegmentConfig
 from rooftops.core.progress import Progress
-from rooftops.roofs.planes import CLASSES, RoofPlanes, find_roof_planes, segment_planes
+from rooftops.roofs.planes import CLASSES, RoofPlanes, find_roof_planes, release_off_plane, segment_planes
 from rooftops.segment.s1_intake import Intake, intake
 from rooftops.segment.s2_denoise import filter_normals
 from rooftops.segment.s3_sharp import enriched_mesh
@@ -134,6 +134,9 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
     progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
 
     progress.stage("roof planes")
+    roof = config.roof
+    kept_label = release_off_plane(denoised, kept_label, normals, angle_deg=roof.release_angle_deg,
+                                   sigmas=roof.release_sigmas, spread_deg=roof.max_normal_spread_deg)
     planes = segment_planes(denoised, kept_label)
     order, kept_label = _by_area(planes.area, kept_label)
     roofs = find_roof_planes(denoised, kept_label, normals=normals, **asdict(config.roof))

@@ -952,6 +952,24 @@ properties:
               / perimeter, in mesh units: metres), which keeps parapet caps and wall
               tops out'
             default: 0.5
+          release_angle_deg:
+            type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: 'before the rules: faces of a segment with a dominant plane
+              that face more than this away from it and lie off it (``release_sigmas``)
+              leave it as segments of their own (a dormer''s wall strip taken in by
+              its roof slope; 0 = off) [deg]'
+            default: 30.0
+          release_sigmas:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: '... farther than this many noise levels (the robust noise
+              level of the mesh''s segments, with a floor of a tenth of the median
+              edge)'
+            default: 3.0
           max_normal_spread_deg:
             type: number
             minimum: 0
