@@ -27,14 +27,36 @@ class Moments:
         )
         return Moments(areas.copy(), areas[:, None] * centre, second)
 
+    def packed(self) -> np.ndarray:
+        """(10, r) contiguous rows area, first x y z, second xx xy xz yy yz zz.
+
+        Kept with moments whose arrays are read-only (those of
+        :attr:`rooftops.core.mesh.Mesh.face_moments`); built anew otherwise."""
+        cached = self.__dict__.get("_packed")
+        if cached is not None and cached[0] is self.area and cached[1] is self.first and cached[2] is self.second:
+            return cached[3]
+        out = np.empty((10, len(self.area)))
+        out[0] = self.area
+        out[1:4] = self.first.T
+        for row, (i, j) in enumerate(_UPPER, start=4):
+            out[row] = self.second[:, i, j]
+        if not any(a.flags.writeable for a in (self.area, self.first, self.second)):
+            out.flags.writeable = False
+            self.__dict__["_packed"] = (self.area, self.first, self.second, out)
+        return out
+
     def reduce(self, label: np.ndarray, n: int) -> "Moments":
         """Sum face moments per label (0..n-1)."""
-        area = np.bincount(label, weights=self.area, minlength=n)
-        first = np.stack([np.bincount(label, weights=self.first[:, d], minlength=n) for d in range(3)], axis=1)
-        upper = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
-        six = np.stack([np.bincount(label, weights=self.second[:, i, j], minlength=n) for i, j in upper], axis=1)
-        second = six[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(n, 3, 3)
-        return Moments(area, first, second)
+        return _reduce_packed(self.packed(), label, n)
+
+
+_UPPER = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+
+
+def _reduce_packed(packed, label, n) -> Moments:
+    """:class:`Moments` (n regions) of the packed (10, m) rows summed per label (m,)."""
+    sums = np.stack([np.bincount(label, weights=row, minlength=n) for row in packed], axis=1)
+    return Moments(sums[:, 0], sums[:, 1:4], sums[:, [4, 5, 6, 5, 7, 8, 6, 8, 9]].reshape(n, 3, 3))
 
 
 def plane_fit(area, first, second):
@@ -49,9 +71,46 @@ def plane_fit(area, first, second):
     return v[..., :, 0], mu, np.sqrt(np.maximum(w[..., 0], 0.0))
 
 
+def _stable_argsort(values: np.ndarray) -> np.ndarray:
+    """``np.argsort(values, kind="stable")`` of a 1-d float array, by a quicksort of the finite
+    values and a pass over its runs of ties (the infinities and NaNs placed in index order)."""
+    if values.dtype.kind != "f":
+        return np.argsort(values, kind="stable")
+    finite = np.isfinite(values)
+    if finite.all():
+        order = np.argsort(values)
+    else:
+        at = np.flatnonzero(finite)
+        order = at[np.argsort(values[at])]
+    if len(order) > 1:
+        ranked = values[order]
+        tie = ranked[1:] == ranked[:-1]
+        if tie.any():
+            in_run = np.zeros(len(order), dtype=bool)
+            in_run[1:] = tie
+            in_run[:-1] |= tie
+            pos = np.flatnonzero(in_run)
+            # runs numbered in order; within a run the indices ascending (one sort of unique keys)
+            run = np.cumsum(np.r_[True, ~tie[pos[:-1]]]) - 1
+            n = len(values)
+            order[pos] = np.sort(run * n + order[pos]) % n
+    if len(order) == len(values):
+        return order
+    return np.concatenate([np.flatnonzero(values == -np.inf), order, np.flatnonzero(values == np.inf),
+                           np.flatnonzero(np.isnan(values))])
+
+
 def weighted_median(values, weights, label, k: int) -> np.ndarray:
     """(k,) weighted median of ``values`` (m,) per label 0..k-1 (0 for empty labels)."""
-    order = np.lexsort((values, label))
+    values, label = np.asarray(values), np.asarray(label)
+    # the order of np.lexsort((values, label)), by its two stable passes: the label pass a
+    # radix sort where the labels fit 16 bits, the values pass a quicksort with its ties
+    # (equal values: zero-weight infinities, say) put back in index order
+    order = _stable_argsort(values)
+    key = label[order]
+    if len(key) and key.min() >= 0 and key.max() < 2**16:
+        key = key.astype(np.uint16)
+    order = order[np.argsort(key, kind="stable")]
     lab, w = label[order], weights[order]
     cum = np.cumsum(w)
     start = np.searchsorted(lab, np.arange(k))
@@ -59,7 +118,7 @@ def weighted_median(values, weights, label, k: int) -> np.ndarray:
     base = np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0)
     half = base + 0.5 * np.where(end > start, cum[np.maximum(end - 1, 0)] - base, 0.0)
     pos = np.minimum(np.searchsorted(cum, half), np.maximum(end - 1, 0))
-    return np.where(end > start, values[order][np.minimum(pos, len(order) - 1)], 0.0)
+    return np.where(end > start, values[order[np.minimum(pos, len(order) - 1)]], 0.0)
 
 
 def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_deg: float, sigma: float | None = None,
@@ -83,22 +142,27 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     label = np.asarray(label)
     area = face_moments.area
 
+    normals_t = np.ascontiguousarray(np.asarray(normals).T)  # (3, m): contiguous weights for bincount
+
     def mean_normal(w):
-        s = np.stack([np.bincount(label, weights=w * normals[:, d], minlength=n) for d in range(3)], axis=1)
+        s = np.stack([np.bincount(label, weights=w * c, minlength=n) for c in normals_t], axis=1)
         return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
 
     est = mean_normal(area)
-    cos_own = np.einsum("ij,ij->i", normals, est[label])
+    cos_own = np.einsum("ij,ij->i", normals, est.take(label, axis=0))
     for angle in (30.0, 20.0, max_angle_deg):
         inlier = cos_own >= np.cos(np.radians(angle))
         new = mean_normal(area * inlier)
         est = np.where((np.linalg.norm(new, axis=1) > 0.5)[:, None], new, est)
-        cos_own = np.einsum("ij,ij->i", normals, est[label])
+        cos_own = np.einsum("ij,ij->i", normals, est.take(label, axis=0))
     agree = cos_own >= np.cos(np.radians(max_angle_deg))
 
+    packed = face_moments.packed()
+
     def fit(mask):
-        w = mask.astype(float)
-        mom = Moments(area * w, face_moments.first * w[:, None], face_moments.second * w[:, None, None]).reduce(label, n)
+        # the faces of the mask alone (the others would add zeros)
+        at = np.flatnonzero(mask)
+        mom = _reduce_packed(packed.take(at, axis=1), label[at], n)
         normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
         normal *= np.where(np.einsum("ij,ij->i", normal, est) < 0, -1.0, 1.0)[:, None]
         return normal, np.einsum("ij,ij->i", normal, mu), rms, mom.area
@@ -108,7 +172,7 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     # faces along it: of two parallel levels in one region (a step) the fit then settles
     # on the larger one (a least-squares start would tilt through both)
     normal = est
-    along = np.einsum("ij,ij->i", centres, normal[label])
+    along = np.einsum("ij,ij->i", centres, normal.take(label, axis=0))
     offset = weighted_median(np.where(agree, along, np.inf), area * agree, label, n)
     rms, in_area = np.zeros(n), np.bincount(label, weights=area * agree, minlength=n)
     if sigma is None:
@@ -121,7 +185,7 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     band = 3.0 * np.hypot(sigma, floor)
     inlier = agree
     for _ in range(iterations):
-        dist = np.einsum("ij,ij->i", centres, normal[label]) - offset[label]
+        dist = np.einsum("ij,ij->i", centres, normal.take(label, axis=0)) - offset[label]
         inlier = agree & (np.abs(dist) <= band)
         normal, offset, rms, in_area = fit(inlier)
     return normal, offset, rms, inlier, in_area / total, sigma

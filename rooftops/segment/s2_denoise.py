@@ -53,14 +53,14 @@ def vertex_noise(mesh: Mesh, max_samples: int = 200_000) -> float:
     if not len(rows):
         return 0.0
     x = mesh.vertices - mesh.vertices[rows].mean(axis=0)
-    xd = x[dst]
+    xd = x.take(dst, axis=0)  # (take: row gathers several times faster than fancy indexing)
     sums = np.stack([np.bincount(src, weights=c, minlength=n) for c in
                      (*xd.T, *np.einsum("ei,ej->eij", xd, xd).reshape(-1, 9).T)], axis=1)[rows]
     k = k[rows].astype(np.float64)
     mu = sums[:, :3] / k[:, None]
     cov = sums[:, 3:].reshape(-1, 3, 3) / k[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
     normal = np.linalg.eigh(cov)[1][:, :, 0]
-    d = np.abs(np.einsum("ij,ij->i", x[rows] - mu, normal))
+    d = np.abs(np.einsum("ij,ij->i", x.take(rows, axis=0) - mu, normal))
     return float(1.4826 * np.median(d) / np.sqrt(1.0 + 1.0 / np.median(k)))
 
 
@@ -95,23 +95,28 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0):
     w.data[:] = 1.0
     count = np.asarray(w.sum(axis=1)).reshape(-1)
     x = vertices - vertices.mean(axis=0)
-    mu = (w @ x) / count[:, None]
     pairs = np.einsum("ni,nj->nij", x, x).reshape(n, 9)
-    cov = (w @ pairs).reshape(n, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
+    # the patch sums of x, x xᵀ and the vertex normals in one pass over the neighbourhoods
+    sums = w @ np.concatenate([x, pairs, vnormal], axis=1)
+    mu = sums[:, :3] / count[:, None]
+    cov = sums[:, 3:12].reshape(n, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
     values, vectors = np.linalg.eigh(cov)
     normal, residual = vectors[:, :, 0], values[:, 0]
     # orient each patch plane along the patch's summed face normals (single
     # noisy faces may be folded over; the patch sum is not)
-    facing = w @ vnormal
+    facing = sums[:, 12:]
     normal *= np.where(np.einsum("ij,ij->i", normal, facing) < 0, -1.0, 1.0)[:, None]
     # best patch among each vertex's neighbours (sparse row-wise argmin): the
     # patch residual plus the squared distance of the vertex to that plane, so
     # that a vertex keeps to patches on its own side of a crease
-    rows = np.repeat(np.arange(n), np.diff(w.indptr))  # every row holds its own vertex
-    off = np.einsum("ij,ij->i", x[rows] - mu[w.indices], normal[w.indices])
-    cost = residual[w.indices] + off * off
+    per_row = np.diff(w.indptr)
+    rows = np.repeat(np.arange(n), per_row)  # every row holds its own vertex
+    off = np.einsum("ij,ij->i", np.repeat(x, per_row, axis=0) - mu.take(w.indices, axis=0),
+                    normal.take(w.indices, axis=0))
+    cost = residual.take(w.indices) + off * off
+    del off
     # the first minimum of each row, in one pass over the rows' runs (no sort)
-    at_min = np.flatnonzero(cost == np.minimum.reduceat(cost, w.indptr[:-1])[rows])
+    at_min = np.flatnonzero(cost == np.repeat(np.minimum.reduceat(cost, w.indptr[:-1]), per_row))
     first = np.ones(len(at_min), dtype=bool)
     first[1:] = rows[at_min[1:]] != rows[at_min[:-1]]
     best = np.empty(n, dtype=np.int64)
@@ -120,13 +125,14 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0):
     # distance of the face's centroid to the patch plane beyond what the noise explains
     # (3 sigma / sqrt 3): a face whose corners all lie on a crease keeps to a patch on its own side
     cand = best[faces]
-    centroid = x[faces].mean(axis=1)
-    off_face = np.abs(np.einsum("fkj,fkj->fk", centroid[:, None, :] - mu[cand], normal[cand]))
+    centroid = x.take(faces, axis=0).mean(axis=1)
+    off_face = np.abs(np.einsum("fkj,fkj->fk", centroid[:, None, :] - mu.take(cand, axis=0), normal.take(cand, axis=0)))
     off_face = np.maximum(off_face - np.sqrt(3.0) * sigma, 0.0)
     pick = cand[np.arange(len(faces)), np.argmin(residual[cand] + off_face**2, axis=1)]
-    offset = np.einsum("ij,ij->i", x - mu[best], normal[best])
-    projected = vertices - offset[:, None] * normal[best]
-    return normal[pick], projected
+    normal_best = normal.take(best, axis=0)
+    offset = np.einsum("ij,ij->i", x - mu.take(best, axis=0), normal_best)
+    projected = vertices - offset[:, None] * normal_best
+    return normal.take(pick, axis=0), projected
 
 
 #: faces around a vertex of more than this many faces are neighbours of each other only
@@ -147,6 +153,20 @@ def _face_neighbours(mesh: Mesh) -> sp.csr_matrix:
     ff = (low.T @ low + across + sp.identity(m, format="csr")).tocsr()
     ff.sum_duplicates()
     return ff
+
+
+def _upper_mirror(ff: sp.csr_matrix, i: np.ndarray, j: np.ndarray):
+    """Entries of the CSR pattern ``ff`` (rows ``i``, columns ``j``, (nnz,)) that a symmetric
+    kernel is computed on, (h,) positions, and the position (h,) of the mirror entry (j, i) of
+    each; on a pattern that is not symmetric (or not sorted) every entry, mirrored onto itself."""
+    nnz = ff.nnz
+    t = sp.csr_matrix((np.arange(nnz, dtype=np.float64), ff.indices, ff.indptr), shape=ff.shape).T.tocsr()
+    t.sort_indices()
+    if ff.has_sorted_indices and np.array_equal(t.indptr, ff.indptr) and np.array_equal(t.indices, ff.indices):
+        half = np.flatnonzero(j >= i)
+        return half, t.data.astype(np.int64)[half]
+    every = np.arange(nnz)
+    return every, every
 
 
 def patch_radius(mesh: Mesh, config: DenoiseConfig) -> float:
@@ -190,7 +210,7 @@ def filter_normals(
     scale = mesh.median_edge_length
     normals, topo = mesh.face_normals, mesh.topology
     ef = topo.edge_faces[topo.manifold]
-    cos = np.einsum("ij,ij->i", normals[ef[:, 0]], normals[ef[:, 1]])
+    cos = np.einsum("ij,ij->i", normals.take(ef[:, 0], axis=0), normals.take(ef[:, 1], axis=0))
     # median angle > threshold  <=>  more than half the edges bend more than it
     noisy = np.mean(cos < np.cos(np.radians(config.auto_threshold_deg))) > 0.5 if len(cos) else False
     med = float(np.degrees(np.arccos(np.clip(np.median(cos[:: max(1, len(cos) // 100_000)]), -1, 1)))) if len(cos) else 0.0
@@ -206,14 +226,27 @@ def filter_normals(
     vertices, faces = denoised.vertices, denoised.faces
     m = len(faces)
     ff = _face_neighbours(denoised)
-    i, j = np.repeat(np.arange(m), np.diff(ff.indptr)), ff.indices
-    centre = vertices[faces].mean(axis=1)
-    ds2 = np.einsum("ij,ij->i", centre[i] - centre[j], centre[i] - centre[j])
-    ws = areas[j] * np.exp(-ds2 / (2.0 * (config.sigma_spatial * scale) ** 2))
+    counts = np.diff(ff.indptr)
+    i, j = np.repeat(np.arange(m), counts), ff.indices
+    centre = vertices.take(faces, axis=0).mean(axis=1)
+    apart = np.repeat(centre, counts, axis=0) - centre.take(j, axis=0)  # centre[i] - centre[j]
+    ds2 = np.einsum("ij,ij->i", apart, apart)
+    del apart
+    ws = areas.take(j) * np.exp(-ds2 / (2.0 * (config.sigma_spatial * scale) ** 2))
+    # the normal term is symmetric in (i, j) and so is the pattern: it is computed on the
+    # upper triangle (and diagonal) alone and mirrored, and the matrix is built once
+    half, mirror = _upper_mirror(ff, i, j)
+    hi, hj = i[half], j[half]
+    lower = j[half] > hi
+    kernel = sp.csr_matrix((ws.copy(), ff.indices, ff.indptr), shape=(m, m))
+    full = np.empty(ff.nnz)
     for _ in range(config.normal_iterations):
-        dn2 = np.einsum("ij,ij->i", normals[i] - normals[j], normals[i] - normals[j])
-        w = ws * np.exp(-dn2 / (2.0 * config.sigma_normal**2))
-        normals = sp.csr_matrix((w, ff.indices, ff.indptr), shape=(m, m)) @ normals
+        d = normals.take(hi, axis=0) - normals.take(hj, axis=0)
+        e = np.exp(-np.einsum("ij,ij->i", d, d) / (2.0 * config.sigma_normal**2))
+        full[half] = e
+        full[mirror[lower]] = e[lower]
+        np.multiply(ws, full, out=kernel.data)
+        normals = kernel @ normals
         normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
     info["filtered_median_dihedral_deg"] = _median_dihedral(denoised, normals)
     return denoised, normals, info

@@ -74,7 +74,7 @@ def _ball(mesh: Mesh, radius, vnormal):
     radius = ball_radius(mesh, radius)
     pairs = cKDTree(mesh.vertices).query_pairs(radius, output_type="ndarray")
     vn = vnormal.astype(np.float32)
-    other_sheet = np.einsum("ij,ij->i", vn[pairs[:, 0]], vn[pairs[:, 1]]) < 0
+    other_sheet = np.einsum("ij,ij->i", vn.take(pairs[:, 0], axis=0), vn.take(pairs[:, 1], axis=0)) < 0
     suspect = np.unique(pairs[other_sheet].reshape(-1))
     walked = _walk(mesh, suspect, 64, radius).tocoo() if len(suspect) else None
     return pairs, suspect, walked
@@ -143,7 +143,7 @@ def _walk(mesh: Mesh, starts, steps, radius):
         cand.eliminate_zeros()
         if radius is not None and cand.nnz:
             rows = starts[np.repeat(np.arange(k), np.diff(cand.indptr))]
-            d = vertices[cand.indices] - vertices[rows]
+            d = vertices.take(cand.indices, axis=0) - vertices.take(rows, axis=0)
             cand.data[np.einsum("ij,ij->i", d, d) > radius * radius] = 0.0
             cand.eliminate_zeros()
         if cand.nnz == 0:

@@ -301,7 +301,7 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     """
     label = label.copy()
     nb = topo.neighbour
-    centre = vertices[faces].mean(axis=1)
+    centre = vertices.take(faces, axis=0).mean(axis=1)
     max_cos = np.cos(np.radians(config.guard_angle_deg))
     for it in range(config.rectify_iterations):
         if it % 4 == 0:
@@ -318,8 +318,9 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
             break
         cands = np.concatenate([label[border, None], nbl[border]], axis=1)  # (b, 4): own, then neighbours
         c = np.maximum(cands, 0)
-        dist = np.einsum("bj,bcj->bc", centre[border], normal[c]) - offset[c]
-        facing = np.abs(np.einsum("bj,bcj->bc", normals[border], normal[c]))
+        normal_c = normal.take(c, axis=0)  # (b, 4, 3)
+        dist = np.einsum("bj,bcj->bc", centre.take(border, axis=0), normal_c) - offset[c]
+        facing = np.abs(np.einsum("bj,bcj->bc", normals.take(border, axis=0), normal_c))
         data = (dist / sigma) ** 2 + config.rectify_normal_weight * (1.0 - facing) / (1.0 - max_cos)
         data = np.where(planar[c], data, config.outlier_cost)
         same = (nbl[border][:, None, :] == cands[:, :, None]).sum(axis=2)
@@ -351,7 +352,7 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
     from scipy.sparse.csgraph import connected_components
 
     r = int(label.max()) + 1
-    centre = vertices[faces].mean(axis=1)
+    centre = vertices.take(faces, axis=0).mean(axis=1)
     # normals agree within twice the guard angle: on noisy meshes the filtered normals of one plane spread wide
     angle = 2.0 * config.guard_angle_deg
     floor = config.rectify_sigma_factor * scale
@@ -360,7 +361,7 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
     # a host has a dominant plane (two levels of a step: the larger holds half or so)
     host_ok = (share >= config.split_host_share) & (count >= config.guard_min_faces)
     sigma = float(np.hypot(floor, noise))
-    dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
+    dist = np.einsum("ij,ij->i", centre, normal.take(label, axis=0)) - offset[label]
     out = host_ok[label] & (np.abs(dist) > config.split_sigmas * sigma)
     if not out.any():
         return label, value
