@@ -137,17 +137,25 @@ def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
 
 
 def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None,
-                      noise: float = 0.0):
+                      noise: float = 0.0, dominant: np.ndarray | None = None):
     """Class (k,) of every segment, indices into :data:`CLASSES`, and the roof rules.
 
     lowest : (k,) the lowest point of every segment (default its centre's height)
     noise  : the mesh's noise level (:func:`noise_level`)
+    dominant : (k, 3) the segments' dominant normals (:func:`noise_level`): a
+        segment faces up, and is no wall, only when both its plane and its
+        dominant normal do (the least-squares plane of a noisy 1 m parapet strip
+        leans 10-15° off vertical through the bent faces at its foot; a tree
+        crown's side may have a mode that is less steep than its plane)
 
     Returns ``(classes, rules)``: ``rules`` maps each roof rule's name to a
     (k,) bool array, True where the segment passes it (a roof passes all).
     """
     k = len(planes.area)
     nz = planes.normal[:, 2]
+    if dominant is not None:  # the steeper of the two normals
+        dz = dominant[:, 2] * np.sign(np.einsum("ij,ij->i", dominant, planes.normal))
+        nz = np.where(np.abs(dz) < np.abs(nz), dz, nz)
     zmin, zmax = z_range
     cls = np.full(k, OTHER, dtype=np.int64)
     up = nz >= np.cos(np.radians(config.max_tilt_deg))
@@ -217,7 +225,8 @@ def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config
 
 def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None = None, *,
                       angle_deg: float = 30.0, sigmas: float = 3.0, spread_deg: float = 20.0,
-                      min_share: float = 0.5, min_area_edges: float = 4.0) -> np.ndarray:
+                      min_share: float = 0.5, min_area_edges: float = 4.0,
+                      planarity: tuple[float, float, float] | None = None) -> np.ndarray:
     """Labels (m,) 0..k'-1 where the faces that lie off their segment's plane and
     face away from it have left it, as segments of their own.
 
@@ -235,7 +244,12 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     merging gave to a roof slope is not part of that slope (with it, the
     slope's RMS distance fails the planarity rule, and the slope is lost).
     The noise level is the segments' robust one with a floor of a tenth of
-    the median edge.  Old segments keep their ids; new ones follow.
+    the median edge.  ``planarity`` = (sigmas, edge factor, cap), the
+    planarity rule's tolerance (``max_rms_sigmas`` noise levels or
+    ``max_rms_factor`` edges, at most ``max_rms``): faces farther than it
+    leave whichever way they face (a parapet's cap, a coarse mesh's strip of
+    faces too narrow for the merging's split to take it out).
+    Old segments keep their ids; new ones follow.
     """
     label = np.asarray(labels)
     normals = mesh.face_normals if normals is None else normals
@@ -248,8 +262,11 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
                                                        floor=floor)
     dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
     facing = np.einsum("ij,ij->i", normals, normal[label])
-    off = (share >= min_share)[label] & (np.abs(dist) > sigmas * np.hypot(sigma, floor))
-    off &= facing < np.cos(np.radians(angle_deg))
+    away = facing < np.cos(np.radians(angle_deg))
+    if planarity is not None:
+        rms_sigmas, rms_factor, rms_max = planarity
+        away |= np.abs(dist) > min(max(rms_sigmas * sigma, rms_factor * mesh.median_edge_length), rms_max)
+    off = (share >= min_share)[label] & (np.abs(dist) > sigmas * np.hypot(sigma, floor)) & away
     if not off.any():
         return label
     nb = mesh.topology.neighbour
@@ -271,14 +288,19 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     return out
 
 
-def noise_level(mesh: Mesh, labels: np.ndarray, normals: np.ndarray, angle_deg: float) -> float:
-    """The mesh's noise level: the median over its segments of the faces' median
+def noise_level(mesh: Mesh, labels: np.ndarray, normals: np.ndarray, angle_deg: float) -> tuple[float, np.ndarray]:
+    """The mesh's noise level and the segments' dominant normals (k, 3).
+
+    The noise level is the median over the segments of the faces' median
     absolute deviation from their robust plane, x 1.4826
     (:func:`rooftops.core.planes.robust_planes`); segments that are no planes
-    (tree crowns) do not count."""
+    (tree crowns) do not count.  The dominant normal is the mode of a
+    segment's face normals (mean shift), which the bent faces along its border
+    do not tilt as they tilt the least-squares plane."""
     k = int(labels.max()) + 1
     centres = mesh.vertices[mesh.faces].mean(axis=1)
-    return float(robust_planes(labels, k, mesh.face_moments, normals, centres, angle_deg, iterations=0)[5])
+    dominant, _, _, _, _, sigma = robust_planes(labels, k, mesh.face_moments, normals, centres, angle_deg, iterations=0)
+    return float(sigma), dominant
 
 
 def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: float, config: RoofConfig,
@@ -420,8 +442,8 @@ def find_roof_planes(
     z_range = (float(z.min()), float(z.max()))
     lowest = np.full(k, np.inf)
     np.minimum.at(lowest, label, vertices[faces, 2].min(axis=1))
-    noise = noise_level(mesh, label, normals, config.max_normal_spread_deg)
-    cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise)
+    noise, dominant = noise_level(mesh, label, normals, config.max_normal_spread_deg)
+    cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise, dominant)
     plane_of_segment = join_planes(cls, seg, adj, scale, config, noise)
     face_plane = plane_of_segment[label]
     p = int(plane_of_segment.max()) + 1

@@ -136,7 +136,8 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
     progress.stage("roof planes")
     roof = config.roof
     kept_label = release_off_plane(denoised, kept_label, normals, angle_deg=roof.release_angle_deg,
-                                   sigmas=roof.release_sigmas, spread_deg=roof.max_normal_spread_deg)
+                                   sigmas=roof.release_sigmas, spread_deg=roof.max_normal_spread_deg,
+                                   planarity=(roof.max_rms_sigmas, roof.max_rms_factor, roof.max_rms))
     planes = segment_planes(denoised, kept_label)
     order, kept_label = _by_area(planes.area, kept_label)
     roofs = find_roof_planes(denoised, kept_label, normals=normals, **asdict(config.roof))
