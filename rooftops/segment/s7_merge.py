@@ -32,6 +32,7 @@ regions of their own (:func:`split_outliers`).
 from __future__ import annotations
 
 import heapq
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -149,7 +150,7 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
 
     adj: list[dict] = [dict() for _ in range(r)]
     for a, b, L, s, c in zip(ri.tolist(), rj.tolist(), length.tolist(), vsum.tolist(), vcount.tolist()):
-        rec = [L, np.array(s), c]
+        rec = [L, s, c]  # boundary length, curvature sum (2,) as a list, count
         adj[a][b] = rec
         adj[b][a] = rec
 
@@ -159,13 +160,18 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     alive = np.ones(r, dtype=bool)
     version = np.zeros(r, dtype=np.int64)
     normal, _, rms = plane_fit(mom.area, mom.first, mom.second)
+    # the heap's weights in plain floats (numpy scalars cost microseconds each, and the
+    # heap sees hundreds of thousands of pairs on a fine noisy mesh)
+    val, per, area_l = value.tolist(), perimeter.tolist(), mom.area.tolist()
 
     def weight(i, j, rec):
         L, s, c = rec
-        cij = s / max(c, 1.0)
-        dc = np.linalg.norm(value[i] - cij) + np.linalg.norm(value[j] - cij)
-        n_ij = 1.0 - L / (2.0 * max(min(perimeter[i], perimeter[j]), 1e-300))
-        s_ij = min(1.0, min(mom.area[i], mom.area[j]) / a_ref) if a_ref > 0 else 1.0
+        c = max(c, 1.0)
+        c0, c1 = s[0] / c, s[1] / c
+        (a0, a1), (b0, b1) = val[i], val[j]
+        dc = math.sqrt((a0 - c0) ** 2 + (a1 - c1) ** 2) + math.sqrt((b0 - c0) ** 2 + (b1 - c1) ** 2)
+        n_ij = 1.0 - L / (2.0 * max(min(per[i], per[j]), 1e-300))
+        s_ij = min(1.0, min(area_l[i], area_l[j]) / a_ref) if a_ref > 0 else 1.0
         return dc * n_ij * s_ij
 
     def off_plane(j, i):
@@ -206,10 +212,14 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
 
     def absorb(i, j):
         """Merge region j into i."""
-        a_i, a_j = mom.area[i], mom.area[j]
-        value[i] = (value[i] * a_i + value[j] * a_j) / max(a_i + a_j, 1e-300)
+        a_i, a_j = area_l[i], area_l[j]
+        total = max(a_i + a_j, 1e-300)
+        val[i] = [(val[i][0] * a_i + val[j][0] * a_j) / total, (val[i][1] * a_i + val[j][1] * a_j) / total]
+        value[i] = val[i]
         L_ij = adj[i][j][0]
-        perimeter[i] = perimeter[i] + perimeter[j] - 2.0 * L_ij
+        per[i] = per[i] + per[j] - 2.0 * L_ij
+        perimeter[i] = per[i]
+        area_l[i] = a_i + a_j
         mom.area[i] += a_j
         mom.first[i] += mom.first[j]
         mom.second[i] += mom.second[j]
@@ -220,7 +230,7 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
             del adj[k][j]
             if k in adj[i]:
                 old = adj[i][k]
-                merged = [old[0] + rec[0], old[1] + rec[1], old[2] + rec[2]]
+                merged = [old[0] + rec[0], [old[1][0] + rec[1][0], old[1][1] + rec[1][1]], old[2] + rec[2]]
             else:
                 merged = rec
             adj[i][k] = merged
