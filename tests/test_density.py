@@ -1,0 +1,56 @@
+"""The same buildings at other densities and noise levels give the same roof planes (issue 15).
+
+Every archetype is meshed unevenly at two boundary spacings (median edges of about
+20-27 cm with 3 cm of Gaussian vertex noise, 40-55 cm with 1 and 3 cm), segmented with the
+defaults and scored per plane.  The thresholds come from what the mesh shows (its
+median edge, the noise measured on it), so no setting is tuned per density.  Denser
+meshes (5-10 cm edges, 100k-600k faces) are in ``benchmarks/peers.py`` (density group)
+and ``benchmarks/real_roofs.py --edges 0.07 --noise 0.02``.
+
+Known limits, strict xfails (they fail today and must be looked at when they pass):
+the dormer's 2.8 m² slopes at 52 cm edges are under the 20 edge² the area rule asks
+of a plane (5.3 m²); at 21 cm edges they hold about 50 triangles and one of the four
+is taken in at 3 cm noise (two are split at 1 cm, which is left out here: meshes that
+the noise test calls clean are not filtered and take 20-40 s at that density); the
+flat roof's 0.3 m parapet cap, one triangle wide at 27 cm edges, passes as a plane at
+3 cm noise.
+"""
+
+import numpy as np
+import pytest
+
+from rooftops.config import EvaluateConfig
+from rooftops.core.topology import face_normals
+from rooftops.evaluate.metrics import plane_scores
+from rooftops.segment.pipeline import segment_mesh
+from rooftops.synth.buildings import ARCHETYPES, building_polygons
+from rooftops.synth.polymesh import mesh_polygons
+
+SETTINGS = [(0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
+KNOWN = {("dormer", 1.15, 0.01): "dormer slopes under the area rule's 20 edge²",
+         ("dormer", 1.15, 0.03): "dormer slopes under the area rule's 20 edge²",
+         ("dormer", 0.6, 0.03): "a dormer slope taken in at 21 cm edges",
+         ("flat", 0.6, 0.03): "the parapet cap passes as a plane"}
+
+
+def _cases():
+    for a in ARCHETYPES:
+        for spacing, noise in SETTINGS:
+            reason = KNOWN.get((a, spacing, noise))
+            marks = [pytest.mark.xfail(reason=reason, strict=True)] if reason else []
+            yield pytest.param(a, spacing, noise, marks=marks, id=f"{a}-{spacing}-{noise}")
+
+
+@pytest.mark.parametrize("archetype, spacing, noise", list(_cases()))
+def test_same_planes_at_every_density(archetype, spacing, noise):
+    polys, n_planes, _ = building_polygons(archetype, margin=3.0)
+    v, f, face_poly = mesh_polygons(polys, spacing, seed=0, uneven=True)
+    plane = np.array([p.plane for p in polys])[face_poly]
+    noisy = v + np.random.default_rng(1).normal(scale=noise, size=v.shape)
+    seg = segment_mesh(noisy, f)
+    _, area = face_normals(v, f)
+    ev = EvaluateConfig()
+    s = plane_scores(plane, seg.roof_plane, area, overlap=ev.overlap, relation=ev.relation,
+                     large_plane_area=ev.large_plane_area)
+    assert s["n_truth"] == n_planes
+    assert s["tp"] == s["n_pred"] == n_planes, (seg.params["resolved"]["median_edge_length"], s["relations"])
