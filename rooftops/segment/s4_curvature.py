@@ -92,7 +92,7 @@ def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourh
     """
     n = len(mesh.vertices)
     if neighbourhood == "ring":
-        return _walk(mesh, np.arange(n), rings, None)
+        return _rings(mesh, np.arange(n), rings)
     pairs, suspect, walked = _ball(mesh, radius, vnormal)
     keep = np.ones(n, dtype=bool)
     keep[suspect] = False
@@ -125,13 +125,10 @@ def neighbourhood_sums(
     return out
 
 
-def _walk(mesh: Mesh, starts, steps, radius):
-    """Rows ``starts`` of the neighbourhood matrix by a breadth-first walk
-    along mesh edges, each step masked to the ball of ``radius`` (or
-    unmasked for n-rings, radius None).  Returns a (len(starts), n) matrix.
-    """
-    vertices = mesh.vertices
-    n = len(vertices)
+def _rings(mesh: Mesh, starts, steps):
+    """Rows ``starts`` of the ``steps``-ring neighbourhood matrix, (len(starts), n),
+    by a breadth-first walk along mesh edges in sparse set algebra."""
+    n = len(mesh.vertices)
     k = len(starts)
     adj = vertex_adjacency(mesh.topology.edges, n).astype(np.float32)
     reached = sp.csr_matrix((np.ones(k, dtype=np.float32), (np.arange(k), starts)), shape=(k, n))
@@ -141,17 +138,117 @@ def _walk(mesh: Mesh, starts, steps, radius):
         cand.data[:] = 1.0
         cand = (cand - cand.multiply(reached)).tocsr()
         cand.eliminate_zeros()
-        if radius is not None and cand.nnz:
-            rows = starts[np.repeat(np.arange(k), np.diff(cand.indptr))]
-            d = vertices.take(cand.indices, axis=0) - vertices.take(rows, axis=0)
-            cand.data[np.einsum("ij,ij->i", d, d) > radius * radius] = 0.0
-            cand.eliminate_zeros()
         if cand.nnz == 0:
             break
         reached = (reached + cand).tocsr()
         frontier = cand
     reached.data[:] = 1.0
     return reached
+
+
+#: :func:`_walk` walks a block of starts at a time, its table of the block's
+#: (start, vertex) pairs about this many entries (int32, 64 MiB)
+WALK_BLOCK = 1 << 24
+
+
+def _walk(mesh: Mesh, starts, steps, radius):
+    """Rows ``starts`` of the geodesic neighbourhood matrix by a breadth-first
+    walk along mesh edges, each step masked to the ball of ``radius``.
+    Returns a (len(starts), n) CSR matrix of ones, indices sorted.
+
+    Row s holds the vertices reached from ``starts[s]`` in at most ``steps``
+    edges through vertices u with ``|x_u - x_start|² <= radius²`` (Euclidean,
+    from the start).  The walk is vectorised over a block of starts at a time:
+    its state is the frontier of (start, vertex) pairs as keys
+    ``local start * (n + 1) + vertex``, and a dense int32 table over the
+    block's keys (about :data:`WALK_BLOCK` entries) marks the pairs already seen
+    (reached, or cut by the ball), so that each pair is tested once.  The
+    frontier is expanded through an (n, width) neighbour table, each vertex
+    through as many columns as it has neighbours (the frontier grouped by
+    degree); column n of the seen table is the always-seen target of the
+    padding, and vertices of more neighbours than the width take the rest
+    from the CSR adjacency.  It walks on the vertices relabelled cell by cell
+    of a grid of cells of ``radius``, so that a ball's pairs lie in a few runs
+    of the seen table.
+    """
+    n = len(mesh.vertices)
+    k = len(starts)
+    width = n + 1
+    if not k or not n:
+        return sp.csr_matrix((k, n), dtype=np.float32)
+    # the walk runs on the vertices relabelled cell by cell of a grid of cells of the
+    # radius, so that a ball's vertices lie in a few runs of the labels (and of the table)
+    cell = np.floor((mesh.vertices - mesh.vertices.min(axis=0)) / (radius if radius > 0 else 1.0))
+    label = np.lexsort(cell.T[::-1])  # new label -> vertex
+    rank = np.empty(n, dtype=np.int64)
+    rank[label] = np.arange(n)
+    vertices = mesh.vertices.take(label, axis=0)
+    starts = rank.take(np.asarray(starts, dtype=np.int64))
+    adj = vertex_adjacency(rank.take(mesh.topology.edges), n)
+    indptr, indices = adj.indptr.astype(np.int64), adj.indices.astype(np.int64)
+    degree = np.diff(indptr)
+    # the neighbour table: u - v for the first `wide` neighbours u of v, padding n - v
+    wide = int(min(degree.max(), 2 * np.ceil(degree.mean())))
+    col = np.arange(wide)
+    at = np.minimum(indptr[:-1, None] + col, max(len(indices) - 1, 0))
+    table = (np.where(col >= degree[:, None], n, indices[at] if len(indices) else n) - np.arange(n)[:, None]).astype(np.int32)
+    del at
+    more = degree > wide  # vertices with neighbours beyond the table
+    cap = np.minimum(degree, wide).astype(np.int16)  # the table's columns each vertex uses
+    widths = np.unique(cap).astype(np.int64)
+    block = max(1, min(k, WALK_BLOCK // width))
+    seen = np.zeros(block * width, dtype=np.int32)  # 0: unseen
+    seen[n::width] = 1
+    r2 = radius * radius
+    parts = []
+    for lo in range(0, k, block):
+        own = starts[lo:lo + block]
+        frontier = np.arange(len(own), dtype=np.int64) * width + own
+        fv = own
+        seen[frontier] = 1
+        touched, reached = [frontier], [frontier]
+        for _ in range(steps):
+            if not len(frontier):
+                break
+            # the frontier grouped by its vertices' degree, each group through its width of the table
+            fd = cap.take(fv)
+            order = np.argsort(fd, kind="stable")
+            bounds = np.searchsorted(fd.take(order), np.append(widths, widths[-1] + 1))
+            sizes = np.diff(bounds) * widths
+            cand = np.empty(int(sizes.sum()), dtype=np.int64)
+            for w, a, b, at in zip(widths, bounds[:-1], bounds[1:], np.cumsum(sizes) - sizes):
+                if b > a:
+                    o = order[a:b]
+                    np.add(table.take(fv.take(o), axis=0)[:, :w], frontier.take(o)[:, None],
+                           out=cand[at:at + (b - a) * w].reshape(b - a, w))
+            over = np.flatnonzero(more[fv])
+            if len(over):
+                v = fv[over]
+                count = degree[v] - wide
+                ends = np.cumsum(count)
+                at = np.repeat(indptr[v] + wide - ends + count, count) + np.arange(int(ends[-1]))
+                cand = np.concatenate([cand, np.repeat(frontier[over] - v, count) + indices[at]])
+            # (index arrays, not boolean masks: those branch on every element)
+            cand = cand.take(np.flatnonzero(seen.take(cand) == 0))
+            # one of each pair: where the scatter of the positions is read back
+            mark = np.arange(2, len(cand) + 2, dtype=np.int32)
+            seen[cand] = mark
+            cand = cand.take(np.flatnonzero(seen.take(cand) == mark))
+            touched.append(cand)
+            local, u = np.divmod(cand, width)
+            d = vertices.take(u, axis=0) - vertices.take(own.take(local), axis=0)
+            inside = np.flatnonzero(~(np.einsum("ij,ij->i", d, d) > r2))
+            frontier, fv = cand.take(inside), u.take(inside)
+            reached.append(frontier)
+        seen[np.concatenate(touched)] = 0
+        local, u = np.divmod(np.concatenate(reached), width)
+        parts.append(np.sort((local + lo) * width + label.take(u)))  # in the mesh's labels
+    keys = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+    rows, cols = np.divmod(keys, width)
+    index = np.int32 if max(len(keys), n) < 2**31 else np.int64
+    indptr_out = np.zeros(k + 1, dtype=index)
+    np.cumsum(np.bincount(rows, minlength=k), out=indptr_out[1:])
+    return sp.csr_matrix((np.ones(len(keys), dtype=np.float32), cols.astype(index), indptr_out), shape=(k, n))
 
 
 def _sym6(vectors: np.ndarray, weight: np.ndarray) -> np.ndarray:
