@@ -160,7 +160,7 @@ def main() -> None:
     parser.add_argument("--reliable", type=float, default=0.9, help="detection rate that counts as reliable")
     parser.add_argument("--margin", type=float, default=0.3, help="ground apron around the building, metres")
     parser.add_argument("--set", action="append", default=[], help="segmentation override key=value")
-    parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "figures" / "small_planes.png")
+    parser.add_argument("--plot", type=Path, default=ROOT / "docs" / "img" / "small_planes.png")
     parser.add_argument("--json", type=Path, help="write every figure here")
     args = parser.parse_args()
     start = time.perf_counter()
