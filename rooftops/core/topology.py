@@ -147,3 +147,24 @@ def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarra
     vsum = np.stack([np.bincount(inv, weights=vertex_value[ends, d].sum(axis=1)) for d in range(vertex_value.shape[1])], axis=1)
     vcount = np.bincount(inv) * 2.0
     return uniq // r, uniq % r, length, vsum, vcount, perimeter
+
+
+def face_components(neighbour: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """(m,) component id per face, 0..c-1, of the faces with ``group`` >= 0 joined across
+    their edges to neighbours of the same group; -1 where ``group`` < 0.
+
+    neighbour : (m, 3) face across each edge (-1 on borders), :attr:`Topology.neighbour`
+    group     : (m,) int; ids are numbered by their lowest face.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    m = len(group)
+    f, e = np.nonzero(neighbour >= 0)
+    g = neighbour[f, e]
+    link = (group[f] >= 0) & (group[f] == group[g])
+    graph = sp.coo_matrix((np.ones(int(link.sum())), (f[link], g[link])), shape=(m, m))
+    _, comp = connected_components(graph, directed=False)
+    inside = group >= 0
+    out = np.full(m, -1, dtype=np.int64)
+    out[inside] = np.unique(comp[inside], return_inverse=True)[1]
+    return out

@@ -52,7 +52,7 @@ from scipy.sparse.csgraph import connected_components
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
 from rooftops.core.planes import Moments, plane_fit, robust_planes, weighted_median
-from rooftops.core.topology import region_boundaries
+from rooftops.core.topology import face_components, region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
 
@@ -170,7 +170,7 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
     raised = planes.centre[:, 2] - ground_z >= config.min_height_above_ground
     # planarity against the mesh's noise level (a tree crown's facets are metres off a plane)
-    flat = planes.rms <= min(max(config.max_rms_sigmas * noise, config.max_rms_factor * scale), config.max_rms)
+    flat = planes.rms <= planarity_tolerance(config.max_rms_sigmas, config.max_rms_factor, config.max_rms, noise, scale)
     rules = {"faces up": up, "area": big, "width": wide, "normal spread": planar, "planarity": flat, "height": raised,
              "not ground": ~ground}
     roof = np.logical_and.reduce(list(rules.values()))
@@ -223,6 +223,12 @@ def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config
     return part & ok[np.maximum(comp, 0)]
 
 
+def planarity_tolerance(rms_sigmas: float, rms_factor: float, rms_max: float, noise: float, scale: float) -> float:
+    """The planarity rule's distance (m): ``rms_sigmas`` noise levels or ``rms_factor`` median
+    edges (``scale``), whichever is larger, never above ``rms_max``."""
+    return min(max(rms_sigmas * noise, rms_factor * scale), rms_max)
+
+
 def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None = None, *,
                       angle_deg: float = 30.0, sigmas: float = 3.0, spread_deg: float = 20.0,
                       min_share: float = 0.5, min_area_edges: float = 4.0,
@@ -264,19 +270,11 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     facing = np.einsum("ij,ij->i", normals, normal[label])
     away = facing < np.cos(np.radians(angle_deg))
     if planarity is not None:
-        rms_sigmas, rms_factor, rms_max = planarity
-        away |= np.abs(dist) > min(max(rms_sigmas * sigma, rms_factor * mesh.median_edge_length), rms_max)
+        away |= np.abs(dist) > planarity_tolerance(*planarity, sigma, mesh.median_edge_length)
     off = (share >= min_share)[label] & (np.abs(dist) > sigmas * np.hypot(sigma, floor)) & away
     if not off.any():
         return label
-    nb = mesh.topology.neighbour
-    f, e = np.nonzero(nb >= 0)
-    g = nb[f, e]
-    link = off[f] & off[g] & (label[f] == label[g])
-    m = len(label)
-    _, comp = connected_components(sp.coo_matrix((np.ones(int(link.sum())), (f[link], g[link])), shape=(m, m)),
-                                   directed=False)
-    _, new = np.unique(comp[off], return_inverse=True)
+    new = face_components(mesh.topology.neighbour, np.where(off, label, -1))[off]
     area = np.bincount(new, weights=mesh.face_areas[off])
     big = area >= min_area_edges * mesh.median_edge_length**2
     if not big.any():

@@ -40,7 +40,7 @@ import numpy as np
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
 from rooftops.core.planes import Moments, plane_fit, robust_planes
-from rooftops.core.topology import region_boundaries
+from rooftops.core.topology import face_components, region_boundaries
 
 
 @dataclass(frozen=True)
@@ -358,8 +358,6 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
     neighbour.  Bands of bent faces at creases lie on the plane and stay.
     Returns labels and values (new regions take their host's value).
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
 
     r = int(label.max()) + 1
     centre = vertices.take(faces, axis=0).mean(axis=1)
@@ -377,15 +375,9 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
         return label, value
     # components of off-plane faces, within one region and on one side of its plane
     nb = topo.neighbour
-    f, k = np.nonzero(nb >= 0)
-    g = nb[f, k]
-    side = np.sign(dist)
-    link = out[f] & out[g] & (label[f] == label[g]) & (side[f] == side[g])
     m = len(label)
-    _, comp = connected_components(sp.coo_matrix((np.ones(int(link.sum())), (f[link], g[link])), shape=(m, m)), directed=False)
-    comp = np.where(out, comp, -1)
-    cid, comp_o = np.unique(comp[out], return_inverse=True)
-    c = len(cid)
+    comp_o = face_components(nb, np.where(out, 2 * label + (dist > 0), -1))[out]
+    c = int(comp_o.max()) + 1
     cface = np.full(m, -1)
     cface[out] = comp_o
     area = np.bincount(comp_o, weights=face_moments.area[out], minlength=c)
