@@ -123,3 +123,39 @@ def test_a_wall_strip_leaves_the_roof_slope_it_was_merged_into(noise):
     assert area[~on_roof & (out == 1)].sum() >= 0.8 * area[~on_roof].sum()
     # off: nothing changes
     assert np.array_equal(release_off_plane(mesh, one, angle_deg=0.0), one)
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.03])
+def test_the_walls_of_a_box_leave_its_top_one_segment_per_side(noise):
+    """A 4 x 3.6 m box, 1 m tall, whose top took in its four walls (Berlin 223c804e at
+    25 cm edges: its 14 m² top held under half of such a segment, which no rule could
+    then call a roof): the walls leave, one new segment per side (walls, not one
+    crumpled piece), and the top keeps its faces."""
+    from rooftops.core.mesh import Mesh
+    from rooftops.roofs.planes import release_off_plane
+    from rooftops.segment.s2_denoise import filter_normals
+
+    x, y, h = 4.0, 3.6, 1.0
+    corners = np.array([[0, 0], [x, 0], [x, y], [0, y]], float)
+    polys = [Polygon(np.c_[corners, np.full(4, h)], "roof", np.array([0, 0, 1.0]), 0, [])]
+    for i in range(4):
+        a, b = corners[i], corners[(i + 1) % 4]
+        quad = np.array([[*a, 0], [*b, 0], [*b, h], [*a, h]], float)
+        out = np.cross(quad[1] - quad[0], [0, 0, 1.0])
+        polys.append(Polygon(quad, "wall", out / np.linalg.norm(out), -1, []))
+    v, f, face_poly = mesh_polygons(polys, 0.25, seed=1, uneven=True)
+    v = v + np.random.default_rng(0).normal(scale=noise, size=v.shape)
+    mesh, normals, _ = filter_normals(Mesh(v, f))
+    one = np.zeros(len(f), dtype=np.int64)
+    out = release_off_plane(mesh, one, normals)
+    area = mesh.face_areas
+    top = face_poly == 0
+    assert area[top & (out == 0)].sum() >= 0.95 * area[top].sum()
+    sides = []
+    for i in range(1, 5):
+        wall = face_poly == i
+        labels, weight = np.unique(out[wall], return_counts=True)
+        main = labels[np.argmax(weight)]
+        assert main != 0 and area[wall & (out == main)].sum() >= 0.7 * area[wall].sum()
+        sides.append(main)
+    assert len(set(sides)) == 4

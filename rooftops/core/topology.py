@@ -149,17 +149,18 @@ def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarra
     return uniq // r, uniq % r, length, vsum, vcount, perimeter
 
 
-def face_components(neighbour: np.ndarray, group: np.ndarray) -> np.ndarray:
+def face_components(neighbour: np.ndarray, group: np.ndarray, joins: np.ndarray | None = None) -> np.ndarray:
     """(m,) component id per face, 0..c-1, of the faces with ``group`` >= 0 joined across
     their edges to neighbours of the same group; -1 where ``group`` < 0.
 
     neighbour : (m, 3) face across each edge (-1 on borders), :attr:`Topology.neighbour`
     group     : (m,) int; ids are numbered by their lowest face.
+    joins     : (m, 3) bool, whether each edge may join its two faces (None: every edge)
     """
     from scipy.sparse.csgraph import connected_components
 
     m = len(group)
-    f, e = np.nonzero(neighbour >= 0)
+    f, e = np.nonzero(neighbour >= 0 if joins is None else (neighbour >= 0) & joins)
     g = neighbour[f, e]
     link = (group[f] >= 0) & (group[f] == group[g])
     graph = sp.coo_matrix((np.ones(int(link.sum())), (f[link], g[link])), shape=(m, m))

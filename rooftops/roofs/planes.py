@@ -231,7 +231,7 @@ def planarity_tolerance(rms_sigmas: float, rms_factor: float, rms_max: float, no
 
 def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None = None, *,
                       angle_deg: float = 30.0, sigmas: float = 3.0, spread_deg: float = 20.0,
-                      min_share: float = 0.5, min_area_edges: float = 4.0,
+                      min_share: float = 0.35, min_area_edges: float = 4.0,
                       planarity: tuple[float, float, float] | None = None) -> np.ndarray:
     """Labels (m,) 0..k'-1 where the faces that lie off their segment's plane and
     face away from it have left it, as segments of their own.
@@ -243,12 +243,21 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     faces within ``spread_deg`` of the dominant normal and 3 noise levels of
     the plane) holds ``min_share`` of its area keeps the faces that are within
     ``sigmas`` noise levels of that plane or face it within ``angle_deg``.
-    The others, connected within the segment, become new segments when they
-    cover ``min_area_edges`` median edges² (a speckle of a few faces stays:
-    it hardly moves the plane, and a hole would lengthen the border that the
+    The others, connected within the segment, leave when they cover
+    ``min_area_edges`` median edges² (a speckle of a few faces stays: it
+    hardly moves the plane, and a hole would lengthen the border that the
     width rule measures): a strip of wall, or the cheek of a small dormer, that the
     merging gave to a roof slope is not part of that slope (with it, the
     slope's RMS distance fails the planarity rule, and the slope is lost).
+    They leave as one new segment per piece of one orientation (neighbours
+    whose normals agree within ``angle_deg``): the four walls of a box on a
+    flat roof become four walls, which carry its top, not one crumpled
+    segment that no rule can call anything.  ``min_share`` is 0.35, not a
+    half, because such a box's 1 m walls can outweigh its top (Berlin
+    223c804e at 25 cm edges: a 14 m² top in a 33 m² segment); the tree
+    crowns of the ``street`` preset hold 12-31 % (clean and at 3 cm noise), and what
+    a crown would keep still has to be carried by walls or roofs
+    (``min_carrier_contact``).
     The noise level is the segments' robust one with a floor of a tenth of
     the median edge.  ``planarity`` = (sigmas, edge factor, cap), the
     planarity rule's tolerance (``max_rms_sigmas`` noise levels or
@@ -274,15 +283,22 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     off = (share >= min_share)[label] & (np.abs(dist) > sigmas * np.hypot(sigma, floor)) & away
     if not off.any():
         return label
-    new = face_components(mesh.topology.neighbour, np.where(off, label, -1))[off]
-    area = np.bincount(new, weights=mesh.face_areas[off])
+    nb = mesh.topology.neighbour
+    piece = face_components(nb, np.where(off, label, -1))[off]
+    area = np.bincount(piece, weights=mesh.face_areas[off])
     big = area >= min_area_edges * mesh.median_edge_length**2
     if not big.any():
         return label
-    rank = np.cumsum(big) - 1
+    moved = np.flatnonzero(off)[big[piece]]
+    # ... in pieces of one orientation: the walls of a box that a flat roof took in
+    # become walls, not one crumpled segment that no rule can call anything
+    joins = np.zeros(nb.shape, dtype=bool)
+    joins[moved] = np.einsum("ik,ijk->ij", normals[moved], normals.take(np.maximum(nb[moved], 0), axis=0)) >= np.cos(
+        np.radians(angle_deg))
+    group = np.full(len(label), -1, dtype=np.int64)
+    group[moved] = label[moved]
     out = label.copy()
-    moved = np.flatnonzero(off)[big[new]]
-    out[moved] = k + rank[new[big[new]]]
+    out[moved] = k + face_components(nb, group, joins)[moved]
     return out
 
 

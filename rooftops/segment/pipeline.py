@@ -86,12 +86,6 @@ def up_axis_hint(mesh, up: str) -> str | None:
         return (f"{abs(lean[1]):.0%} more of its surface faces one way of the {axis} axis than the other, and "
                 f"{lean[0]:.0%} up ({up}): is it {other}-up? (--up {other})")
     return None
-    facing = [float(a[np.abs(n[:, k]) > np.cos(np.radians(20.0))].sum()) / total for k in (2, 1)]  # up, y
-    if facing[1] > max(facing[0], 1.0 / 3.0):
-        other = "y" if up == "z" else "z"
-        return (f"{facing[1]:.0%} of the surface faces the {'y' if up == 'z' else 'z'} axis and {facing[0]:.0%} the up "
-                f"axis ({up}): is it {other}-up? (--up {other})")
-    return None
 
 
 def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) -> Segmentation:
