@@ -23,7 +23,6 @@ from rooftops.config import (
     json_schema,
     load_config,
     param,
-    section,
 )
 from rooftops.config.base import config_class
 

@@ -15,7 +15,6 @@ not one preset's flight plan.
 
 from __future__ import annotations
 
-import json
 
 import cv2  # noqa: F401  (before pycolmap)
 import numpy as np

@@ -197,7 +197,6 @@ def chimney(L=16.0, W=10.0, H=6.0, pitch=35.0, centre=(11.0, 2.8), size=(0.9, 0.
     ``top`` the height of its cap.
     """
     tp = np.tan(np.radians(pitch))
-    hr = H + W / 2 * tp
     fp, (south, north), n = gable(L, W, H, pitch)
     zr = lambda y: H + y * tp  # noqa: E731  south plane
     (cx, cy), (a, b) = centre, size
