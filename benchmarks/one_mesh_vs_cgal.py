@@ -4,8 +4,8 @@ The building (``SOURCE NAME``: a source of ``benchmarks/real_roofs.py`` and the 
 building id) is meshed by :func:`rooftops.synth.citymodel.labelled_mesh` at ``EDGE`` metres
 with Gaussian vertex noise of ``NOISE`` metres; CGAL region growing runs with the
 parameters ``benchmarks/peers.py`` chose on its tuning meshes (``--epsilon-f`` etc.), its
-segments pass the peers' roof filter; each method runs twice, alternately (the first
-rooftops call also pays the scikit-learn import).  Prints seconds and planes per call.
+segments pass the peers' roof filter; each method runs ``--pairs`` times (2), alternately
+(the first rooftops call also pays the scikit-learn import).  Prints seconds and planes per call.
 
     .venv/bin/python benchmarks/one_mesh_vs_cgal.py 3dbag 0503100000033964 0.07 0.02
 
@@ -38,6 +38,7 @@ def main() -> None:
     parser.add_argument("--cluster-epsilon-f", type=float, default=3.0)
     parser.add_argument("--normal-threshold", type=float, default=0.85)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--pairs", type=int, default=2, help="CGAL / rooftops pairs, alternately")
     args = parser.parse_args()
     from rooftops.synth.citymodel import labelled_mesh, read_city_buildings
 
@@ -49,7 +50,7 @@ def main() -> None:
     print(f"{found[0].name}: {len(b.faces)} faces, edge {args.edge} m, noise {args.noise} m", flush=True)
     params = {"epsilon_f": args.epsilon_f, "cluster_epsilon_f": args.cluster_epsilon_f,
               "normal_threshold": args.normal_threshold}
-    for method in ("cgal_rg", "rooftops", "cgal_rg", "rooftops"):
+    for method in ("cgal_rg", "rooftops") * args.pairs:
         t = time.perf_counter()
         label = peers.call(method, v, b.faces, params)
         dt = time.perf_counter() - t

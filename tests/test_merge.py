@@ -78,3 +78,21 @@ def test_plane_fit_from_moments_is_exact():
     n, mu, rms = plane_fit(m.area, m.first, m.second)
     assert np.allclose(rms[:2], 0, atol=1e-7)
     assert np.allclose(np.abs(n[-1]), np.abs(normals[label == 5][0]), atol=1e-9)
+
+
+def test_rectification_stops_when_its_passes_repeat(monkeypatch):
+    """A few border faces on a tie between two planes flip with every pass; the passes
+    then only repeat those two states.  On a gable at 1 % noise the merging used to run
+    every rectification to its 24-pass limit (13 robust plane fits, half the merging's
+    time); it stops at the repeat (5 fits) with the same roof planes."""
+    import rooftops.segment.s7_merge as s7
+    from rooftops.segment.pipeline import segment_mesh
+    from rooftops.synth.buildings import building_mesh
+
+    fits = []
+    fit = s7.robust_planes
+    monkeypatch.setattr(s7, "robust_planes", lambda *a, **k: fits.append(1) or fit(*a, **k))
+    b = building_mesh("gable", target_faces=40000, seed=0, noise=0.01)
+    seg = segment_mesh(b.vertices, b.faces)
+    assert len(fits) <= 8
+    assert int(seg.roof_plane.max()) + 1 == b.n_planes

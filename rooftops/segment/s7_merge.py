@@ -307,12 +307,16 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     median RMS (the noise level).  A non-planar label costs ``outlier_cost`` instead of the data
     term, so the bent bands that noisy or rounded creases leave dissolve
     into the planes beside them, and borders settle where the planes meet.
-    Plane fits are refreshed every few passes.
+    Plane fits are refreshed every few passes.  The passes stop when no
+    face moves, or when a pass returns to the labels of two passes back (all
+    border faces move at once, and a few on a tie between two planes flip
+    with every pass: the rest would only repeat the two states).
     """
     label = label.copy()
     nb = topo.neighbour
     centre = vertices.take(faces, axis=0).mean(axis=1)
     max_cos = np.cos(np.radians(config.guard_angle_deg))
+    before = None  # the labels two passes back: a pass that returns to them ends the loop
     for it in range(config.rectify_iterations):
         if it % 4 == 0:
             r = int(label.max()) + 1
@@ -341,7 +345,14 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
         move &= cost[np.arange(len(border)), best] < cost[:, 0]
         if not move.any():
             break
+        # a few faces on a tie between two planes flip back and forth with every pass
+        # (each pass moves all border faces at once): when a pass returns to the labels of
+        # two passes back, further passes only repeat the two
+        previous = label.copy()
         label[border[move]] = cands[np.arange(len(border)), best][move]
+        if before is not None and np.array_equal(label, before):
+            break
+        before = previous
     return label
 
 
