@@ -121,6 +121,7 @@ segment:
     normal_error_deg: 1.5  # the plane patches of the robust normals are as wide as a plane fit needs to have this normal error at the mesh's measured vertex noise and density (radius sqrt(2 sigma / (error sqrt(pi rho))), sigma the noise, rho vertices per m²) [deg]
     min_patch_radius_factor: 1.5  # the patch radius is at least this, x median edge length
     max_patch_radius_factor: 4.0  # the patch radius is at most this, x median edge length (a ceiling on the cost on very noisy meshes)
+    patch_spacing_factor: 0.5  # the plane patches are centred on one vertex per cell of a grid of this x the patch radius (0: a patch per vertex, the cost growing with the patch's area on noisy meshes)
     normal_iterations: 5  # bilateral normal filtering iterations after the patch normals
     sigma_spatial: 2.0  # spatial Gaussian width, as a factor of the median edge length
     sigma_normal: 0.2  # range Gaussian width on normal differences (|n_i - n_j|, 0..2)

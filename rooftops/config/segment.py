@@ -38,6 +38,10 @@ class DenoiseConfig:
     max_patch_radius_factor: float = param(4.0, min=0, exclusive_min=True, unit=EDGE,
                                            doc="the patch radius is at most this, x median edge length (a ceiling on the "
                                                "cost on very noisy meshes)")
+    patch_spacing_factor: float = param(0.5, min=0, max=1,
+                                        doc="the plane patches are centred on one vertex per cell of a grid of this "
+                                            "x the patch radius (0: a patch per vertex, the cost growing with the "
+                                            "patch's area on noisy meshes)")
     normal_iterations: int = param(5, min=0, doc="bilateral normal filtering iterations after the patch normals")
     sigma_spatial: float = param(2.0, min=0, exclusive_min=True, unit=EDGE,
                                  doc="spatial Gaussian width, as a factor of the median edge length")

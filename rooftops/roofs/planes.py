@@ -177,11 +177,12 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     # small candidates bordered mostly by neither walls nor other candidates (tree crowns) are no roofs
     carried = np.ones(k, dtype=bool)
     if roof.any():
-        carrier = roof | (cls == WALL)
+        small = planes.area < config.isolated_max_area
+        carrier = roof & _grounded(roof & small, roof, (cls == WALL) & flat, adj, k, config.min_carrier_contact)
+        carrier |= (cls == WALL) & flat
         contact = (np.bincount(adj.i, adj.length * carrier[adj.j], minlength=k)
                    + np.bincount(adj.j, adj.length * carrier[adj.i], minlength=k))
         inner = np.bincount(adj.i, adj.length, minlength=k) + np.bincount(adj.j, adj.length, minlength=k)
-        small = planes.area < config.isolated_max_area
         carried = (contact >= config.min_carrier_contact * np.maximum(inner, 1e-12)) | ~small
         roof &= carried
     rules["carried"] = carried
@@ -189,6 +190,31 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     objects = _roof_objects(cls, planes, adj, config)
     cls[objects] = OBJECT
     return cls, rules
+
+
+def _grounded(small: np.ndarray, candidate: np.ndarray, wall: np.ndarray, adj: Adjacency, k: int,
+              share: float) -> np.ndarray:
+    """(k,) bool: the roof candidates whose group stands on walls.
+
+    A group is a connected set of adjacent ``candidate`` segments (k,) bool.  A group
+    of ``small`` candidates alone stands when at least ``share`` of its outer border
+    (with the segments outside it) is on ``wall`` segments (planar walls); a group
+    holding a candidate that is not small stands anyway.  The facets of a tree crown
+    that pass as planes border each other and the crown's rough rest, which no
+    rule takes as a wall; the slopes of a garage or a dormer meet walls along their
+    eaves and gable ends.
+    """
+    _, grp = connected_components(adj.matrix(k, candidate[adj.i] & candidate[adj.j]), directed=False)
+    g = int(grp.max()) + 1
+    on_wall = np.zeros(g)
+    outer = np.zeros(g)
+    for a, b in ((adj.i, adj.j), (adj.j, adj.i)):
+        out = candidate[a] & ~(candidate[b] & (grp[b] == grp[a]))
+        np.add.at(outer, grp[a[out]], adj.length[out])
+        np.add.at(on_wall, grp[a[out & wall[b]]], adj.length[out & wall[b]])
+    large = np.bincount(grp, weights=(candidate & ~small).astype(float), minlength=g) > 0
+    stands = large | (on_wall >= share * np.maximum(outer, 1e-12))
+    return candidate & stands[grp]
 
 
 def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config: RoofConfig) -> np.ndarray:

@@ -64,63 +64,117 @@ def vertex_noise(mesh: Mesh, max_samples: int = 200_000) -> float:
     return float(1.4826 * np.median(d) / np.sqrt(1.0 + 1.0 / np.median(k)))
 
 
-def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0):
+def patch_centres(vertices: np.ndarray, spacing: float) -> np.ndarray:
+    """(c,) sorted vertex ids, one per occupied cell of a grid of ``spacing``: the
+    vertex nearest its cell's centre (ties: the lowest id)."""
+    lo = vertices.min(axis=0)
+    cell = np.floor((vertices - lo) / spacing).astype(np.int64)
+    key = np.ravel_multi_index(cell.T, tuple(cell.max(axis=0) + 1))
+    off = vertices - lo - (cell + 0.5) * spacing
+    order = np.lexsort((np.einsum("ij,ij->i", off, off), key))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = key[order[1:]] != key[order[:-1]]
+    return np.sort(order[first])
+
+
+def _patches(mesh: Mesh, centres: np.ndarray, radius: float, side: np.ndarray) -> sp.csr_matrix:
+    """(c, n) CSR of ones: row i holds the vertices of the patch of vertex ``centres[i]``: its
+    geodesic ball of ``radius`` (the KD-tree ball, or the mesh walk where the ball also
+    catches another sheet: vertices whose ``side`` normals oppose the centre's), its 1-ring
+    and itself."""
+    from scipy.spatial import cKDTree
+
+    from rooftops.segment.s4_curvature import _walk
+
+    n, c = len(mesh.vertices), len(centres)
+    pairs = cKDTree(mesh.vertices[centres]).sparse_distance_matrix(cKDTree(mesh.vertices), radius, output_type="ndarray")
+    ci, vj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    del pairs
+    sd = side.astype(np.float32)
+    suspect = np.unique(ci[np.einsum("ij,ij->i", sd.take(centres.take(ci), axis=0), sd.take(vj, axis=0)) < 0])
+    keep = np.ones(c, dtype=bool)
+    keep[suspect] = False
+    ok = keep[ci]
+    rows, cols = [ci[ok], np.arange(c)], [vj[ok], centres]
+    if len(suspect):
+        walked = _walk(mesh, centres[suspect], 64, radius).tocoo()
+        rows.append(suspect[walked.row])
+        cols.append(walked.col)
+    ring = vertex_adjacency(mesh.topology.edges, n).tocsr()[centres].tocoo()
+    rows.append(ring.row)
+    cols.append(ring.col)
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    w = sp.csr_matrix((np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(c, n))
+    w.sum_duplicates()
+    w.data[:] = 1.0
+    return w
+
+
+def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float = 0.5):
     """Robust face normals (m, 3) from the most planar nearby patch, and
     vertices (n, 3) projected onto their best patch's plane.
 
-    Every vertex has a patch: the vertices reached within ``radius`` along the
-    mesh (:func:`rooftops.segment.s4_curvature.neighbourhoods`), with its least-squares
-    plane and residual (smallest covariance eigenvalue).  Each vertex adopts,
-    among its neighbours' patches, the one with the lowest residual plus
-    squared distance of the vertex to the patch plane, and each face the
-    best of its three vertices' — near a crease that is a patch lying wholly
-    on the face's own side, so the crease stays sharp while the noise is
-    averaged over the whole patch.  Projecting every vertex onto the plane of
-    its best patch removes the noise across the surface the same way.
+    The patches are centred on a subsample of the vertices: the vertex
+    nearest the centre of each cell of a grid of ``spacing`` x ``radius``
+    (:func:`patch_centres`; one vertex in 8-12 on a noisy mesh, where a
+    patch per vertex cost tens of seconds on a 100k-face mesh and gave no
+    better normals).  A patch holds the vertices reached within ``radius``
+    along the mesh (:func:`_patches`) and its centre's 1-ring (where the triangles are larger than
+    the radius, on uneven meshes, a ball alone would hold its centre by
+    itself and no plane), with its least-squares plane and residual
+    (smallest covariance eigenvalue).  Each vertex adopts, among the
+    patches that hold it, the one with the lowest residual plus squared
+    distance of the vertex to the patch plane, and each face the best of its
+    three vertices' -- near a crease that is a patch lying wholly on the
+    face's own side, so the crease stays sharp while the noise is averaged
+    over the whole patch.  Projecting every vertex onto the plane of its
+    best patch removes the noise across the surface the same way.
     """
-    from rooftops.segment.s4_curvature import neighbourhoods
+    from rooftops.segment.s4_curvature import ball_radius
 
     vertices, faces = mesh.vertices, mesh.faces
     n = len(vertices)
     vnormal = mesh.vertex_face_matrix @ (mesh.face_normals * mesh.face_areas[:, None])
-    # the ball, and at least the 1-ring: where the triangles are larger than the radius
-    # (uneven meshes) a ball alone would hold the vertex by itself and no plane
     # which side of the surface a vertex is on, for the other-sheet test of the ball: the
     # vertex normals smoothed twice over the rings (single noisy normals flip: at a third
     # of an edge of noise half the balls would "catch another sheet" and be walked)
     vf = mesh.vertex_face_matrix
     side = vf @ (vf.T @ (vf @ (vf.T @ vnormal)))
-    w = neighbourhoods(mesh, radius, side, neighbourhood="geodesic")
-    w = (w + vertex_adjacency(mesh.topology.edges, n).astype(w.dtype)).tocsr()
-    w.data[:] = 1.0
+    radius = ball_radius(mesh, radius)
+    centres = patch_centres(vertices, spacing * radius) if spacing > 0 else np.arange(n)
+    w = _patches(mesh, centres, radius, side)
+    held = np.bincount(w.indices, minlength=n) > 0
+    if not held.all():  # vertices no patch holds (cut off by the walk) centre patches of their own
+        centres = np.union1d(centres, np.flatnonzero(~held))
+        w = _patches(mesh, centres, radius, side)
     count = np.asarray(w.sum(axis=1)).reshape(-1)
     x = vertices - vertices.mean(axis=0)
     pairs = np.einsum("ni,nj->nij", x, x).reshape(n, 9)
-    # the patch sums of x, x xᵀ and the vertex normals in one pass over the neighbourhoods
+    # the patch sums of x, x xᵀ and the vertex normals in one pass over the patches
     sums = w @ np.concatenate([x, pairs, vnormal], axis=1)
     mu = sums[:, :3] / count[:, None]
-    cov = sums[:, 3:12].reshape(n, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
+    cov = sums[:, 3:12].reshape(-1, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
     values, vectors = np.linalg.eigh(cov)
     normal, residual = vectors[:, :, 0], values[:, 0]
     # orient each patch plane along the patch's summed face normals (single
     # noisy faces may be folded over; the patch sum is not)
-    facing = sums[:, 12:]
-    normal *= np.where(np.einsum("ij,ij->i", normal, facing) < 0, -1.0, 1.0)[:, None]
-    # best patch among each vertex's neighbours (sparse row-wise argmin): the
+    normal *= np.where(np.einsum("ij,ij->i", normal, sums[:, 12:]) < 0, -1.0, 1.0)[:, None]
+    # best patch among those that hold each vertex (sparse row-wise argmin): the
     # patch residual plus the squared distance of the vertex to that plane, so
     # that a vertex keeps to patches on its own side of a crease
-    per_row = np.diff(w.indptr)
-    rows = np.repeat(np.arange(n), per_row)  # every row holds its own vertex
-    off = np.einsum("ij,ij->i", np.repeat(x, per_row, axis=0) - mu.take(w.indices, axis=0),
-                    normal.take(w.indices, axis=0))
-    cost = residual.take(w.indices) + off * off
+    held_by = w.T.tocsr()  # (n, c)
+    per_row = np.diff(held_by.indptr)
+    rows = np.repeat(np.arange(n), per_row)
+    off = np.einsum("ij,ij->i", x.take(rows, axis=0) - mu.take(held_by.indices, axis=0),
+                    normal.take(held_by.indices, axis=0))
+    cost = residual.take(held_by.indices) + off * off
     del off
     # the first minimum of each row, in one pass over the rows' runs (no sort)
-    at_min = np.flatnonzero(cost == np.repeat(np.minimum.reduceat(cost, w.indptr[:-1]), per_row))
+    at_min = np.flatnonzero(cost == np.repeat(np.minimum.reduceat(cost, held_by.indptr[:-1]), per_row))
     first = np.ones(len(at_min), dtype=bool)
     first[1:] = rows[at_min[1:]] != rows[at_min[:-1]]
     best = np.empty(n, dtype=np.int64)
-    best[rows[at_min[first]]] = w.indices[at_min[first]]
+    best[rows[at_min[first]]] = held_by.indices[at_min[first]]
     # each face takes the best of its three vertices' patches by residual plus the squared
     # distance of the face's centroid to the patch plane beyond what the noise explains
     # (3 sigma / sqrt 3): a face whose corners all lie on a crease keeps to a patch on its own side
@@ -192,6 +246,7 @@ def filter_normals(
     normal_error_deg: float = 1.5,
     min_patch_radius_factor: float = 1.5,
     max_patch_radius_factor: float = 4.0,
+    patch_spacing_factor: float = 0.5,
     normal_iterations: int = 5,
     sigma_spatial: float = 2.0,
     sigma_normal: float = 0.2,
@@ -206,7 +261,7 @@ def filter_normals(
     """
     config = DenoiseConfig(mode=mode, auto_threshold_deg=auto_threshold_deg, normal_error_deg=normal_error_deg,
                            min_patch_radius_factor=min_patch_radius_factor, max_patch_radius_factor=max_patch_radius_factor,
-                           normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal)
+                           patch_spacing_factor=patch_spacing_factor, normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal)
     scale = mesh.median_edge_length
     normals, topo = mesh.face_normals, mesh.topology
     ef = topo.edge_faces[topo.manifold]
@@ -221,7 +276,7 @@ def filter_normals(
     areas = mesh.face_areas  # of the measured faces
     radius, sigma = patch_radius(mesh, config)
     info.update(patch_radius=radius, vertex_noise=sigma)
-    normals, projected = patch_normals(mesh, radius, sigma)
+    normals, projected = patch_normals(mesh, radius, sigma, config.patch_spacing_factor)
     denoised = mesh.with_vertices(projected)
     vertices, faces = denoised.vertices, denoised.faces
     m = len(faces)

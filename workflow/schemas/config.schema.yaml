@@ -643,6 +643,15 @@ properties:
             description: the patch radius is at most this, x median edge length (a
               ceiling on the cost on very noisy meshes)
             default: 4.0
+          patch_spacing_factor:
+            type: number
+            minimum: 0
+            maximum: 1
+            $ref: '#/$defs/finite'
+            description: 'the plane patches are centred on one vertex per cell of
+              a grid of this x the patch radius (0: a patch per vertex, the cost growing
+              with the patch''s area on noisy meshes)'
+            default: 0.5
           normal_iterations:
             type: integer
             minimum: 0
