@@ -174,12 +174,13 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     rules = {"faces up": up, "area": big, "width": wide, "normal spread": planar, "planarity": flat, "height": raised,
              "not ground": ~ground}
     roof = np.logical_and.reduce(list(rules.values()))
-    # small candidates bordered mostly by neither walls nor other candidates (tree crowns) are no roofs
+    # small candidates bordered mostly by neither planar walls nor other candidates that stand
+    # on walls (tree crowns) are no roofs
     carried = np.ones(k, dtype=bool)
     if roof.any():
         small = planes.area < config.isolated_max_area
-        carrier = roof & _grounded(roof & small, roof, (cls == WALL) & flat, adj, k, config.min_carrier_contact)
-        carrier |= (cls == WALL) & flat
+        wall = (cls == WALL) & flat
+        carrier = _grounded(roof, small, wall, adj, k, config.min_carrier_contact) | wall
         contact = (np.bincount(adj.i, adj.length * carrier[adj.j], minlength=k)
                    + np.bincount(adj.j, adj.length * carrier[adj.i], minlength=k))
         inner = np.bincount(adj.i, adj.length, minlength=k) + np.bincount(adj.j, adj.length, minlength=k)
@@ -192,14 +193,14 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     return cls, rules
 
 
-def _grounded(small: np.ndarray, candidate: np.ndarray, wall: np.ndarray, adj: Adjacency, k: int,
+def _grounded(candidate: np.ndarray, small: np.ndarray, wall: np.ndarray, adj: Adjacency, k: int,
               share: float) -> np.ndarray:
     """(k,) bool: the roof candidates whose group stands on walls.
 
-    A group is a connected set of adjacent ``candidate`` segments (k,) bool.  A group
-    of ``small`` candidates alone stands when at least ``share`` of its outer border
-    (with the segments outside it) is on ``wall`` segments (planar walls); a group
-    holding a candidate that is not small stands anyway.  The facets of a tree crown
+    candidate, small, wall : (k,) bool per segment.  A group is a connected set of
+    adjacent candidates.  A group of ``small`` candidates alone stands when at least
+    ``share`` of its outer border (with the segments outside it) is on ``wall``
+    segments (planar walls); a group holding a candidate that is not small stands anyway.  The facets of a tree crown
     that pass as planes border each other and the crown's rough rest, which no
     rule takes as a wall; the slopes of a garage or a dormer meet walls along their
     eaves and gable ends.
@@ -212,7 +213,7 @@ def _grounded(small: np.ndarray, candidate: np.ndarray, wall: np.ndarray, adj: A
         out = candidate[a] & ~(candidate[b] & (grp[b] == grp[a]))
         np.add.at(outer, grp[a[out]], adj.length[out])
         np.add.at(on_wall, grp[a[out & wall[b]]], adj.length[out & wall[b]])
-    large = np.bincount(grp, weights=(candidate & ~small).astype(float), minlength=g) > 0
+    large = np.bincount(grp, weights=candidate & ~small, minlength=g) > 0
     stands = large | (on_wall >= share * np.maximum(outer, 1e-12))
     return candidate & stands[grp]
 
