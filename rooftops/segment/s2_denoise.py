@@ -79,33 +79,13 @@ def patch_centres(vertices: np.ndarray, spacing: float) -> np.ndarray:
 
 def _patches(mesh: Mesh, centres: np.ndarray, radius: float, side: np.ndarray) -> sp.csr_matrix:
     """(c, n) CSR of ones: row i holds the vertices of the patch of vertex ``centres[i]``: its
-    geodesic ball of ``radius`` (the KD-tree ball, or the mesh walk where the ball also
-    catches another sheet: vertices whose ``side`` normals oppose the centre's), its 1-ring
-    and itself."""
-    from scipy.spatial import cKDTree
+    geodesic ball of ``radius`` (:func:`rooftops.segment.s4_curvature.neighbourhoods`, the
+    other-sheet test on the ``side`` normals), its 1-ring and itself."""
+    from rooftops.segment.s4_curvature import neighbourhoods
 
-    from rooftops.segment.s4_curvature import _walk
-
-    n, c = len(mesh.vertices), len(centres)
-    pairs = cKDTree(mesh.vertices[centres]).sparse_distance_matrix(cKDTree(mesh.vertices), radius, output_type="ndarray")
-    ci, vj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    del pairs
-    sd = side.astype(np.float32)
-    suspect = np.unique(ci[np.einsum("ij,ij->i", sd.take(centres.take(ci), axis=0), sd.take(vj, axis=0)) < 0])
-    keep = np.ones(c, dtype=bool)
-    keep[suspect] = False
-    ok = keep[ci]
-    rows, cols = [ci[ok], np.arange(c)], [vj[ok], centres]
-    if len(suspect):
-        walked = _walk(mesh, centres[suspect], 64, radius).tocoo()
-        rows.append(suspect[walked.row])
-        cols.append(walked.col)
-    ring = vertex_adjacency(mesh.topology.edges, n).tocsr()[centres].tocoo()
-    rows.append(ring.row)
-    cols.append(ring.col)
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    w = sp.csr_matrix((np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(c, n))
-    w.sum_duplicates()
+    ball = neighbourhoods(mesh, radius, side, rows=centres)
+    ring = vertex_adjacency(mesh.topology.edges, len(mesh.vertices)).tocsr()[centres]
+    w = (ball + ring.astype(np.float32)).tocsr()
     w.data[:] = 1.0
     return w
 

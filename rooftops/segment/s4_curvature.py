@@ -80,8 +80,10 @@ def _ball(mesh: Mesh, radius, vnormal):
     return pairs, suspect, walked
 
 
-def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourhood: str = "geodesic", rings: int = 2) -> sp.csr_matrix:
-    """Boolean-valued (n, n) matrix: row v holds the vertices of B(v).
+def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourhood: str = "geodesic", rings: int = 2,
+                   rows: np.ndarray | None = None) -> sp.csr_matrix:
+    """Boolean-valued (r, n) matrix: row i holds the vertices of B(rows[i])
+    (``rows`` (r,) vertex ids; None: every vertex, r = n), the vertex itself included.
 
     Geodesic: the vertices reached from v along mesh edges without leaving
     the ball of ``radius``.  That set is the Euclidean ball (found with a
@@ -90,19 +92,32 @@ def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourh
     vertices with opposite normals (``vnormal``, (n, 3)) are recomputed by
     the mesh walk.  ``neighbourhood="ring"``: the ``rings``-ring instead.
     """
+    from scipy.spatial import cKDTree
+
     n = len(mesh.vertices)
+    rows = np.arange(n) if rows is None else np.asarray(rows, dtype=np.int64)
     if neighbourhood == "ring":
-        return _rings(mesh, np.arange(n), rings)
-    pairs, suspect, walked = _ball(mesh, radius, vnormal)
-    keep = np.ones(n, dtype=bool)
+        return _rings(mesh, rows, rings)
+    r = len(rows)
+    radius = ball_radius(mesh, radius)
+    pairs = cKDTree(mesh.vertices[rows]).sparse_distance_matrix(cKDTree(mesh.vertices), radius, output_type="ndarray")
+    ri, vj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    del pairs
+    vn = vnormal.astype(np.float32)
+    suspect = np.unique(ri[np.einsum("ij,ij->i", vn.take(rows.take(ri), axis=0), vn.take(vj, axis=0)) < 0])
+    keep = np.ones(r, dtype=bool)
     keep[suspect] = False
-    i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
-    j = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
-    ok = keep[i]
-    rows = [i[ok]] + ([suspect[walked.row]] if walked is not None else [])
-    cols = [j[ok]] + ([walked.col] if walked is not None else [])
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    return sp.csr_matrix((np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(n, n))
+    ok = keep[ri]
+    row_ids, cols = [ri[ok], np.arange(r)], [vj[ok], rows]
+    if len(suspect):
+        walked = _walk(mesh, rows[suspect], 64, radius).tocoo()
+        row_ids.append(suspect[walked.row])
+        cols.append(walked.col)
+    row_ids, cols = np.concatenate(row_ids), np.concatenate(cols)
+    out = sp.csr_matrix((np.ones(len(row_ids), dtype=np.float32), (row_ids, cols)), shape=(r, n))
+    out.sum_duplicates()
+    out.data[:] = 1.0
+    return out
 
 
 def neighbourhood_sums(
