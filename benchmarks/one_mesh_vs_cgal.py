@@ -5,7 +5,7 @@ building id) is meshed by :func:`rooftops.synth.citymodel.labelled_mesh` at ``ED
 with Gaussian vertex noise of ``NOISE`` metres; CGAL region growing runs with the
 parameters ``benchmarks/peers.py`` chose on its tuning meshes (``--epsilon-f`` etc.), its
 segments pass the peers' roof filter; each method runs ``--pairs`` times (2), alternately
-(the first rooftops call also pays the scikit-learn import).  Prints seconds and planes per call.
+(the first rooftops call also pays its imports).  Prints seconds and planes per call.
 
     .venv/bin/python benchmarks/one_mesh_vs_cgal.py 3dbag 0503100000033964 0.07 0.02
 
