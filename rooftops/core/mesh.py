@@ -25,7 +25,7 @@ from rooftops.core.errors import (  # MeshError: defined there, imported from he
     check_input_file,
     rounding_step,
 )
-from rooftops.core.topology import Topology, face_normals, topology, vertex_face_matrix
+from rooftops.core.topology import Topology, face_centres, face_normals, topology, vertex_face_matrix
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +48,7 @@ class Mesh:
     face_normals       : (m, 3) unit geometric normals
     face_areas         : (m,) triangle areas
     triangles          : (m, 3, 3) corner coordinates
+    face_centres       : (m, 3) centroids
     face_moments       : :class:`~rooftops.core.planes.Moments` of every face
     edge_vectors       : (e, 3) ``v[b] - v[a]`` of every topology edge (a, b)
     edge_lengths       : (e,) their lengths
@@ -116,8 +117,13 @@ class Mesh:
     def face_moments(self):
         from rooftops.core.planes import Moments
 
-        mom = Moments.of_faces(self.triangles, self.face_areas)
-        return Moments(_readonly(mom.area), _readonly(mom.first), _readonly(mom.second))
+        v, f = self.vertices, self.faces
+        packed = Moments.of_corners(v[f[:, 0]], v[f[:, 1]], v[f[:, 2]], self.face_areas).packed()
+        return Moments.of_packed(_readonly(packed))
+
+    @cached_property
+    def face_centres(self) -> np.ndarray:
+        return _readonly(face_centres(self.vertices, self.faces))
 
     @cached_property
     def edge_vectors(self) -> np.ndarray:
@@ -135,7 +141,8 @@ class Mesh:
     @cached_property
     def vertex_density(self) -> float:
         """Vertices used by the faces per unit of surface area (per m² on a metric mesh)."""
-        return len(np.unique(self.faces)) / max(float(self.face_areas.sum()), 1e-300)
+        used = np.count_nonzero(np.bincount(self.faces.reshape(-1), minlength=len(self.vertices)))
+        return used / max(float(self.face_areas.sum()), 1e-300)
 
     @cached_property
     def median_edge_length(self) -> float:
@@ -317,8 +324,15 @@ def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Median length of the non-zero sides of the faces (m, 3) of vertices (n, 3); 0 when none."""
-    lengths = np.linalg.norm(vertices[faces[:, [1, 2, 0]]] - vertices[faces], axis=2)
-    return float(np.median(lengths[lengths > 0])) if np.any(lengths > 0) else 0.0
+    lengths = np.concatenate([edge_lengths(vertices, faces[:, k], faces[:, (k + 1) % 3]) for k in range(3)])
+    positive = lengths[lengths > 0]
+    return float(np.median(positive)) if len(positive) else 0.0
+
+
+def edge_lengths(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) lengths |vertices[b] - vertices[a]| of the edges of vertex ids a, b (k,)."""
+    d = vertices[b] - vertices[a]
+    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -21,17 +21,38 @@ class Moments:
     @staticmethod
     def of_faces(triangles: np.ndarray, areas: np.ndarray) -> "Moments":
         """Exact moments of triangles (m, 3, 3)."""
-        centre = triangles.mean(axis=1)
-        second = (areas / 12.0)[:, None, None] * (
-            9.0 * np.einsum("mi,mj->mij", centre, centre) + np.einsum("mki,mkj->mij", triangles, triangles)
-        )
-        return Moments(areas.copy(), areas[:, None] * centre, second)
+        return Moments.of_corners(triangles[:, 0], triangles[:, 1], triangles[:, 2], areas)
+
+    @staticmethod
+    def of_corners(a: np.ndarray, b: np.ndarray, c: np.ndarray, areas: np.ndarray) -> "Moments":
+        """Exact moments of the triangles of corners a, b, c (m, 3) and areas (m,):
+        ∫x xᵀ dA = A/12 (9 x̄ x̄ᵀ + a aᵀ + b bᵀ + c cᵀ), built row by row of :meth:`packed`
+        (no (m, 3, 3) temporaries)."""
+        centre = (a + b + c) / 3.0
+        out = np.empty((10, len(areas)))
+        out[0] = areas
+        out[1:4] = (areas[:, None] * centre).T
+        a, b, c, centre = (np.ascontiguousarray(x.T) for x in (a, b, c, centre))
+        w = areas / 12.0
+        for row, (i, j) in enumerate(_UPPER, start=4):
+            out[row] = w * (9.0 * (centre[i] * centre[j]) + (a[i] * a[j] + b[i] * b[j] + c[i] * c[j]))
+        return Moments.of_packed(out)
+
+    @staticmethod
+    def of_packed(packed: np.ndarray) -> "Moments":
+        """Moments of the (10, r) rows of :meth:`packed`: area and first are views of them,
+        second a read-only copy (so the rows stay the moments')."""
+        second = packed[[4, 5, 6, 5, 7, 8, 6, 8, 9]].T.reshape(-1, 3, 3)
+        second.flags.writeable = False
+        mom = Moments(packed[0], packed[1:4].T, second)
+        mom.__dict__["_packed"] = (mom.area, mom.first, mom.second, packed)
+        return mom
 
     def packed(self) -> np.ndarray:
         """(10, r) contiguous rows area, first x y z, second xx xy xz yy yz zz.
 
-        Kept with moments whose arrays are read-only (those of
-        :attr:`rooftops.core.mesh.Mesh.face_moments`); built anew otherwise."""
+        Kept with the moments that were built from them (:meth:`of_packed`) or whose arrays
+        are read-only; built anew otherwise."""
         cached = self.__dict__.get("_packed")
         if cached is not None and cached[0] is self.area and cached[1] is self.first and cached[2] is self.second:
             return cached[3]

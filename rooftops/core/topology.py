@@ -76,6 +76,12 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def face_centres(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Centroids (m, 3) of the faces (the same floats as ``vertices[faces].mean(axis=1)``,
+    without its (m, 3, 3) temporary)."""
+    return (vertices[faces[:, 0]] + vertices[faces[:, 1]] + vertices[faces[:, 2]]) / 3.0
+
+
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals (m, 3) and areas (m,) of the faces."""
     v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]

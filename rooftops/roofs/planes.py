@@ -298,7 +298,7 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     if angle_deg <= 0 or len(label) == 0:
         return label
     k = int(label.max()) + 1
-    centre = mesh.vertices[mesh.faces].mean(axis=1)
+    centre = mesh.face_centres
     floor = 0.1 * mesh.median_edge_length
     normal, offset, _, _, share, sigma = robust_planes(label, k, mesh.face_moments, normals, centre, spread_deg,
                                                        floor=floor)
@@ -339,7 +339,7 @@ def noise_level(mesh: Mesh, labels: np.ndarray, normals: np.ndarray, angle_deg: 
     segment's face normals (mean shift), which the bent faces along its border
     do not tilt as they tilt the least-squares plane."""
     k = int(labels.max()) + 1
-    centres = mesh.vertices[mesh.faces].mean(axis=1)
+    centres = mesh.face_centres
     dominant, _, _, _, _, sigma = robust_planes(labels, k, mesh.face_moments, normals, centres, angle_deg, iterations=0)
     return float(sigma), dominant
 
@@ -559,7 +559,7 @@ def plane_records(mesh: Mesh, face_plane, p, normals, tolerance, min_part, confi
     vertices, faces, topo, areas = mesh.vertices, mesh.faces, mesh.topology, mesh.face_areas
     on = face_plane >= 0
     fp = face_plane[on]
-    fit = _fit_planes(fp, Moments.of_faces(vertices[faces[on]], areas[on]), normals[on], areas[on])
+    fit = _fit_planes(fp, Moments.of_packed(mesh.face_moments.packed()[:, on]), normals[on], areas[on])
     normal, centre, rms, mesh_area = fit.normal, fit.centre, fit.rms, fit.area
     count = np.bincount(fp, minlength=p)
     zf = vertices[faces[on], 2]

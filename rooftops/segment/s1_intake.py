@@ -13,7 +13,7 @@ import numpy as np
 
 from rooftops.config import IntakeConfig
 from rooftops.core.georef import Georeference
-from rooftops.core.mesh import Mesh, MeshError, face_areas, unique_rows
+from rooftops.core.mesh import Mesh, MeshError, face_areas, median_edge_length, unique_rows
 
 
 @dataclass(frozen=True)
@@ -89,8 +89,7 @@ def intake(
         local = local @ rotation.T
 
     # scale for tolerances: median edge length of the input
-    lengths = np.linalg.norm(local[faces[:, [1, 2, 0]]] - local[faces], axis=2)
-    scale = float(np.median(lengths[lengths > 0])) if np.any(lengths > 0) else 0.0
+    scale = median_edge_length(local, faces)
     if scale == 0.0:
         raise MeshError(f"{name}: all faces are degenerate (zero size)")
 

@@ -40,7 +40,7 @@ import numpy as np
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
 from rooftops.core.planes import Moments, plane_fit, robust_planes
-from rooftops.core.topology import face_components, region_boundaries
+from rooftops.core.topology import face_centres, face_components, region_boundaries
 
 
 @dataclass(frozen=True)
@@ -110,18 +110,19 @@ def merge_regions(
     args = (mesh.edge_lengths, topo, areas, boundary_curvature, scale, config, face_moments)
     label, value, merges, refused = _greedy(label, value, *args)
     if config.rectify_iterations:
-        judged = mesh.vertices if measured_vertices is None else measured_vertices
-        label = rectify(label, judged, mesh.faces, topo, normals, face_moments, scale, config)
+        # faces are judged by their centroids from the measured vertices
+        judged = mesh.face_centres if measured_vertices is None else face_centres(measured_vertices, mesh.faces)
+        label = rectify(label, judged, topo, normals, face_moments, scale, config)
         label, value, m2, r2 = _greedy(*_compact(label, value), *args)
         merges, refused = merges + m2, refused + r2
-        label = rectify(label, judged, mesh.faces, topo, normals, face_moments, scale, config)
+        label = rectify(label, judged, topo, normals, face_moments, scale, config)
         for _ in range(2 if config.split_sigmas > 0 else 0):  # twice: a split can reveal the next level
             before = int(label.max())
-            label, value = split_outliers(label, value, judged, mesh.faces, topo, normals, face_moments,
+            label, value = split_outliers(label, value, judged, topo, normals, face_moments,
                                           mesh.edge_lengths, scale, config)
             if int(label.max()) == before:
                 break
-            label = rectify(label, judged, mesh.faces, topo, normals, face_moments, scale, config)
+            label = rectify(label, judged, topo, normals, face_moments, scale, config)
     label, value = _compact(label, value)
     area = np.bincount(label, weights=areas)
     order = np.argsort(-area, kind="stable")
@@ -286,8 +287,10 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     return root[label], value, merges, refused
 
 
-def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale, config: MergeConfig):
+def rectify(label, centre, topo, normals, face_moments: Moments, scale, config: MergeConfig):
     """Boundary rectification by iterated conditional modes on plane models.
+
+    label (m,) region per face; centre (m, 3) face centroids; normals (m, 3).
 
     The thesis dropped the boundary rectification of Lavoué et al. (2005);
     this is a planar version of it.  Every *planar* region (at least
@@ -314,7 +317,6 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     """
     label = label.copy()
     nb = topo.neighbour
-    centre = vertices.take(faces, axis=0).mean(axis=1)
     max_cos = np.cos(np.radians(config.guard_angle_deg))
     before = None  # the labels two passes back: a pass that returns to them ends the loop
     for it in range(config.rectify_iterations):
@@ -356,7 +358,7 @@ def rectify(label, vertices, faces, topo, normals, face_moments: Moments, scale,
     return label
 
 
-def split_outliers(label, value, vertices, faces, topo, normals, face_moments: Moments, lengths, scale, config: MergeConfig):
+def split_outliers(label, value, centre, topo, normals, face_moments: Moments, lengths, scale, config: MergeConfig):
     """Give the faces that stand off a plane region's robust plane a region of their own.
 
     Faces of a region with a dominant plane (its robust plane, see
@@ -371,7 +373,6 @@ def split_outliers(label, value, vertices, faces, topo, normals, face_moments: M
     """
 
     r = int(label.max()) + 1
-    centre = vertices.take(faces, axis=0).mean(axis=1)
     # normals agree within twice the guard angle: on noisy meshes the filtered normals of one plane spread wide
     angle = 2.0 * config.guard_angle_deg
     floor = config.rectify_sigma_factor * scale
