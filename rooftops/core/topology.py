@@ -40,25 +40,34 @@ def slot_edges(faces: np.ndarray) -> np.ndarray:
 def topology(faces: np.ndarray) -> Topology:
     faces = np.asarray(faces, dtype=np.int64)
     m = len(faces)
-    pairs = np.sort(slot_edges(faces).reshape(-1, 2), axis=1)
+    slots = slot_edges(faces).reshape(-1, 2)  # half-edge h = 3 * face + slot
+    lo, hi = np.minimum(slots[:, 0], slots[:, 1]), np.maximum(slots[:, 0], slots[:, 1])
     n = int(faces.max()) + 1
-    keys = pairs[:, 0] * n + pairs[:, 1]
-    order = np.argsort(keys, kind="stable")
+    keys = lo * n + hi
+    # the order of a stable sort of the keys: a quicksort, then each run of equal keys
+    # (the half-edges of one edge) put in index order by one sort of unique keys
+    order = np.argsort(keys)
     sk = keys[order]
     new = np.ones(len(sk), dtype=bool)
     new[1:] = sk[1:] != sk[:-1]
+    in_run = np.zeros(len(sk), dtype=bool)
+    in_run[1:] = ~new[1:]
+    in_run[:-1] |= ~new[1:]
+    pos = np.flatnonzero(in_run)
+    h = len(sk)
+    order[pos] = np.sort(np.cumsum(new)[pos] * h + order[pos]) % h
     starts = np.flatnonzero(new)
-    count = np.diff(np.append(starts, len(sk)))
-    edges = pairs[order[starts]]
-    inverse = np.empty(len(sk), dtype=np.int64)
+    count = np.diff(np.append(starts, h))
+    first = order[starts]
+    edges = np.stack([lo[first], hi[first]], axis=1)
+    inverse = np.empty(h, dtype=np.int64)
     inverse[order] = np.cumsum(new) - 1
     face_edges = inverse.reshape(m, 3)
-    face_of = np.repeat(np.arange(m), 3)
     # manifold edges: their two half-edges are consecutive in sorted order
     edge_faces = np.full((len(edges), 2), -1, dtype=np.int64)
     man = count == 2
-    edge_faces[man, 0] = face_of[order[starts[man]]]
-    edge_faces[man, 1] = face_of[order[starts[man] + 1]]
+    edge_faces[man, 0] = first[man] // 3
+    edge_faces[man, 1] = order[starts[man] + 1] // 3
     a = edge_faces[face_edges, 0]
     b = edge_faces[face_edges, 1]
     own = np.arange(m)[:, None]

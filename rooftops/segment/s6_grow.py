@@ -25,6 +25,10 @@ from rooftops.core.mesh import Mesh
 from rooftops.core.topology import Topology
 
 
+#: seeds are scanned in blocks of this many, the ones a region already took dropped at once
+SEED_BLOCK = 4096
+
+
 def seed_values(faces: np.ndarray, cluster: np.ndarray) -> np.ndarray:
     """(m,) cluster value of each seed triangle, -1 for non-seeds."""
     c = cluster[faces]
@@ -97,26 +101,31 @@ def grow_regions(
     order = np.flatnonzero(seeds >= 0)
     if seed_score is not None:
         order = order[np.argsort(seed_score[order], kind="stable")]
-    for s in order:
-        if label[s] >= 0:
-            continue
-        c = seeds[s]
-        r = len(values)
-        values.append(c)
-        label[s] = r
-        frontier = np.array([s])
-        while len(frontier):
-            cand = nb[frontier]
-            ok = passable[frontier] & (opp_sharp[frontier] | (opp_cluster[frontier] == c))
-            cand = cand[ok]
-            cand = cand[label[cand] < 0]
-            if min_cos > -2.0:
-                cand = cand[normals[cand] @ normals[s] >= min_cos]
-            if len(cand) == 0:
-                break
-            cand = np.unique(cand)
-            label[cand] = r
-            frontier = cand
+    slot = np.zeros(m, dtype=np.int64)  # scratch: drops the repeats of a frontier without a sort
+    for lo in range(0, len(order), SEED_BLOCK):
+        block = order[lo : lo + SEED_BLOCK]
+        for s in block[label[block] < 0]:  # the seeds a region of this block has not taken yet
+            if label[s] >= 0:
+                continue
+            c = seeds[s]
+            r = len(values)
+            values.append(c)
+            label[s] = r
+            frontier = np.array([s])
+            while len(frontier):
+                cand = nb[frontier]
+                ok = passable[frontier] & (opp_sharp[frontier] | (opp_cluster[frontier] == c))
+                cand = cand[ok]
+                cand = cand[label[cand] < 0]
+                if min_cos > -2.0:
+                    cand = cand[normals[cand] @ normals[s] >= min_cos]
+                if len(cand) == 0:
+                    break
+                at = np.arange(len(cand))
+                slot[cand] = at
+                cand = cand[slot[cand] == at]  # each face once (its last occurrence)
+                label[cand] = r
+                frontier = cand
     label, values = _assign_leftovers(label, values, nb, passable, normals, max_leftover_iterations)
     return label, np.asarray(values, dtype=np.int64)
 
