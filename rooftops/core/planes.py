@@ -39,31 +39,17 @@ class Moments:
         return Moments.of_packed(out)
 
     @staticmethod
-    def of_packed(packed: np.ndarray) -> "Moments":
-        """Moments of the (10, r) rows of :meth:`packed`: area and first are views of them,
-        second a read-only copy (so the rows stay the moments')."""
-        second = packed[[4, 5, 6, 5, 7, 8, 6, 8, 9]].T.reshape(-1, 3, 3)
-        second.flags.writeable = False
-        mom = Moments(packed[0], packed[1:4].T, second)
-        mom.__dict__["_packed"] = (mom.area, mom.first, mom.second, packed)
-        return mom
+    def of_packed(packed: np.ndarray) -> "PackedMoments":
+        """Moments of the (10, r) rows of :meth:`packed` (kept as they are)."""
+        return PackedMoments(packed)
 
     def packed(self) -> np.ndarray:
-        """(10, r) contiguous rows area, first x y z, second xx xy xz yy yz zz.
-
-        Kept with the moments that were built from them (:meth:`of_packed`) or whose arrays
-        are read-only; built anew otherwise."""
-        cached = self.__dict__.get("_packed")
-        if cached is not None and cached[0] is self.area and cached[1] is self.first and cached[2] is self.second:
-            return cached[3]
+        """(10, r) contiguous rows area, first x y z, second xx xy xz yy yz zz."""
         out = np.empty((10, len(self.area)))
         out[0] = self.area
         out[1:4] = self.first.T
         for row, (i, j) in enumerate(_UPPER, start=4):
             out[row] = self.second[:, i, j]
-        if not any(a.flags.writeable for a in (self.area, self.first, self.second)):
-            out.flags.writeable = False
-            self.__dict__["_packed"] = (self.area, self.first, self.second, out)
         return out
 
     def reduce(self, label: np.ndarray, n: int) -> "Moments":
@@ -72,6 +58,26 @@ class Moments:
 
 
 _UPPER = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+
+
+class PackedMoments(Moments):
+    """:class:`Moments` kept as their (10, r) packed rows: area and first are views of
+    them, second (r, 3, 3) is built when asked for (per face it is only ever summed, so a
+    mesh's face moments hold 80 bytes a face, not 152)."""
+
+    def __init__(self, packed: np.ndarray):
+        if packed.ndim != 2 or packed.shape[0] != 10:
+            raise ValueError(f"PackedMoments: packed rows must be (10, r), got {packed.shape}")
+        self._rows = packed
+        self.area = packed[0]
+        self.first = packed[1:4].T
+
+    @property
+    def second(self) -> np.ndarray:
+        return self._rows[[4, 5, 6, 5, 7, 8, 6, 8, 9]].T.reshape(-1, 3, 3)
+
+    def packed(self) -> np.ndarray:
+        return self._rows
 
 
 def _reduce_packed(packed, label, n) -> Moments:

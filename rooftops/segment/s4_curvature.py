@@ -65,6 +65,10 @@ def ball_radius(mesh: Mesh, radius: float) -> float:
     return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * mesh.vertex_density))))
 
 
+#: :func:`_ball` tests its pairs for the other sheet this many at a time
+PAIR_BLOCK = 1 << 20
+
+
 def _ball(mesh: Mesh, radius, vnormal):
     """Pairs (k, 2) of vertices closer than ``radius`` (KD-tree), the rows
     whose ball also catches another sheet of the surface (vertices with
@@ -74,8 +78,12 @@ def _ball(mesh: Mesh, radius, vnormal):
     radius = ball_radius(mesh, radius)
     pairs = cKDTree(mesh.vertices).query_pairs(radius, output_type="ndarray")
     vn = vnormal.astype(np.float32)
-    other_sheet = np.einsum("ij,ij->i", vn.take(pairs[:, 0], axis=0), vn.take(pairs[:, 1], axis=0)) < 0
-    suspect = np.unique(pairs[other_sheet].reshape(-1))
+    suspect = np.zeros(len(vn), dtype=bool)
+    for lo in range(0, len(pairs), PAIR_BLOCK):  # in blocks: the normals of all pairs would be 24 bytes a pair
+        p = pairs[lo : lo + PAIR_BLOCK]
+        other_sheet = np.einsum("ij,ij->i", vn.take(p[:, 0], axis=0), vn.take(p[:, 1], axis=0)) < 0
+        suspect[p[other_sheet].reshape(-1)] = True
+    suspect = np.flatnonzero(suspect)
     walked = _walk(mesh, suspect, 64, radius).tocoo() if len(suspect) else None
     return pairs, suspect, walked
 
