@@ -4,6 +4,9 @@ Prints seconds per stage, triangles per second and peak memory (RSS of a
 fresh process per size, so sizes do not share caches).  Not a test.
 
     .venv/bin/python benchmarks/segment_speed.py [--sizes 50000 200000 ...] [--archetype mansard] [--noise 0]
+        [--json out.json] [--plot out.png] [--replot out.json]
+
+``--plot`` draws seconds and peak memory against faces (``--replot`` from a saved ``--json``).
 """
 
 from __future__ import annotations
@@ -53,10 +56,16 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[50_000, 200_000, 700_000, 1_400_000])
     parser.add_argument("--archetype", default="mansard")
     parser.add_argument("--noise", type=float, default=0.0)
+    parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--plot", help="a PNG of seconds and peak memory against faces")
+    parser.add_argument("--replot", help="draw --plot from this saved --json instead of measuring")
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         print(json.dumps(one(args.one, args.archetype, args.noise)))
+        return
+    if args.replot:
+        plot(json.loads(open(args.replot).read()), args.plot or args.replot.replace(".json", ".png"))
         return
     rows = []
     for size in args.sizes:
@@ -73,6 +82,49 @@ def main() -> None:
             flush=True,
         )
     print(json.dumps(rows))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1)
+    if args.plot:
+        plot(rows, args.plot)
+
+
+def plot(rows: list[dict], path: str) -> None:
+    """Seconds (total and per stage, stacked) and peak RSS against faces, headless."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = sorted(rows, key=lambda r: r["faces"])
+    faces = [r["faces"] / 1e6 for r in rows]
+    stages = list(rows[0]["stages_s"])
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2))
+    bottom = [0.0] * len(rows)
+    for st in stages:
+        vals = [r["stages_s"].get(st, 0.0) for r in rows]
+        ax.fill_between(faces, bottom, [b + v for b, v in zip(bottom, vals)], step=None, alpha=0.8, label=st)
+        bottom = [b + v for b, v in zip(bottom, vals)]
+    ax.plot(faces, [r["total_s"] for r in rows], "k.-", label="total")
+    per_m = rows[-1]["total_s"] / faces[-1]
+    ax.plot([0, faces[-1]], [0, rows[-1]["total_s"]], "k:", lw=0.8, label=f"linear ({per_m:.1f} s per M)")
+    ax.set_xlabel("faces (millions)")
+    ax.set_ylabel("seconds")
+    ax.set_title("segmentation time by stage")
+    ax.legend(fontsize=7, loc="upper left")
+    bx.plot(faces, [r["peak_rss_gib"] for r in rows], "o-", label="peak RSS")
+    bx.axhline(4.0, color="r", ls="--", lw=0.8, label="4 GiB")
+    bx.set_xlabel("faces (millions)")
+    bx.set_ylabel("GiB")
+    bx.set_title("peak memory (fresh process per size)")
+    bx.legend(fontsize=8)
+    for a in (ax, bx):
+        a.set_xlim(0, None)
+        a.set_ylim(0, None)
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -77,6 +77,8 @@ def _ball(mesh: Mesh, radius, vnormal):
 
     radius = ball_radius(mesh, radius)
     pairs = cKDTree(mesh.vertices).query_pairs(radius, output_type="ndarray")
+    if len(vnormal) < 2**31:  # 8 bytes a pair, not 16
+        pairs = pairs.astype(np.int32)
     vn = vnormal.astype(np.float32)
     suspect = np.zeros(len(vn), dtype=bool)
     for lo in range(0, len(pairs), PAIR_BLOCK):  # in blocks: the normals of all pairs would be 24 bytes a pair
@@ -142,6 +144,7 @@ def neighbourhood_sums(
     pairs, suspect, walked = _ball(mesh, radius, vnormal)
     # R = I + U + U^T with U the upper-triangle pairs: half the matrix to build
     upper = sp.csr_matrix((np.ones(len(pairs), dtype=np.float32), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    del pairs
     out = values + upper @ values + upper.T @ values
     if walked is not None:
         out[suspect] = sp.csr_matrix((walked.data, (walked.row, walked.col)), shape=(len(suspect), n)) @ values
@@ -323,15 +326,20 @@ def curvature_tensor(
     length = mesh.edge_lengths
     unit = vec / np.maximum(length, 1e-300)[:, None]
     smooth = np.where(sharp_edge, 0.0, beta) * length
-    parts = np.concatenate([_sym6(unit, smooth), _sym6(unit, beta * length - smooth)], axis=1)
     e = len(topo.edges)
     half = sp.csr_matrix(
         (np.full(2 * e, 0.5), (topo.edges.reshape(-1), np.repeat(np.arange(e), 2))), shape=(n, e)
     )
-    vertex_area = (vf @ areas) / 3.0
+    # per vertex (n, 13): half of each incident edge's smooth and sharp tensor (6 + 6), and
+    # a third of each incident face's area (the (e, 12) edge tensors freed before the sums)
+    per_vertex = np.empty((n, 13))
+    per_vertex[:, :12] = half @ np.concatenate([_sym6(unit, smooth), _sym6(unit, beta * length - smooth)], axis=1)
+    per_vertex[:, 12] = (vf @ areas) / 3.0
+    del unit, smooth, beta, half
     # one pass over the neighbourhoods: the 12 tensor sums and area(B)
-    summed = neighbourhood_sums(mesh, radius, vnormal, np.c_[half @ parts, vertex_area],
+    summed = neighbourhood_sums(mesh, radius, vnormal, per_vertex,
                                 neighbourhood=config.neighbourhood, rings=config.rings)
+    del per_vertex
     area = np.maximum(summed[:, 12], 1e-300)
     t_smooth = summed[:, :6] / area[:, None]
     t_full = t_smooth + summed[:, 6:12] / area[:, None]
