@@ -113,6 +113,7 @@ def plot(rows: list[dict], path: str) -> None:
     ax.set_title("segmentation time by stage")
     ax.legend(fontsize=7, loc="upper left")
     bx.plot(faces, [r["peak_rss_gib"] for r in rows], "o-", label="peak RSS")
+    bx.plot(faces, [r["rss_before_gib"] for r in rows], "s--", ms=4, label="RSS before segmenting (the mesh built)")
     bx.axhline(4.0, color="r", ls="--", lw=0.8, label="4 GiB")
     bx.set_xlabel("faces (millions)")
     bx.set_ylabel("GiB")

@@ -324,12 +324,12 @@ def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Median length of the non-zero sides of the faces (m, 3) of vertices (n, 3); 0 when none."""
-    lengths = np.concatenate([edge_lengths(vertices, faces[:, k], faces[:, (k + 1) % 3]) for k in range(3)])
+    lengths = np.concatenate([_lengths(vertices, faces[:, k], faces[:, (k + 1) % 3]) for k in range(3)])
     positive = lengths[lengths > 0]
     return float(np.median(positive)) if len(positive) else 0.0
 
 
-def edge_lengths(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def _lengths(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(k,) lengths |vertices[b] - vertices[a]| of the edges of vertex ids a, b (k,)."""
     d = vertices[b] - vertices[a]
     return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
