@@ -1,7 +1,9 @@
 """Segmentation speed and memory: meshes of about 50k, 200k, 700k and 1.4M triangles.
 
-Prints seconds per stage, triangles per second and peak memory (RSS of a
-fresh process per size, so sizes do not share caches).  Not a test.
+Prints seconds per stage, triangles per second and peak memory: each mesh is
+built, saved and segmented in a fresh process that loads it (so sizes share
+no caches, and the peak RSS is what ``rooftops segment`` of that mesh needs:
+the libraries, the mesh and the segmentation).  Not a test.
 
     .venv/bin/python benchmarks/segment_speed.py [--sizes 50000 200000 ...] [--archetype mansard] [--noise 0]
         [--json out.json] [--plot out.png] [--replot out.json]
@@ -20,8 +22,13 @@ import time
 
 
 def one(size: int, archetype: str, noise: float) -> dict:
-    from rooftops.core.progress import Progress
-    from rooftops.segment.pipeline import segment_mesh
+    """Build the mesh here, segment it in a fresh process that loads it from disk (as
+    ``rooftops segment`` would): the peak memory is the segmentation's, not the mesher's."""
+    import os
+    import tempfile
+
+    import numpy as np
+
     from rooftops.synth.buildings import building_mesh
 
     target, b = size, None
@@ -32,21 +39,38 @@ def one(size: int, archetype: str, noise: float) -> dict:
         if abs(len(b.faces) - size) <= 0.05 * size:
             break
         target = int(target * (size / len(trial.faces)) ** 0.8)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "mesh.npz")
+        np.savez(path, vertices=b.vertices, faces=b.faces)
+        out = subprocess.run([sys.executable, __file__, "--segment", path], check=True, capture_output=True, text=True)
+    row = json.loads(out.stdout.strip().splitlines()[-1])
+    row["true_roof_planes"] = b.n_planes
+    return row
+
+
+def segment_file(path: str) -> dict:
+    """Segment the mesh of an ``.npz`` (vertices, faces) with the defaults: seconds, peak RSS."""
+    import numpy as np
+
+    from rooftops.core.progress import Progress
+    from rooftops.segment.pipeline import segment_mesh
+
+    with np.load(path) as data:
+        vertices, faces = data["vertices"], data["faces"]
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     progress = Progress(quiet=True)
     t = time.perf_counter()
-    seg = segment_mesh(b.vertices, b.faces, progress=progress)
+    seg = segment_mesh(vertices, faces, progress=progress)
     total = time.perf_counter() - t
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return {
-        "faces": int(len(b.faces)),
+        "faces": int(len(faces)),
         "total_s": round(total, 3),
-        "faces_per_s": round(len(b.faces) / total),
+        "faces_per_s": round(len(faces) / total),
         "peak_rss_gib": round(peak / 2**20, 3),
         "rss_before_gib": round(base / 2**20, 3),
         "segments": len(seg.segments),
         "roof_planes": int(seg.roof_plane.max()) + 1,
-        "true_roof_planes": b.n_planes,
         "stages_s": seg.timings,
     }
 
@@ -60,7 +84,11 @@ def main() -> None:
     parser.add_argument("--plot", help="a PNG of seconds and peak memory against faces")
     parser.add_argument("--replot", help="draw --plot from this saved --json instead of measuring")
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--segment", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.segment:
+        print(json.dumps(segment_file(args.segment)))
+        return
     if args.one:
         print(json.dumps(one(args.one, args.archetype, args.noise)))
         return
@@ -113,7 +141,7 @@ def plot(rows: list[dict], path: str) -> None:
     ax.set_title("segmentation time by stage")
     ax.legend(fontsize=7, loc="upper left")
     bx.plot(faces, [r["peak_rss_gib"] for r in rows], "o-", label="peak RSS")
-    bx.plot(faces, [r["rss_before_gib"] for r in rows], "s--", ms=4, label="RSS before segmenting (the mesh built)")
+    bx.plot(faces, [r["rss_before_gib"] for r in rows], "s--", ms=4, label="RSS before segmenting (libraries, mesh)")
     bx.axhline(4.0, color="r", ls="--", lw=0.8, label="4 GiB")
     bx.set_xlabel("faces (millions)")
     bx.set_ylabel("GiB")
