@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import resource
 import subprocess
 import sys
 import time
@@ -48,6 +47,16 @@ def one(size: int, archetype: str, noise: float) -> dict:
     return row
 
 
+def _status_kib(key: str) -> int:
+    """``VmRSS`` / ``VmHWM`` of this process in KiB (``ru_maxrss`` would carry over the parent's
+    resident size at the fork: Linux keeps the high-water mark across exec)."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    raise RuntimeError(f"/proc/self/status has no {key}")
+
+
 def segment_file(path: str) -> dict:
     """Segment the mesh of an ``.npz`` (vertices, faces) with the defaults: seconds, peak RSS."""
     import numpy as np
@@ -57,12 +66,12 @@ def segment_file(path: str) -> dict:
 
     with np.load(path) as data:
         vertices, faces = data["vertices"], data["faces"]
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    base = _status_kib("VmRSS")
     progress = Progress(quiet=True)
     t = time.perf_counter()
     seg = segment_mesh(vertices, faces, progress=progress)
     total = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak = _status_kib("VmHWM")
     return {
         "faces": int(len(faces)),
         "total_s": round(total, 3),
