@@ -92,25 +92,17 @@ def main() -> None:
     parser.add_argument("--json", help="write the rows here")
     parser.add_argument("--plot", help="a PNG of seconds and peak memory against faces")
     parser.add_argument("--replot", help="draw --plot from this saved --json instead of measuring")
-    parser.add_argument("--one", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--segment", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.segment:
         print(json.dumps(segment_file(args.segment)))
-        return
-    if args.one:
-        print(json.dumps(one(args.one, args.archetype, args.noise)))
         return
     if args.replot:
         plot(json.loads(open(args.replot).read()), args.plot or args.replot.replace(".json", ".png"))
         return
     rows = []
     for size in args.sizes:
-        out = subprocess.run(
-            [sys.executable, __file__, "--one", str(size), "--archetype", args.archetype, "--noise", str(args.noise)],
-            check=True, capture_output=True, text=True,
-        )
-        r = json.loads(out.stdout.strip().splitlines()[-1])
+        r = one(size, args.archetype, args.noise)
         rows.append(r)
         stages = "  ".join(f"{k} {v:.2f}" for k, v in r["stages_s"].items())
         print(

@@ -47,7 +47,6 @@ class Mesh:
     topology           : :class:`~rooftops.core.topology.Topology` of the faces
     face_normals       : (m, 3) unit geometric normals
     face_areas         : (m,) triangle areas
-    triangles          : (m, 3, 3) corner coordinates
     face_centres       : (m, 3) centroids
     face_moments       : :class:`~rooftops.core.planes.Moments` of every face
     edge_vectors       : (e, 3) ``v[b] - v[a]`` of every topology edge (a, b)
@@ -108,10 +107,6 @@ class Mesh:
     @property
     def face_areas(self) -> np.ndarray:
         return self._normals_areas[1]
-
-    @cached_property
-    def triangles(self) -> np.ndarray:
-        return _readonly(self.vertices[self.faces])
 
     @cached_property
     def face_moments(self):

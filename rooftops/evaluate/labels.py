@@ -29,7 +29,7 @@ from rooftops import __version__
 from rooftops.config import EvaluateConfig
 from rooftops.core.planes import Moments, plane_fit
 from rooftops.core.plyio import read_ply
-from rooftops.core.topology import face_normals
+from rooftops.core.topology import face_centres, face_normals
 from rooftops.evaluate.metrics import plane_scores, rand_index
 from rooftops.export.segmentation import ResultsError, read_outdir_roofs
 
@@ -153,7 +153,7 @@ def read_truth(path, pred: Predicted, config: EvaluateConfig) -> Truth:
     normals = plane_normals(gt_vertices, gt_faces, gt_label)
     if gt_faces.shape == pred.faces.shape and np.array_equal(gt_faces, pred.faces):
         # the same mesh (perhaps with clean vertex positions): areas of the labelled geometry
-        offset = np.linalg.norm(gt_vertices[gt_faces].mean(axis=1) - pred.vertices[pred.faces].mean(axis=1), axis=1)
+        offset = np.linalg.norm(face_centres(gt_vertices, gt_faces) - face_centres(pred.vertices, pred.faces), axis=1)
         _no_overlap(path, pred, offset, config.transfer_max_distance)
         _, area = face_normals(gt_vertices, gt_faces)
         return Truth(gt_label, area, normals, {"labels": str(path), "transfer": "none"})
@@ -191,7 +191,7 @@ def transfer_labels(src_vertices, src_faces, src_label, dst_vertices, dst_faces,
     scene.add_triangles(
         o3d.core.Tensor((src_vertices - centre).astype(np.float32)), o3d.core.Tensor(src_faces.astype(np.uint32))
     )
-    query = (dst_vertices[dst_faces].mean(axis=1) - centre).astype(np.float32)
+    query = (face_centres(dst_vertices, dst_faces) - centre).astype(np.float32)
     hit = scene.compute_closest_points(o3d.core.Tensor(query))
     prim = hit["primitive_ids"].numpy().astype(np.int64)
     distance = np.linalg.norm(hit["points"].numpy() - query, axis=1)

@@ -14,6 +14,7 @@ import numpy as np
 from rooftops import config as cfgmod
 from rooftops.config import SegmentConfig
 from rooftops.core.progress import Progress
+from rooftops.core.topology import face_centres
 from rooftops.roofs.planes import CLASSES, RoofPlanes, find_roof_planes, release_off_plane, segment_planes
 from rooftops.segment.s1_intake import Intake, intake
 from rooftops.segment.s2_denoise import filter_normals
@@ -206,7 +207,7 @@ def _region_values(enr, grown, values, centres, features):
 def _measured(mesh, enr):
     """(n', 3) the enriched mesh's vertices at their measured positions (``mesh``'s vertices and face centroids)."""
     m = len(mesh.faces)
-    added = mesh.vertices[mesh.faces[enr.parent[m : m + enr.n_added]]].mean(axis=1)
+    added = face_centres(mesh.vertices, mesh.faces[enr.parent[m : m + enr.n_added]])
     return np.concatenate([mesh.vertices, added])
 
 

@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 from rooftops.config import DenoiseConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import dihedral_angles, vertex_adjacency
+from rooftops.core.topology import dihedral_angles, face_centres, vertex_adjacency
 
 
 def _median_dihedral(mesh: Mesh, normals) -> float:
@@ -159,7 +159,7 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     # distance of the face's centroid to the patch plane beyond what the noise explains
     # (3 sigma / sqrt 3): a face whose corners all lie on a crease keeps to a patch on its own side
     cand = best[faces]
-    centroid = x.take(faces, axis=0).mean(axis=1)
+    centroid = face_centres(x, faces)
     off_face = np.abs(np.einsum("fkj,fkj->fk", centroid[:, None, :] - mu.take(cand, axis=0), normal.take(cand, axis=0)))
     off_face = np.maximum(off_face - np.sqrt(3.0) * sigma, 0.0)
     pick = cand[np.arange(len(faces)), np.argmin(residual[cand] + off_face**2, axis=1)]
@@ -258,12 +258,12 @@ def filter_normals(
     info.update(patch_radius=radius, vertex_noise=sigma)
     normals, projected = patch_normals(mesh, radius, sigma, config.patch_spacing_factor)
     denoised = mesh.with_vertices(projected)
-    vertices, faces = denoised.vertices, denoised.faces
+    faces = denoised.faces
     m = len(faces)
     ff = _face_neighbours(denoised)
     counts = np.diff(ff.indptr)
     i, j = np.repeat(np.arange(m), counts), ff.indices
-    centre = vertices.take(faces, axis=0).mean(axis=1)
+    centre = denoised.face_centres
     apart = np.repeat(centre, counts, axis=0) - centre.take(j, axis=0)  # centre[i] - centre[j]
     ds2 = np.einsum("ij,ij->i", apart, apart)
     del apart

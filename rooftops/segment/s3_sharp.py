@@ -15,6 +15,7 @@ import numpy as np
 
 from rooftops.config import SharpConfig
 from rooftops.core.mesh import Mesh
+from rooftops.core.topology import face_centres
 
 
 @dataclass(frozen=True)
@@ -87,7 +88,7 @@ def enrich(mesh: Mesh, sharp_vertices: np.ndarray) -> EnrichedMesh:
     if len(idx) == 0:
         return _unchanged(mesh)
     centre = n + np.arange(len(idx))
-    new_vertices = np.concatenate([vertices, vertices[faces[idx]].mean(axis=1)])
+    new_vertices = np.concatenate([vertices, face_centres(vertices, faces[idx])])
     a, b, c = faces[idx, 0], faces[idx, 1], faces[idx, 2]
     # the first sub-triangle replaces the face in place, the others are appended
     new_faces = faces.copy()

@@ -65,8 +65,20 @@ def ball_radius(mesh: Mesh, radius: float) -> float:
     return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * mesh.vertex_density))))
 
 
-#: :func:`_ball` tests its pairs for the other sheet this many at a time
+#: :func:`_opposed` tests this many pairs at a time
 PAIR_BLOCK = 1 << 20
+
+
+def _opposed(vnormal: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) bool: the vertex pairs (a, b) (k,) whose normals ``vnormal`` (n, 3) point apart
+    (negative dot product, in float32): pairs on two sheets of the surface.  In blocks: the
+    gathered normals of all pairs would be 24 bytes a pair."""
+    vn = vnormal.astype(np.float32)
+    out = np.empty(len(a), dtype=bool)
+    for lo in range(0, len(a), PAIR_BLOCK):
+        hi = lo + PAIR_BLOCK
+        out[lo:hi] = np.einsum("ij,ij->i", vn.take(a[lo:hi], axis=0), vn.take(b[lo:hi], axis=0)) < 0
+    return out
 
 
 def _ball(mesh: Mesh, radius, vnormal):
@@ -79,12 +91,9 @@ def _ball(mesh: Mesh, radius, vnormal):
     pairs = cKDTree(mesh.vertices).query_pairs(radius, output_type="ndarray")
     if len(vnormal) < 2**31:  # 8 bytes a pair, not 16
         pairs = pairs.astype(np.int32)
-    vn = vnormal.astype(np.float32)
-    suspect = np.zeros(len(vn), dtype=bool)
-    for lo in range(0, len(pairs), PAIR_BLOCK):  # in blocks: the normals of all pairs would be 24 bytes a pair
-        p = pairs[lo : lo + PAIR_BLOCK]
-        other_sheet = np.einsum("ij,ij->i", vn.take(p[:, 0], axis=0), vn.take(p[:, 1], axis=0)) < 0
-        suspect[p[other_sheet].reshape(-1)] = True
+    other_sheet = _opposed(vnormal, pairs[:, 0], pairs[:, 1])
+    suspect = np.zeros(len(vnormal), dtype=bool)
+    suspect[pairs[other_sheet].reshape(-1)] = True
     suspect = np.flatnonzero(suspect)
     walked = _walk(mesh, suspect, 64, radius).tocoo() if len(suspect) else None
     return pairs, suspect, walked
@@ -113,8 +122,7 @@ def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourh
     pairs = cKDTree(mesh.vertices[rows]).sparse_distance_matrix(cKDTree(mesh.vertices), radius, output_type="ndarray")
     ri, vj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
     del pairs
-    vn = vnormal.astype(np.float32)
-    suspect = np.unique(ri[np.einsum("ij,ij->i", vn.take(rows.take(ri), axis=0), vn.take(vj, axis=0)) < 0])
+    suspect = np.unique(ri[_opposed(vnormal, rows.take(ri), vj)])
     keep = np.ones(r, dtype=bool)
     keep[suspect] = False
     ok = keep[ri]
