@@ -67,3 +67,16 @@ def test_unique_rows_matches_numpy():
     u, inv2 = np.unique(a, axis=0, return_inverse=True)
     assert np.array_equal(a[first], u)
     assert np.array_equal(inv, inv2.reshape(-1))
+
+
+def test_forget_drops_cached_data_and_recomputes_it():
+    from rooftops.core.mesh import Mesh
+
+    b = building("gable")
+    mesh = Mesh(b.vertices, b.faces)
+    first = mesh.vertex_face_matrix
+    mesh.forget("vertex_face_matrix", "edge_lengths")  # one never computed: no error
+    assert "vertex_face_matrix" not in mesh.__dict__
+    assert (mesh.vertex_face_matrix != first).nnz == 0
+    with pytest.raises(AttributeError, match="not cached derived data"):
+        mesh.forget("vertices")

@@ -49,3 +49,14 @@ def test_cross3_matches_numpy():
     rng = np.random.default_rng(0)
     a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
     assert np.allclose(cross3(a, b), np.cross(a, b))
+
+
+def test_index_arrays_are_int32_and_index_like_int64():
+    """The topology is kept while a mesh lives: its index arrays are int32 where they fit."""
+    v, f = roof()
+    t = topology(f)
+    for name in ("edges", "face_edges", "edge_count", "edge_faces", "neighbour"):
+        assert getattr(t, name).dtype == np.int32, name
+    # gathers through them give the faces and edges the geometry expects
+    assert np.array_equal(f[t.edge_faces[t.edge_count == 2]].shape, (3, 2, 3))
+    assert set(map(tuple, t.edges[t.face_edges[0]].tolist())) == {(0, 1), (1, 2), (0, 2)}

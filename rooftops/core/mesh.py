@@ -49,8 +49,7 @@ class Mesh:
     face_areas         : (m,) triangle areas
     face_centres       : (m, 3) centroids
     face_moments       : :class:`~rooftops.core.planes.Moments` of every face
-    edge_vectors       : (e, 3) ``v[b] - v[a]`` of every topology edge (a, b)
-    edge_lengths       : (e,) their lengths
+    edge_lengths       : (e,) lengths of the topology's edges
     vertex_face_matrix : sparse (n, m) vertex-face incidence (csr, 0/1)
     median_edge_length : the scale (see ``scale``)
 
@@ -91,6 +90,14 @@ class Mesh:
             out.__dict__["vertex_face_matrix"] = self.vertex_face_matrix
         return out
 
+    def forget(self, *names: str) -> None:
+        """Drop the cached derived data ``names`` (e.g. ``"vertex_face_matrix"``) to free its
+        memory; it is computed again if asked for.  Unknown names are an error."""
+        for name in names:
+            if not isinstance(getattr(type(self), name, None), cached_property):
+                raise AttributeError(f"Mesh.forget: {name!r} is not cached derived data")
+            self.__dict__.pop(name, None)
+
     @cached_property
     def topology(self) -> Topology:
         return topology(self.faces)
@@ -121,13 +128,9 @@ class Mesh:
         return _readonly(face_centres(self.vertices, self.faces))
 
     @cached_property
-    def edge_vectors(self) -> np.ndarray:
-        e = self.topology.edges
-        return _readonly(self.vertices[e[:, 1]] - self.vertices[e[:, 0]])
-
-    @cached_property
     def edge_lengths(self) -> np.ndarray:
-        return _readonly(np.linalg.norm(self.edge_vectors, axis=1))
+        e = self.topology.edges
+        return _readonly(np.linalg.norm(self.vertices[e[:, 1]] - self.vertices[e[:, 0]], axis=1))
 
     @cached_property
     def vertex_face_matrix(self):

@@ -19,6 +19,8 @@ class Topology:
     edge_count   : (e,) number of faces on each edge (1 boundary, 2 manifold, >2 non-manifold)
     edge_faces   : (e, 2) the two faces of manifold edges, -1 elsewhere
     neighbour    : (m, 3) face across slot k (-1 on boundary / non-manifold edges)
+
+    The arrays are int32 when every vertex, face and half-edge index fits in it, else int64.
     """
 
     edges: np.ndarray
@@ -73,7 +75,9 @@ def topology(faces: np.ndarray) -> Topology:
     own = np.arange(m)[:, None]
     neighbour = np.where(a == own, b, a)
     neighbour[~man[face_edges]] = -1
-    return Topology(edges, face_edges, count, edge_faces, neighbour)
+    # int32 where every index fits (half the memory: the topology is kept while a mesh lives)
+    index = np.int32 if max(n, h) < 2**31 else np.int64
+    return Topology(*(x.astype(index, copy=False) for x in (edges, face_edges, count, edge_faces, neighbour)))
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

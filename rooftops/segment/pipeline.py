@@ -96,37 +96,12 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
     # the analysis geometry: denoised vertices (plane fits) and filtered normals (everything else)
     denoised, normals, denoise_info = filter_normals(mesh, **asdict(config.denoise))
     progress.done(denoise_info["applied"] and "(applied)" or "(not needed)")
-
-    progress.stage("sharp features")
-    enr, enr_normals, sharp = enriched_mesh(denoised, normals=normals, **asdict(config.sharp))
-    progress.done(f"({int(sharp.edge.sum())} sharp edges, {enr.n_added} triangles enriched)")
-
-    progress.stage("curvature")
-    curv = curvature_tensor(enr, sharp_edges=sharp.edge, normals=enr_normals, **asdict(config.curvature))
-    unit = curv.radius if np.isfinite(curv.radius) else scale * (config.curvature.rings + 0.5)
-    features = curv.features * unit
-    progress.done()
-
-    progress.stage("vertex classification")
-    cluster, centres = classify_vertices(features, sharp.vertex, **asdict(config.classify), seed=config.seed)
-    progress.done(f"({len(centres)} clusters)")
-
-    progress.stage("region growing")
-    flatness = curv.features.sum(axis=1)[enr.faces].sum(axis=1)
-    grown, values = grow_regions(
-        enr, cluster, sharp_edges=sharp.edge, normals=enr_normals, seed_score=flatness, **asdict(config.grow)
-    )
-    region_value = _region_values(enr, grown, values, centres, features)
-    progress.done(f"({len(values)} regions)")
-
-    progress.stage("region merging")
-    merged = merge_regions(
-        enr, grown, region_value, boundary_curvature=curv.boundary * unit, normals=enr_normals,
-        measured_vertices=_measured(mesh, enr) if denoise_info["applied"] else None, **asdict(config.merge),
-    )
-    kept_label = enr.undo(merged.label)
-    _, kept_label = np.unique(kept_label, return_inverse=True)
-    progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
+    for m in {id(mesh): mesh, id(denoised): denoised}.values():
+        m.forget("vertex_face_matrix")  # the filter's: no later stage uses it
+    # the enriched mesh and the per-vertex stage data live only in _regions: they are
+    # freed before the roof planes (on a mesh of millions of faces, a GiB or more)
+    kept_label, face_value, found = _regions(mesh, denoised, normals, denoise_info["applied"], config, progress)
+    unit = found["curvature_unit"]
 
     progress.stage("roof planes")
     roof = config.roof
@@ -144,8 +119,6 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
     kept_areas = denoised.face_areas
     merged_value = np.zeros((len(order), 2))
     w = np.zeros(len(order))
-    # value of the merged region each kept face came from (first sub-triangle)
-    face_value = merged.value[merged.label[: len(mesh.faces)]]
     np.add.at(merged_value, kept_label, face_value * kept_areas[:, None])
     np.add.at(w, kept_label, kept_areas)
     merged_value /= np.maximum(w, 1e-300)[:, None]
@@ -171,26 +144,78 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
     params = cfgmod.to_dict(config)
     params["resolved"] = {
         "median_edge_length": scale,
-        "curvature_radius": float(curv.radius) if np.isfinite(curv.radius) else None,
+        "curvature_radius": found["curvature_radius"],
         "curvature_unit": float(unit),
         "guard_rms_distance": config.merge.guard_rms_factor * scale,
         "merge_reference_area": config.merge.small_area,
         "denoise_applied": bool(denoise_info["applied"]),
         "median_dihedral_deg": denoise_info["median_dihedral_deg"],
-        "clusters": [[float(a), float(b)] for a, b in centres],
+        "clusters": found["clusters"],
     }
     stats = dict(taken.stats)
     stats.update(
-        sharp_edges=int(sharp.edge.sum()),
-        enriched_triangles=int(enr.n_added),
-        grown_regions=int(len(values)),
-        merges=int(merged.merges),
-        guard_refusals=int(merged.refused_by_guard),
+        **found["stats"],
         segments=int(len(order)),
         roof_planes=len(roofs.planes),
     )
     progress.done()
     return Segmentation(segment, roof_plane, segments, params, dict(progress.timings), stats, taken, roofs)
+
+
+def _regions(mesh, denoised, normals, denoised_applied: bool, config: SegmentConfig, progress: Progress):
+    """Sharp features, curvature, classification, growing and merging of the denoised mesh.
+
+    Returns the merged region of each kept face (m,), the region curvature value
+    of each kept face (m, 2), and a dict of what the result reports (resolved
+    values and counts).
+    """
+    scale = mesh.median_edge_length
+    progress.stage("sharp features")
+    enr, enr_normals, sharp = enriched_mesh(denoised, normals=normals, **asdict(config.sharp))
+    progress.done(f"({int(sharp.edge.sum())} sharp edges, {enr.n_added} triangles enriched)")
+
+    progress.stage("curvature")
+    curv = curvature_tensor(enr, sharp_edges=sharp.edge, normals=enr_normals, **asdict(config.curvature))
+    unit = curv.radius if np.isfinite(curv.radius) else scale * (config.curvature.rings + 0.5)
+    raw = curv.features
+    features = raw * unit
+    boundary = curv.boundary * unit
+    radius = float(curv.radius) if np.isfinite(curv.radius) else None
+    del curv  # the directions and vertex normals are not used further
+    progress.done()
+
+    progress.stage("vertex classification")
+    cluster, centres = classify_vertices(features, sharp.vertex, **asdict(config.classify), seed=config.seed)
+    progress.done(f"({len(centres)} clusters)")
+
+    progress.stage("region growing")
+    flatness = raw.sum(axis=1)[enr.faces].sum(axis=1)
+    del raw
+    grown, values = grow_regions(
+        enr, cluster, sharp_edges=sharp.edge, normals=enr_normals, seed_score=flatness, **asdict(config.grow)
+    )
+    region_value = _region_values(enr, grown, values, centres, features)
+    progress.done(f"({len(values)} regions)")
+
+    progress.stage("region merging")
+    merged = merge_regions(
+        enr, grown, region_value, boundary_curvature=boundary, normals=enr_normals,
+        measured_vertices=_measured(mesh, enr) if denoised_applied else None, **asdict(config.merge),
+    )
+    kept_label = enr.undo(merged.label)
+    _, kept_label = np.unique(kept_label, return_inverse=True)
+    progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
+    # value of the merged region each kept face came from (first sub-triangle)
+    face_value = merged.value[merged.label[: len(mesh.faces)]]
+    found = {
+        "curvature_radius": radius,
+        "curvature_unit": float(unit),
+        "clusters": [[float(a), float(b)] for a, b in centres],
+        "stats": dict(sharp_edges=int(sharp.edge.sum()), enriched_triangles=int(enr.n_added),
+                      grown_regions=int(len(values)), merges=int(merged.merges),
+                      guard_refusals=int(merged.refused_by_guard)),
+    }
+    return kept_label, face_value, found
 
 
 def _region_values(enr, grown, values, centres, features):

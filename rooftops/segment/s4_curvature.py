@@ -22,7 +22,7 @@ import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import cross3, dihedral_angles, vertex_adjacency
+from rooftops.core.topology import cross3, dihedral_angles, vertex_adjacency, vertex_face_matrix
 
 
 @dataclass(frozen=True)
@@ -153,7 +153,11 @@ def neighbourhood_sums(
     # R = I + U + U^T with U the upper-triangle pairs: half the matrix to build
     upper = sp.csr_matrix((np.ones(len(pairs), dtype=np.float32), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     del pairs
-    out = values + upper @ values + upper.T @ values
+    lower = upper.T
+    out = np.empty_like(values)
+    for k in range(values.shape[1]):  # a column at a time: no (n, k) temporaries
+        column = np.ascontiguousarray(values[:, k])
+        out[:, k] = column + upper @ column + lower @ column
     if walked is not None:
         out[suspect] = sp.csr_matrix((walked.data, (walked.row, walked.col)), shape=(len(suspect), n)) @ values
     return out
@@ -285,10 +289,8 @@ def _walk(mesh: Mesh, starts, steps, radius):
     return sp.csr_matrix((np.ones(len(keys), dtype=np.float32), cols.astype(index), indptr_out), shape=(k, n))
 
 
-def _sym6(vectors: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """(e, 6) weight * ê êᵀ as (xx, xy, xz, yy, yz, zz)."""
-    x, y, z = vectors.T
-    return weight[:, None] * np.stack([x * x, x * y, x * z, y * y, y * z, z * z], axis=1)
+#: the (i, j) of the packed symmetric 3 x 3 entries (xx, xy, xz, yy, yz, zz)
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 def _full(t6: np.ndarray) -> np.ndarray:
@@ -325,25 +327,31 @@ def curvature_tensor(
     areas = mesh.face_areas
     n = len(vertices)
     radius = ball_radius(mesh, config.radius_factor * mesh.median_edge_length) if config.neighbourhood == "geodesic" else np.inf
-    vf = mesh.vertex_face_matrix
+    # the incidence matrix and the edge vectors are built here, not cached on the mesh: the
+    # later stages do not use them, and the neighbourhood sums need the memory
+    vf = vertex_face_matrix(faces, n)
     vnormal = vf @ (normals * areas[:, None])
     vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
+    vertex_area = (vf @ areas) / 3.0
+    del vf
 
     beta = dihedral_angles(normals, vertices, faces, topo)
-    vec = mesh.edge_vectors
     length = mesh.edge_lengths
-    unit = vec / np.maximum(length, 1e-300)[:, None]
+    unit = (vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]]) / np.maximum(length, 1e-300)[:, None]
     smooth = np.where(sharp_edge, 0.0, beta) * length
     e = len(topo.edges)
     half = sp.csr_matrix(
         (np.full(2 * e, 0.5), (topo.edges.reshape(-1), np.repeat(np.arange(e), 2))), shape=(n, e)
     )
     # per vertex (n, 13): half of each incident edge's smooth and sharp tensor (6 + 6), and
-    # a third of each incident face's area (the (e, 12) edge tensors freed before the sums)
+    # a third of each incident face's area; one (e,) component at a time (no (e, 12) tensors)
     per_vertex = np.empty((n, 13))
-    per_vertex[:, :12] = half @ np.concatenate([_sym6(unit, smooth), _sym6(unit, beta * length - smooth)], axis=1)
-    per_vertex[:, 12] = (vf @ areas) / 3.0
-    del unit, smooth, beta, half
+    sharp_part = beta * length - smooth
+    del beta
+    for col, (weight, (i, j)) in enumerate((w, ij) for w in (smooth, sharp_part) for ij in _UPPER):
+        per_vertex[:, col] = half @ (weight * (unit[:, i] * unit[:, j]))
+    per_vertex[:, 12] = vertex_area
+    del unit, smooth, sharp_part, half
     # one pass over the neighbourhoods: the 12 tensor sums and area(B)
     summed = neighbourhood_sums(mesh, radius, vnormal, per_vertex,
                                 neighbourhood=config.neighbourhood, rings=config.rings)
