@@ -8,7 +8,8 @@
 # mesh -> per-building tiles -> roof planes -> scores against their exact ground truth.
 synthetic:
   presets: [gable, mansard, flat, dormer]
-  images: 30      # images per dataset (null: as many as the preset's flight plan needs)
+  images: 40      # images per dataset (null: as many as the preset's flight plan needs); 40 = 2 lines of 4
+                  # exposures: with 30 (2 x 3) the mansard's steep slopes had too few views (roofs 79 % complete)
   size: 800x600   # image size, WxH (null: the preset's own, 1600x1200 by default)
   gsd: 0.07       # nadir ground sample distance, m (null: the preset's own); sets the flying height (37 m at 800x600)
   seed: 0
@@ -150,7 +151,8 @@ segment:
     guard_rms_factor: 0.35  # planarity guard: RMS distance allowed on a clean mesh, x median edge length
     guard_rms_ratio: 1.5  # planarity guard: RMS distance allowed, x the two regions' own area-weighted RMS
     guard_min_faces: 30  # regions smaller than this many faces skip the guard's angle and RMS tests (too small for a trustworthy plane) but must lie on the plane of the region they join
-    min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance
+    min_region_faces: 30  # regions with fewer faces than this are merged into their best neighbour after the main merging, whatever their distance, unless they are a well-determined small plane (``small_plane_normal_error_deg``)
+    small_plane_normal_error_deg: 3.0  # a region of fewer than ``min_region_faces`` (or, in the rectification, ``guard_min_faces``) faces still counts as a plane when it covers ``split_min_area`` and its fitted normal's standard error, noise / sqrt(faces x its smaller in-plane variance), is at most this: a 3 m² dormer slope of 18 faces on a coarse mesh (0 = off) [deg]
     min_width_factor: 2.0  # regions whose mean width (2 x area / perimeter) is below this factor x median edge length are slivers along creases and are merged the same way
     rectify_iterations: 24  # boundary rectification passes: boundary faces move to the adjacent planar region whose plane fits them better (0 disables)
     planar_fraction: 0.8  # a region is a plane model for rectification when this share of its area lies on its robust plane (normal within ``guard_angle_deg``, within 3 noise levels); a strip of a neighbour's faces along its border does not tilt that plane

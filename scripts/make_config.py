@@ -50,7 +50,8 @@ WORKFLOW_HEAD = """\
 # mesh -> per-building tiles -> roof planes -> scores against their exact ground truth.
 synthetic:
   presets: [gable, mansard, flat, dormer]
-  images: 30      # images per dataset (null: as many as the preset's flight plan needs)
+  images: 40      # images per dataset (null: as many as the preset's flight plan needs); 40 = 2 lines of 4
+                  # exposures: with 30 (2 x 3) the mansard's steep slopes had too few views (roofs 79 % complete)
   size: 800x600   # image size, WxH (null: the preset's own, 1600x1200 by default)
   gsd: 0.07       # nadir ground sample distance, m (null: the preset's own); sets the flying height (37 m at 800x600)
   seed: 0

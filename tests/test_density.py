@@ -1,19 +1,19 @@
 """The same buildings at other densities and noise levels give the same roof planes (issue 15).
 
 Every archetype is meshed unevenly at two boundary spacings (median edges of about
-20-27 cm with 3 cm of Gaussian vertex noise, 40-55 cm with 1 and 3 cm), segmented with the
-defaults and scored per plane.  The thresholds come from what the mesh shows (its
-median edge, the noise measured on it), so no setting is tuned per density.  Denser
+20-27 cm with 1 and 3 cm of Gaussian vertex noise, 40-55 cm with 1 and 3 cm), segmented
+with the defaults and scored per plane.  The thresholds come from what the mesh shows
+(its median edge, the noise measured on it), so no setting is tuned per density.  Denser
 meshes (5-10 cm edges, 100k-600k faces) are in ``benchmarks/peers.py`` (density group)
 and ``benchmarks/real_roofs.py --edges 0.07 --noise 0.02``.
 
 Known limits, strict xfails (they fail today and must be looked at when they pass):
-the dormer's 2.8 m² slopes at 52 cm edges are under the 20 edge² the area rule asks
-of a plane (5.3 m²); at 21 cm edges they hold about 50 triangles and one of the four
-is taken in at 3 cm noise (two are split at 1 cm, which is left out here: meshes that
-the noise test calls clean are not filtered and take 20-40 s at that density); the
-flat roof's 0.3 m parapet cap, one triangle wide at 27 cm edges, passes as a plane at
-3 cm noise.
+the dormer's 2.8 m² slopes at 52 cm edges (about 24 triangles) are under the 20 edge²
+the area rule asks of a plane (5.3 m²); the flat roof's 0.3 m parapet, one triangle
+wide at 27 cm edges, passes with its inner wall as a 75° plane at 3 cm noise.  (The
+dormer slopes at 21 cm edges, 18 triangles each, were merged into the main roof by the
+face-count clean-up until a well-determined small plane was let stand: MergeConfig.
+small_plane_normal_error_deg.)
 """
 
 import numpy as np
@@ -26,11 +26,10 @@ from rooftops.segment.pipeline import segment_mesh
 from rooftops.synth.buildings import ARCHETYPES, building_polygons
 from rooftops.synth.polymesh import mesh_polygons
 
-SETTINGS = [(0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
+SETTINGS = [(0.6, 0.01), (0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
 KNOWN = {("dormer", 1.15, 0.01): "dormer slopes under the area rule's 20 edge²",
          ("dormer", 1.15, 0.03): "dormer slopes under the area rule's 20 edge²",
-         ("dormer", 0.6, 0.03): "a dormer slope taken in at 21 cm edges",
-         ("flat", 0.6, 0.03): "the parapet cap passes as a plane"}
+         ("flat", 0.6, 0.03): "the parapet and its inner wall pass as a plane"}
 
 
 def _cases():

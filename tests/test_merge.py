@@ -23,11 +23,11 @@ def strips(n=30, bend_deg=0.0):
     return v, f, label
 
 
-def run(v, f, label, value=None, **cfg):
+def run(v, f, label, value=None, scale=1.0, **cfg):
     r = label.max() + 1
     value = np.zeros((r, 2)) if value is None else value
     boundary = np.zeros((len(v), 2))
-    return merge_regions(Mesh(v, f, scale=1.0), label, value, boundary_curvature=boundary, **asdict(MergeConfig(**cfg)))
+    return merge_regions(Mesh(v, f, scale=scale), label, value, boundary_curvature=boundary, **asdict(MergeConfig(**cfg)))
 
 
 def test_equal_curvature_regions_merge_into_one():
@@ -96,3 +96,34 @@ def test_rectification_stops_when_its_passes_repeat(monkeypatch):
     seg = segment_mesh(b.vertices, b.faces)
     assert len(fits) <= 8
     assert int(seg.roof_plane.max()) + 1 == b.n_planes
+
+
+def test_normal_error_of_a_plane_fit():
+    """atan(sigma / sqrt(N lambda_1)): more faces, a wider patch or less noise determine a plane better."""
+    from rooftops.core.planes import normal_error_deg
+
+    v, f, _ = grid(11)  # a 10 x 10 m square of 200 faces
+    _, areas = face_normals(v, f)
+    m = Moments.of_faces(v[f], areas).reduce(np.zeros(len(f), dtype=int), 1)
+    error = normal_error_deg(m.area, m.first, m.second, len(f), 0.1)
+    assert np.isclose(error[0], np.degrees(np.arctan(0.1 / np.sqrt(200 * 100 / 12))), rtol=0.02)
+    strip = np.flatnonzero(v[f].mean(axis=1)[:, 1] < 1)  # the 1 m wide strip along one side: 20 faces
+    ms = Moments.of_faces(v[f[strip]], areas[strip]).reduce(np.zeros(len(strip), dtype=int), 1)
+    assert normal_error_deg(ms.area, ms.first, ms.second, len(strip), 0.1)[0] > 3 * error[0]
+    assert normal_error_deg(m.area, m.first, m.second, len(f), 0.3)[0] > 2.9 * error[0]
+
+
+def test_a_small_well_determined_plane_is_not_merged_away():
+    """18 faces tilted 20° on a 30 x 30 m plane (a 9.6 m² dormer slope of a coarse, uneven mesh
+    whose median edge is half the patch's: scale 0.5 m): the clean-up of regions under
+    ``min_region_faces`` keeps it, as a plane its faces determine to better than 1°."""
+    v, f, _ = grid(30)
+    in_patch = (v[:, 0] >= 12) & (v[:, 0] <= 15) & (v[:, 1] >= 12) & (v[:, 1] <= 15)
+    v[in_patch, 2] = np.tan(np.radians(20)) * (v[in_patch, 0] - 12)
+    centre = v[f].mean(axis=1)
+    label = ((centre[:, 0] > 12) & (centre[:, 0] < 15) & (centre[:, 1] > 12) & (centre[:, 1] < 15)).astype(int)
+    assert label.sum() == 18
+    kept = run(v, f, label, scale=0.5, rectify_iterations=0, split_sigmas=0)
+    assert kept.label.max() == 1 and np.array_equal(kept.label == kept.label[label == 1][0], label == 1)
+    by_count = run(v, f, label, scale=0.5, rectify_iterations=0, split_sigmas=0, small_plane_normal_error_deg=0)
+    assert by_count.label.max() == 0

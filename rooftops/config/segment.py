@@ -116,7 +116,14 @@ class MergeConfig:
                                      "small for a trustworthy plane) but must lie on the plane of the region they join")
     min_region_faces: int = param(30, min=0, unit="faces",
                                   doc="regions with fewer faces than this are merged into their best neighbour after "
-                                      "the main merging, whatever their distance")
+                                      "the main merging, whatever their distance, unless they are a well-determined "
+                                      "small plane (``small_plane_normal_error_deg``)")
+    small_plane_normal_error_deg: float = param(3.0, min=0, max=90, unit="deg",
+                                                doc="a region of fewer than ``min_region_faces`` (or, in the "
+                                                    "rectification, ``guard_min_faces``) faces still counts as a plane "
+                                                    "when it covers ``split_min_area`` and its fitted normal's standard "
+                                                    "error, noise / sqrt(faces x its smaller in-plane variance), is at most "
+                                                    "this: a 3 m² dormer slope of 18 faces on a coarse mesh (0 = off)")
     min_width_factor: float = param(2.0, min=0, unit=EDGE,
                                     doc="regions whose mean width (2 x area / perimeter) is below this factor x median "
                                         "edge length are slivers along creases and are merged the same way")

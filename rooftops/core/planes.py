@@ -98,6 +98,21 @@ def plane_fit(area, first, second):
     return v[..., :, 0], mu, np.sqrt(np.maximum(w[..., 0], 0.0))
 
 
+def normal_error_deg(area, first, second, count, sigma):
+    """Standard error (degrees) of the normals of least-squares planes from their moments
+    (broadcasts over leading axes): ``atan(sigma / sqrt(count * lambda_1))``, with
+    ``lambda_1`` the smaller in-plane variance of the surface (the middle eigenvalue of
+    its covariance), ``count`` the independent samples (faces) and ``sigma`` the noise
+    of their distances to the plane.  A small plane of a clean mesh is well determined;
+    a patch of the same size on a noisy mesh, or a narrow strip, is not.
+    """
+    area = np.maximum(np.asarray(area, float), 1e-300)
+    mu = first / area[..., None]
+    cov = second / area[..., None, None] - mu[..., :, None] * mu[..., None, :]
+    spread = np.maximum(np.linalg.eigvalsh(cov)[..., 1], 1e-300)
+    return np.degrees(np.arctan(np.asarray(sigma, float) / np.sqrt(np.maximum(count, 1) * spread)))
+
+
 def _stable_argsort(values: np.ndarray) -> np.ndarray:
     """``np.argsort(values, kind="stable")`` of a 1-d float array, by a quicksort of the finite
     values and a pass over its runs of ties (the infinities and NaNs placed in index order)."""

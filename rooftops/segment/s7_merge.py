@@ -23,7 +23,7 @@ refuses a merge of two regions (each with at least ``guard_min_faces``
 faces) whose planes differ by more than ``guard_angle_deg`` or whose merged
 plane has an RMS above a limit (an absolute part, scale-relative, and a part
 relative to the two regions' own RMS, for noisy meshes).  Afterwards regions below
-``min_region_faces`` join their cheapest neighbour, boundary
+``min_region_faces`` (unless a well-determined small plane) join their cheapest neighbour, boundary
 rectification moves boundary faces to the adjacent region whose plane fits
 them better, and faces standing off their region's plane split off into
 regions of their own (:func:`split_outliers`).
@@ -39,7 +39,7 @@ import numpy as np
 
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, plane_fit, robust_planes
+from rooftops.core.planes import Moments, normal_error_deg, plane_fit, robust_planes
 from rooftops.core.topology import face_centres, face_components, region_boundaries
 
 
@@ -68,6 +68,7 @@ def merge_regions(
     guard_rms_ratio: float = 1.5,
     guard_min_faces: int = 30,
     min_region_faces: int = 30,
+    small_plane_normal_error_deg: float = 3.0,
     min_width_factor: float = 2.0,
     rectify_iterations: int = 24,
     planar_fraction: float = 0.8,
@@ -135,6 +136,24 @@ def _compact(label, value):
     """Renumber labels to 0..k-1 (keeping their values)."""
     uniq, label = np.unique(label, return_inverse=True)
     return label.reshape(-1), value[uniq]
+
+
+#: a plane fit of fewer faces than this is no plane model, however well it fits
+MIN_PLANE_FACES = 6
+
+
+def _small_plane(count, area, first, second, rms, floor, config: MergeConfig):
+    """Whether regions of fewer faces than the face-count rules ask (count, area (r,),
+    first (r, 3), second (r, 3, 3), their plane RMS (r,)) are well-determined planes all
+    the same: at least :data:`MIN_PLANE_FACES` faces, ``split_min_area`` of surface and a
+    normal whose standard error (noise: their RMS with the ``floor``) is at most
+    ``small_plane_normal_error_deg``.  The small dormer slopes of a coarse mesh are; the
+    fragments a noisy dense mesh breaks into, of the same face count, are not."""
+    if config.small_plane_normal_error_deg <= 0:
+        return np.zeros(np.shape(count), dtype=bool)
+    error = normal_error_deg(area, first, second, count, np.hypot(rms, floor))
+    return (np.asarray(count) >= MIN_PLANE_FACES) & (np.asarray(area) >= config.split_min_area) & (
+        error <= config.small_plane_normal_error_deg)
 
 
 def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, face_moments):
@@ -267,8 +286,14 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     # join their cheapest neighbour whatever the distance
     min_width = config.min_width_factor * scale
 
+    floor = config.rectify_sigma_factor * scale
+
     def too_small(i):
-        return count[i] < config.min_region_faces or 2.0 * mom.area[i] < min_width * perimeter[i]
+        if 2.0 * mom.area[i] < min_width * perimeter[i]:
+            return True
+        if count[i] >= config.min_region_faces:
+            return False
+        return not _small_plane(count[i], mom.area[i], mom.first[i], mom.second[i], rms[i], floor, config)
 
     for i in np.argsort(count, kind="stable"):
         if not alive[i] or not too_small(i) or not adj[i]:
@@ -294,8 +319,8 @@ def rectify(label, centre, topo, normals, face_moments: Moments, scale, config: 
 
     The thesis dropped the boundary rectification of Lavoué et al. (2005);
     this is a planar version of it.  Every *planar* region (at least
-    ``guard_min_faces`` faces on its plane, and ``planar_fraction`` of its
-    area) is a plane model; the plane is robust
+    ``guard_min_faces`` faces on its plane, or fewer that determine it well:
+    :func:`_small_plane`; and ``planar_fraction`` of its area) is a plane model; the plane is robust
     (:func:`rooftops.core.planes.robust_planes`: the dominant normal, then the
     faces that agree with it within ``guard_angle_deg`` and lie within 3 noise
     levels), so a strip of a neighbour's faces does not tilt it.  Each face on
@@ -325,7 +350,16 @@ def rectify(label, centre, topo, normals, face_moments: Moments, scale, config: 
             normal, offset, rms, inlier, share, _ = robust_planes(
                 label, r, face_moments, normals, centre, config.guard_angle_deg, floor=config.rectify_sigma_factor * scale)
             count = np.bincount(label, weights=inlier, minlength=r)
-            planar = (share >= config.planar_fraction) & (count >= config.guard_min_faces)
+            enough = count >= config.guard_min_faces
+            small = np.flatnonzero(~enough & (count >= MIN_PLANE_FACES))
+            if len(small) and config.small_plane_normal_error_deg > 0:
+                # the smaller ones are plane models when their inliers determine the plane well
+                at = np.flatnonzero(inlier & np.isin(label, small))
+                mom = Moments.of_packed(face_moments.packed().take(at, axis=1)).reduce(label[at], r)
+                floor = config.rectify_sigma_factor * scale
+                enough[small] = _small_plane(count[small], mom.area[small], mom.first[small], mom.second[small],
+                                             rms[small], floor, config)
+            planar = (share >= config.planar_fraction) & enough
             noise = float(np.median(rms[planar])) if planar.any() else 0.0
             sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
         nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)

@@ -835,8 +835,20 @@ properties:
             type: integer
             minimum: 0
             description: regions with fewer faces than this are merged into their
-              best neighbour after the main merging, whatever their distance
+              best neighbour after the main merging, whatever their distance, unless
+              they are a well-determined small plane (``small_plane_normal_error_deg``)
             default: 30
+          small_plane_normal_error_deg:
+            type: number
+            minimum: 0
+            maximum: 90
+            $ref: '#/$defs/finite'
+            description: 'a region of fewer than ``min_region_faces`` (or, in the
+              rectification, ``guard_min_faces``) faces still counts as a plane when
+              it covers ``split_min_area`` and its fitted normal''s standard error,
+              noise / sqrt(faces x its smaller in-plane variance), is at most this:
+              a 3 m² dormer slope of 18 faces on a coarse mesh (0 = off) [deg]'
+            default: 3.0
           min_width_factor:
             type: number
             minimum: 0
