@@ -169,14 +169,16 @@ def test_street_on_a_slope():
 def test_level_streets_unchanged():
     """The defaults reproduce the scenes from before the terrain: the hash of a small street's mesh
     and truth (two buildings, trees, a car) as the code before the village gave it (all 12 presets'
-    meshes were compared the same way when the terrain came)."""
+    meshes were compared the same way when the terrain came).  Coordinates enter at 1 µm: the exact
+    hash of their float64 bits, which can differ in the last bits from one CPU to another, failed on
+    another machine with the same code (25b529d, 2026-12-17); the integer arrays enter exactly."""
     scene = build_scene(random_scene(["gable", "flat"], seed=2, trees=3, cars=1), edge_length=2.0)
     h = hashlib.sha256()
-    for a in (scene.vertices, scene.faces, scene.building, scene.kind, scene.plane, scene.material):
-        h.update(np.ascontiguousarray(a).tobytes())
-    for f in scene.footprints:
-        h.update(np.ascontiguousarray(f).tobytes())
-    assert h.hexdigest()[:16] == "f9a2bbd250bdb943"
+    for a in (scene.vertices, *scene.footprints):
+        h.update(np.round(np.asarray(a, dtype=np.float64) * 1e6).astype(np.int64).tobytes())
+    for a in (scene.faces, scene.building, scene.kind, scene.plane, scene.material):
+        h.update(np.ascontiguousarray(a, dtype=np.int64).tobytes())
+    assert h.hexdigest()[:16] == "d0545f262b087f94"
 
 
 def test_write_scene_mesh(tmp_path, village):
