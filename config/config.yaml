@@ -167,7 +167,7 @@ segment:
     max_tilt_deg: 80.0  # segments whose normal is within this of vertical (and that face up) are roof candidates [deg]
     min_area: 1.0  # roof planes are at least this large (a dormer cheek is 2-3 m²; smaller segments are noise, chimney sides or clutter)
     min_area_edge_factor: 20.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit: 20 is about 46 triangles) [x median edge length²]
-    ground_max_height: 1.0  # ground: near-horizontal segments whose lowest point is within this of the mesh's lowest point
+    ground_max_height: 1.0  # ground: near-horizontal segments whose lowest point is within this of the lowest point of the segments of at least ``min_area`` (a spike below the ground does not count)
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
     min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
     release_angle_deg: 30.0  # before the rules: faces of a segment with a dominant plane that face more than this away from it and lie off it (``release_sigmas``) leave it as segments of their own (a dormer's wall strip taken in by its roof slope; 0 = off) [deg]

@@ -275,3 +275,28 @@ def test_small_candidates_must_border_walls_or_roofs():
     assert cls[3] == OTHER
     # with the rule off the crown patch passes
     assert classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig(isolated_max_area=0.0))[0][3] == ROOF
+
+
+def test_a_spike_below_the_ground_does_not_lift_it():
+    """A reconstruction outlier (one vertex of the ground apron 1.3 m down, its six faces a
+    fraction of a m²) sets the mesh's lowest point; the ground rule measures from the lowest
+    point of the segments of at least ``roof.min_area``, so the apron stays ground and the
+    building's ground height stays at the apron (the demo's dormer tile: a car roof 1.4 m up
+    passed the height rule when it was measured from the spike)."""
+    from rooftops.roofs.planes import GROUND, surface_z_range
+    from rooftops.segment.pipeline import segment_mesh
+
+    b = building("gable")
+    v = b.vertices.copy()
+    ground = np.flatnonzero(np.abs(v[:, 2]) < 1e-9)
+    spike = ground[np.argmin(np.abs(v[ground, 0] - v[ground, 0].mean() - 7.0))]  # inside the apron, not on its rim
+    v[spike, 2] = -1.3
+    seg = segment_mesh(v, b.faces)
+    assert seg.roofs.building["ground_height"] == pytest.approx(0.0, abs=0.05)
+    apron = np.bincount(seg.segment[b.kind == 0], minlength=len(seg.segments)).argmax()
+    assert seg.roofs.segment_class[apron] == GROUND
+    assert len(seg.roofs.planes) == 2
+    # the function itself: the large segments' lowest point, else the mesh's
+    lowest, area = np.array([0.0, -1.3, 3.0]), np.array([100.0, 0.2, 20.0])
+    assert surface_z_range(v, b.faces, lowest, area, 1.0)[0] == 0.0
+    assert surface_z_range(v, b.faces, lowest, area, 500.0)[0] == pytest.approx(-1.3)

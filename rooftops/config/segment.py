@@ -165,7 +165,8 @@ class RoofConfig:
                                             "2.3 triangles of median size per unit: 20 is about 46 triangles)")
     ground_max_height: float = param(1.0, min=0, unit="m",
                                      doc="ground: near-horizontal segments whose lowest point is within this of the "
-                                         "mesh's lowest point")
+                                         "lowest point of the segments of at least ``min_area`` (a spike below the "
+                                         "ground does not count)")
     ground_max_tilt_deg: float = param(10.0, min=0, max=90, unit="deg",
                                        doc="ground segments are at most this far from horizontal")
     min_width: float = param(0.5, min=0, unit="m",

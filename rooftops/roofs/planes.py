@@ -7,7 +7,8 @@ itself shows (its median edge, the noise level measured on its segments);
 none depends on the size of the largest plane or of the scene.
 
 - ``ground``: near-horizontal, its lowest point within ``ground_max_height``
-  of the mesh's lowest point, at least the minimum plane area, and touching
+  of the lowest point of the segments of at least the minimum plane area
+  (:func:`surface_z_range`), at least the minimum plane area, and touching
   the mesh border (terrain) or facing down (the floor of a closed model);
 - ``object``: a raised part on the roof — a connected group of segments
   that are not ground, do not touch the mesh border, are bounded only by
@@ -134,6 +135,19 @@ def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
     border = np.zeros(k, dtype=bool)
     border[label[border_faces]] = True
     return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter)
+
+
+def surface_z_range(vertices, faces, lowest, area, min_area: float) -> tuple[float, float]:
+    """(lowest, highest) height of the surface that the ground rule measures from: the lowest
+    point of the segments of at least ``min_area`` (``lowest``, ``area`` (k,) per segment), so
+    that a spike of a few faces a metre below the ground (a reconstruction outlier) does not
+    lift the real ground out of the ``ground_max_height`` band (the demo's dormer tile: a
+    spike at -1.33 m left the ground unclassed and a car roof 1.4 m up passed the height
+    rule); the mesh's lowest point where no segment is that large."""
+    z = vertices[faces.reshape(-1), 2]
+    large = area >= min_area
+    zmin = float(lowest[large].min()) if large.any() else float(z.min())
+    return zmin, float(z.max())
 
 
 def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None,
@@ -479,10 +493,9 @@ def find_roof_planes(
     k = int(label.max()) + 1
     seg = segment_planes(mesh, label, normals=normals)
     adj = segment_adjacency(mesh, label)
-    z = vertices[faces.reshape(-1), 2]
-    z_range = (float(z.min()), float(z.max()))
     lowest = np.full(k, np.inf)
     np.minimum.at(lowest, label, vertices[faces, 2].min(axis=1))
+    z_range = surface_z_range(vertices, faces, lowest, seg.area, config.min_area)
     noise, dominant = noise_level(mesh, label, normals, config.max_normal_spread_deg)
     cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise, dominant)
     plane_of_segment = join_planes(cls, seg, adj, scale, config, noise)

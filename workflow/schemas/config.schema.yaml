@@ -956,7 +956,8 @@ properties:
             minimum: 0
             $ref: '#/$defs/finite'
             description: 'ground: near-horizontal segments whose lowest point is within
-              this of the mesh''s lowest point'
+              this of the lowest point of the segments of at least ``min_area`` (a
+              spike below the ground does not count)'
             default: 1.0
           ground_max_tilt_deg:
             type: number
