@@ -211,8 +211,11 @@ def test_atomic_output_failure_changes_nothing(tmp_path):
 def test_signal_leaves_no_temporary_folder(tmp_path, sig):
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
+    # SIGINT back to its default in the child: a test run started in the background by a shell
+    # inherits SIGINT ignored, and Python then installs no KeyboardInterrupt handler
     proc = subprocess.Popen([sys.executable, "-m", "rooftops", "synth", "tiny", "-o", str(out), "--quiet"],
-                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 60
         while not _tmp_items(tmp_path) and proc.poll() is None and time.monotonic() < deadline:
