@@ -91,11 +91,16 @@ def plane_fit(area, first, second):
 
     Returns unit normal (..., 3), centroid (..., 3) and RMS distance (...).
     """
-    area = np.maximum(np.asarray(area, float), 1e-300)
-    mu = first / area[..., None]
-    cov = second / area[..., None, None] - mu[..., :, None] * mu[..., None, :]
+    mu, cov = _centroid_covariance(area, first, second)
     w, v = np.linalg.eigh(cov)
     return v[..., :, 0], mu, np.sqrt(np.maximum(w[..., 0], 0.0))
+
+
+def _centroid_covariance(area, first, second):
+    """Centroids (..., 3) and area-weighted covariances (..., 3, 3) from moments."""
+    area = np.maximum(np.asarray(area, float), 1e-300)
+    mu = first / area[..., None]
+    return mu, second / area[..., None, None] - mu[..., :, None] * mu[..., None, :]
 
 
 def normal_error_deg(area, first, second, count, sigma):
@@ -106,9 +111,7 @@ def normal_error_deg(area, first, second, count, sigma):
     of their distances to the plane.  A small plane of a clean mesh is well determined;
     a patch of the same size on a noisy mesh, or a narrow strip, is not.
     """
-    area = np.maximum(np.asarray(area, float), 1e-300)
-    mu = first / area[..., None]
-    cov = second / area[..., None, None] - mu[..., :, None] * mu[..., None, :]
+    _, cov = _centroid_covariance(area, first, second)
     spread = np.maximum(np.linalg.eigvalsh(cov)[..., 1], 1e-300)
     return np.degrees(np.arctan(np.asarray(sigma, float) / np.sqrt(np.maximum(count, 1) * spread)))
 

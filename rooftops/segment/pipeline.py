@@ -96,7 +96,7 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
     # the analysis geometry: denoised vertices (plane fits) and filtered normals (everything else)
     denoised, normals, denoise_info = filter_normals(mesh, **asdict(config.denoise))
     progress.done(denoise_info["applied"] and "(applied)" or "(not needed)")
-    for m in {id(mesh): mesh, id(denoised): denoised}.values():
+    for m in (mesh, denoised):  # the same mesh where nothing was filtered: forgetting twice is harmless
         m.forget("vertex_face_matrix")  # the filter's: no later stage uses it
     # the enriched mesh and the per-vertex stage data live only in _regions: they are
     # freed before the roof planes (on a mesh of millions of faces, a GiB or more)
