@@ -8,8 +8,11 @@ meshes (5-10 cm edges, 100k-600k faces) are in ``benchmarks/peers.py`` (density 
 and ``benchmarks/real_roofs.py --edges 0.07 --noise 0.02``.
 
 Known limits, strict xfails (they fail today and must be looked at when they pass):
-the dormer's 2.8 m² slopes at 52 cm edges (about 24 triangles) are under the 20 edge²
-the area rule asks of a plane (5.3 m²); the flat roof's 0.3 m parapet, one triangle
+the dormer's 2.8 m² slopes at 52 cm edges are 5-9 triangles each.  Under the 20 edge²
+(5.3 m²) of the area rule, they pass it as well-determined planes
+(RoofConfig.small_plane_normal_error_deg): at 1 cm noise two of them do (4 / 6 planes,
+2 / 6 before the rule); the other two (5 and 9 triangles) merge with the dormer's walls;
+at 3 cm noise no 9 triangles determine a normal to 3° (2 / 6).  The flat roof's 0.3 m parapet, one triangle
 wide at 27 cm edges, passes with its inner wall as a 75° plane at 3 cm noise.  (The
 dormer slopes at 21 cm edges, 18 triangles each, were merged into the main roof by the
 face-count clean-up until a well-determined small plane was let stand: MergeConfig.
@@ -27,8 +30,8 @@ from rooftops.synth.buildings import ARCHETYPES, building_polygons
 from rooftops.synth.polymesh import mesh_polygons
 
 SETTINGS = [(0.6, 0.01), (0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
-KNOWN = {("dormer", 1.15, 0.01): "dormer slopes under the area rule's 20 edge²",
-         ("dormer", 1.15, 0.03): "dormer slopes under the area rule's 20 edge²",
+KNOWN = {("dormer", 1.15, 0.01): "two dormer slopes of 5 and 9 triangles merge with the dormer's walls (4 / 6)",
+         ("dormer", 1.15, 0.03): "9 triangles at 3 cm noise: the slopes' normal errors exceed 3° (2 / 6)",
          ("flat", 0.6, 0.03): "the parapet and its inner wall pass as a plane"}
 
 

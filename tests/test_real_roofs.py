@@ -66,6 +66,31 @@ def test_planes_next_to_walls_are_won_back(bag):
     assert s["n_truth"] == 5 and s["tp"] >= 4  # 3 before issue 14
 
 
+def test_a_large_low_roof_is_no_vehicle():
+    """Fürth DEBY_LOD2_2870516: a 20.7 m² flat annex roof 1.45 m above the ground.  The
+    height rule (2 m: cars) refused it; candidates of ``roof.vehicle_max_area`` (15 m²) and
+    more need only stand ``roof.ground_max_height`` clear of the ground."""
+    if not DATA.exists():
+        pytest.skip("../shared/data not present")
+    from rooftops.synth.citymodel import labelled_mesh, read_city_buildings
+
+    b = next(b for b in read_city_buildings(DATA / "citygml" / "fuerth_lod2_111_buildings.gml")
+             if b.name.endswith("2870516"))
+    m = labelled_mesh(b, edge=0.25)
+    seg, s = _scores(m.vertices, m.faces, m.plane)
+    _, area = face_normals(m.vertices, m.faces)
+    low = min(range(s["n_truth"]), key=lambda p: m.vertices[m.faces[m.plane == p]][..., 2].mean())
+    assert area[m.plane == low].sum() == pytest.approx(20.7, abs=0.2)
+    assert s["n_truth"] == 2 and s["tp"] == 2 and s["n_pred"] == 2
+    # the 2 m rule alone refuses it
+    from rooftops.config import load_config
+
+    cfg = load_config(overrides=["roof.vehicle_max_area=1e9"])
+    rng = np.random.default_rng(0)
+    seg2 = segment_mesh(m.vertices + rng.normal(scale=NOISE, size=m.vertices.shape), m.faces, cfg)
+    assert len(seg2.roofs.planes) == 1
+
+
 def _box(x0, x1, y0, y1, z, wall_sides):
     """The roof (plane id) and the walls of an axis-aligned box part of height z."""
     roof = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)

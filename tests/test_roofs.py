@@ -265,7 +265,8 @@ def test_small_candidates_must_border_walls_or_roofs():
     area = np.array([500.0, 100.0, 40.0, 3.0, 3.0, 3.0, 1.5])
     normal = np.array([up, [0.0, 0.6, 0.8], side, [0.0, 0.3, 0.95], down, [0.5, 0.0, 0.87], side])
     centre = np.array([[0, 0, 0.1], [0, 0, 6], [0, 0, 3], [12, 0, 5], [12, 0, 4.5], [0, 2, 6.5], [0, 2, 6.0]])
-    planes = SegmentPlanes(area, normal, centre, np.einsum("ij,ij->i", normal, centre), np.zeros(7), np.zeros(7), None)
+    planes = SegmentPlanes(area, normal, centre, np.einsum("ij,ij->i", normal, centre), np.zeros(7), np.zeros(7), None,
+                           np.full(7, 100))
     i, j = np.array([0, 1, 3, 1, 1, 5]), np.array([2, 2, 4, 5, 6, 6])
     adj = Adjacency(i, j, np.array([40.0, 20.0, 5.0, 3.0, 2.0, 2.0]), np.array([0.0, 5.0, 5.0, 6.0, 5.8, 6.6]),
                     np.zeros(7, dtype=bool) | (np.arange(7) == 0), np.array([80.0, 40.0, 20.0, 5.0, 6.0, 5.0, 5.0]))
@@ -300,3 +301,33 @@ def test_a_spike_below_the_ground_does_not_lift_it():
     lowest, area = np.array([0.0, -1.3, 3.0]), np.array([100.0, 0.2, 20.0])
     assert surface_z_range(v, b.faces, lowest, area, 1.0)[0] == 0.0
     assert surface_z_range(v, b.faces, lowest, area, 500.0)[0] == pytest.approx(-1.3)
+
+
+def test_a_coarse_small_plane_passes_the_area_rule_when_well_determined():
+    """At 52 cm edges, 20 edges² is 5.4 m²: a 2.8 m² dormer slope of 12 triangles passes the
+    area rule as a well-determined plane (normal standard error under 3°), the same slope
+    in 4 triangles (under 6) or bent by 15 cm does not, and with the rule off neither does."""
+    from rooftops.roofs.planes import Adjacency, classify_segments, segment_planes
+
+    def patch(nx, ny, x0, bend=0.0):
+        # a 1.4 x 2 m (2.8 m²) patch tilted 30° about x, nx x ny cells of two triangles
+        gx, gy = np.meshgrid(np.linspace(0, 1.4, nx + 1), np.linspace(0, 2.0 * np.cos(np.radians(30.0)), ny + 1), indexing="ij")
+        z = gy * np.tan(np.radians(30.0)) + 5.0 + bend * ((gx - 0.7) ** 2 - 0.16) / 0.33
+        v = np.stack([gx.ravel() + x0, gy.ravel(), z.ravel()], axis=1)
+        idx = np.arange(v.shape[0]).reshape(nx + 1, ny + 1)
+        a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+        return v, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+    parts = [patch(3, 2, 0.0), patch(1, 2, 3.0), patch(3, 2, 6.0, bend=0.15)]
+    v = np.concatenate([p[0] for p in parts])
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts[:-1]])
+    f = np.concatenate([p[1] + o for p, o in zip(parts, offsets)])
+    label = np.repeat(np.arange(3), [len(p[1]) for p in parts])
+    assert np.bincount(label).tolist() == [12, 4, 12]
+    planes = segment_planes(Mesh(v, f), label)
+    assert np.allclose(planes.area[:2], 2.8) and planes.area[2] == pytest.approx(2.9, abs=0.1)
+    adj = Adjacency(np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros(3, bool), np.full(3, 6.8))
+    _, rules = classify_segments(planes, adj, (0.0, 7.0), 0.52, RoofConfig())
+    assert rules["area"].tolist() == [True, False, False]
+    _, rules = classify_segments(planes, adj, (0.0, 7.0), 0.52, RoofConfig(small_plane_normal_error_deg=0.0))
+    assert not rules["area"].any()

@@ -162,7 +162,13 @@ class RoofConfig:
                                 "noise, chimney sides or clutter)")
     min_area_edge_factor: float = param(20.0, min=0, unit="x median edge length²",
                                         doc="and at least this factor times the squared median edge length (about "
-                                            "2.3 triangles of median size per unit: 20 is about 46 triangles)")
+                                            "2.3 triangles of median size per unit: 20 is about 46 triangles) ...")
+    small_plane_normal_error_deg: float = param(3.0, min=0, max=90, unit="deg",
+                                                doc="... or, smaller, a well-determined plane: at least 6 faces and a "
+                                                    "fitted normal whose standard error, noise / sqrt(faces x its smaller "
+                                                    "in-plane variance) with the noise its RMS (floor 0.1 edge), is at "
+                                                    "most this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer "
+                                                    "slope of 24 faces at 52 cm edges; 0 = off)")
     ground_max_height: float = param(1.0, min=0, unit="m",
                                      doc="ground: near-horizontal segments whose lowest point is within this of the "
                                          "lowest point of the segments of at least ``min_area`` (a spike below the "
@@ -193,7 +199,12 @@ class RoofConfig:
                            doc="... and never above this: no roof plane is rougher (a tree crown is)")
     min_height_above_ground: float = param(2.0, min=0, unit="m",
                                            doc="and their mean height is at least this above the ground (mesh units: "
-                                               "metres; the roofs of cars in a reconstructed scene stay below it)")
+                                               "metres; the roofs of cars in a reconstructed scene stay below it) ...")
+    vehicle_max_area: float = param(15.0, min=0, unit="m²",
+                                    doc="... a rule only for candidates smaller than this (a vehicle's roof: a pickup "
+                                        "is 5.5 x 2 m, two cars parked nose to tail in one mesh segment about 15 m²); "
+                                        "larger ones need only be ``ground_max_height`` above the ground (a 20 m² "
+                                        "annex roof 1.45 m up, Fürth DEBY_LOD2_2870516)")
     isolated_max_area: float = param(50.0, min=0, unit="m²",
                                      doc="a roof candidate smaller than this must share at least "
                                          "``min_carrier_contact`` of its border with walls or other roof candidates "

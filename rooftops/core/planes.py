@@ -7,6 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 
+#: a plane fit of fewer faces than this is no plane model, however well it fits
+MIN_PLANE_FACES = 6
+
+
 @dataclass
 class Moments:
     """Area moments per region, enough for an exact area-weighted plane fit.

@@ -17,13 +17,15 @@ none depends on the size of the largest plane or of the scene.
   when it touches nothing but the group (a chimney's cap, a tank's lid);
 - ``roof``: faces up, tilted at most ``max_tilt_deg``, at least ``min_area``
   (and ``min_area_edge_factor`` x median edge², enough triangles for a
-  plane) and ``min_width`` wide on average, with face normals that agree
+  plane, or fewer triangles that determine their plane well:
+  ``small_plane_normal_error_deg``) and ``min_width`` wide on average, with face normals that agree
   with its plane (area-weighted median angle at most
   ``max_normal_spread_deg``: two walls merged into one segment, or a tree
   crown, are no roof), an RMS distance to the plane of at most
   ``max_rms_sigmas`` noise levels (:func:`noise_level`) or
   ``max_rms_factor`` median edges (whichever is larger), never above ``max_rms``, and at least ``min_height_above_ground`` above the
-  ground (cars are not roofs); a candidate smaller than ``isolated_max_area``
+  ground (cars are not roofs; a candidate of at least ``vehicle_max_area``, no vehicle, need only be
+  ``ground_max_height`` above it); a candidate smaller than ``isolated_max_area``
   must share ``min_carrier_contact`` of its border with walls or other
   candidates (planar bits of a tree crown are bordered by the crown).
   :attr:`RoofPlanes.rules` tells which rules each segment passed;
@@ -52,7 +54,7 @@ from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, plane_fit, robust_planes, weighted_median
+from rooftops.core.planes import MIN_PLANE_FACES, Moments, normal_error_deg, plane_fit, robust_planes, weighted_median
 from rooftops.core.topology import face_components, region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
@@ -69,7 +71,8 @@ class SegmentPlanes:
     offset (k,) with normal . x = offset, rms (k,) RMS distance of the faces,
     spread (k,) degrees: the area-weighted median angle between the face
     normals and the plane's (a few degrees on a noisy plane, whatever strip of
-    a neighbour's faces it holds; 45 for two perpendicular walls in one segment)
+    a neighbour's faces it holds; 45 for two perpendicular walls in one segment),
+    moments the segments' :class:`~rooftops.core.planes.Moments`, count (k,) their faces
     """
 
     area: np.ndarray
@@ -79,6 +82,7 @@ class SegmentPlanes:
     rms: np.ndarray
     spread: np.ndarray
     moments: Moments
+    count: np.ndarray
 
 
 def segment_planes(mesh: Mesh, labels: np.ndarray, *, normals: np.ndarray | None = None) -> SegmentPlanes:
@@ -102,7 +106,8 @@ def _fit_planes(label, face_moments: Moments, normals, areas) -> SegmentPlanes:
     normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
     angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals, normal[label]), -1.0, 1.0)))
     spread = weighted_median(angle, areas, label, k)
-    return SegmentPlanes(mom.area, normal, centre, np.einsum("ij,ij->i", normal, centre), rms, spread, mom)
+    return SegmentPlanes(mom.area, normal, centre, np.einsum("ij,ij->i", normal, centre), rms, spread, mom,
+                         np.bincount(label, minlength=k))
 
 
 @dataclass
@@ -150,6 +155,18 @@ def surface_z_range(vertices, faces, lowest, area, min_area: float) -> tuple[flo
     return zmin, float(z.max())
 
 
+def _well_determined(planes: SegmentPlanes, at: np.ndarray, scale: float, config: RoofConfig) -> np.ndarray:
+    """Whether the planes of segments ``at`` (s,) are well determined however few their faces: at least
+    :data:`~rooftops.core.planes.MIN_PLANE_FACES` faces and a normal standard error
+    (:func:`~rooftops.core.planes.normal_error_deg`, noise its RMS with a floor of 0.1
+    median edge, as the merging's) of at most ``small_plane_normal_error_deg``."""
+    if config.small_plane_normal_error_deg <= 0:
+        return np.zeros(len(at), dtype=bool)
+    mom, count = planes.moments, planes.count[at]
+    error = normal_error_deg(mom.area[at], mom.first[at], mom.second[at], count, np.hypot(planes.rms[at], 0.1 * scale))
+    return (count >= MIN_PLANE_FACES) & (error <= config.small_plane_normal_error_deg)
+
+
 def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None,
                       noise: float = 0.0, dominant: np.ndarray | None = None):
     """Class (k,) of every segment, indices into :data:`CLASSES`, and the roof rules.
@@ -175,6 +192,9 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     up = nz >= np.cos(np.radians(config.max_tilt_deg))
     cls[np.abs(nz) < np.cos(np.radians(config.max_tilt_deg))] = WALL
     big = planes.area >= max(config.min_area, config.min_area_edge_factor * scale**2)
+    small = (planes.area >= config.min_area) & ~big
+    if small.any():
+        big[small] = _well_determined(planes, np.flatnonzero(small), scale, config)
     low = (planes.centre[:, 2] if lowest is None else lowest) - zmin <= config.ground_max_height
     level = np.abs(nz) >= np.cos(np.radians(config.ground_max_tilt_deg))
     ground = level & low & big & (adj.border | (nz < 0))
@@ -182,7 +202,10 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     wide = 2.0 * planes.area >= config.min_width * adj.perimeter
     planar = planes.spread <= config.max_normal_spread_deg
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
-    raised = planes.centre[:, 2] - ground_z >= config.min_height_above_ground
+    height = planes.centre[:, 2] - ground_z
+    # vehicles are small: a large candidate need only stand clear of the ground
+    raised = (height >= config.min_height_above_ground) | (
+        (planes.area >= config.vehicle_max_area) & (height >= config.ground_max_height))
     # planarity against the mesh's noise level (a tree crown's facets are metres off a plane)
     flat = planes.rms <= planarity_tolerance(config.max_rms_sigmas, config.max_rms_factor, config.max_rms, noise, scale)
     rules = {"faces up": up, "area": big, "width": wide, "normal spread": planar, "planarity": flat, "height": raised,
@@ -451,6 +474,7 @@ def find_roof_planes(
     max_tilt_deg: float = 80.0,
     min_area: float = 1.0,
     min_area_edge_factor: float = 20.0,
+    small_plane_normal_error_deg: float = 3.0,
     ground_max_height: float = 1.0,
     ground_max_tilt_deg: float = 10.0,
     min_width: float = 0.5,
@@ -461,6 +485,7 @@ def find_roof_planes(
     max_rms_factor: float = 0.5,
     max_rms: float = 0.3,
     min_height_above_ground: float = 2.0,
+    vehicle_max_area: float = 15.0,
     isolated_max_area: float = 50.0,
     min_carrier_contact: float = 0.25,
     join_angle_deg: float = 4.0,

@@ -39,7 +39,7 @@ import numpy as np
 
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, normal_error_deg, plane_fit, robust_planes
+from rooftops.core.planes import MIN_PLANE_FACES, Moments, normal_error_deg, plane_fit, robust_planes
 from rooftops.core.topology import face_centres, face_components, region_boundaries
 
 
@@ -136,10 +136,6 @@ def _compact(label, value):
     """Renumber labels to 0..k-1 (keeping their values)."""
     uniq, label = np.unique(label, return_inverse=True)
     return label.reshape(-1), value[uniq]
-
-
-#: a plane fit of fewer faces than this is no plane model, however well it fits
-MIN_PLANE_FACES = 6
 
 
 def _small_plane(count, area, first, second, rms, floor, config: MergeConfig):

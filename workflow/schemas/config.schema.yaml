@@ -949,8 +949,19 @@ properties:
             $ref: '#/$defs/finite'
             description: 'and at least this factor times the squared median edge length
               (about 2.3 triangles of median size per unit: 20 is about 46 triangles)
-              [x median edge length²]'
+              ... [x median edge length²]'
             default: 20.0
+          small_plane_normal_error_deg:
+            type: number
+            minimum: 0
+            maximum: 90
+            $ref: '#/$defs/finite'
+            description: '... or, smaller, a well-determined plane: at least 6 faces
+              and a fitted normal whose standard error, noise / sqrt(faces x its smaller
+              in-plane variance) with the noise its RMS (floor 0.1 edge), is at most
+              this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer slope of
+              24 faces at 52 cm edges; 0 = off)'
+            default: 3.0
           ground_max_height:
             type: number
             minimum: 0
@@ -1029,8 +1040,17 @@ properties:
             $ref: '#/$defs/finite'
             description: 'and their mean height is at least this above the ground
               (mesh units: metres; the roofs of cars in a reconstructed scene stay
-              below it)'
+              below it) ...'
             default: 2.0
+          vehicle_max_area:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: '... a rule only for candidates smaller than this (a vehicle''s
+              roof: a pickup is 5.5 x 2 m, two cars parked nose to tail in one mesh
+              segment about 15 m²); larger ones need only be ``ground_max_height``
+              above the ground (a 20 m² annex roof 1.45 m up, Fürth DEBY_LOD2_2870516)'
+            default: 15.0
           isolated_max_area:
             type: number
             minimum: 0
