@@ -1,11 +1,12 @@
 """The same buildings at other densities and noise levels give the same roof planes (issue 15).
 
-Every archetype is meshed unevenly at two boundary spacings (median edges of about
-20-27 cm with 1 and 3 cm of Gaussian vertex noise, 40-55 cm with 1 and 3 cm), segmented
-with the defaults and scored per plane.  The thresholds come from what the mesh shows
-(its median edge, the noise measured on it), so no setting is tuned per density.  Denser
-meshes (5-10 cm edges, 100k-600k faces) are in ``benchmarks/peers.py`` (density group)
-and ``benchmarks/real_roofs.py --edges 0.07 --noise 0.02``.
+Every archetype is meshed unevenly at three boundary spacings (median edges of about
+9-13 cm with 2 cm of Gaussian vertex noise, 20-27 cm with 1 and 3 cm, 40-55 cm with 1
+and 3 cm), segmented with the defaults and scored per plane.  The thresholds come from
+what the mesh shows (its median edge, the noise measured on it), so no setting is tuned
+per density.  The whole grid (edges of 5-7 cm too, 300k-700k faces, and every noise of
+1, 2, 3 cm) is ``benchmarks/density_grid.py``; real buildings at 10 and 25 cm are
+``benchmarks/real_roofs.py``.
 
 Known limits, strict xfails (they fail today and must be looked at when they pass):
 the dormer's 2.8 m² slopes at 52 cm edges are 5-9 triangles each.  Under the 20 edge²
@@ -29,7 +30,7 @@ from rooftops.segment.pipeline import segment_mesh
 from rooftops.synth.buildings import ARCHETYPES, building_polygons
 from rooftops.synth.polymesh import mesh_polygons
 
-SETTINGS = [(0.6, 0.01), (0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
+SETTINGS = [(0.28, 0.02), (0.6, 0.01), (0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
 KNOWN = {("dormer", 1.15, 0.01): "two dormer slopes of 5 and 9 triangles merge with the dormer's walls (4 / 6)",
          ("dormer", 1.15, 0.03): "9 triangles at 3 cm noise: the slopes' normal errors exceed 3° (2 / 6)",
          ("flat", 0.6, 0.03): "the parapet and its inner wall pass as a plane"}
