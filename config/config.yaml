@@ -170,7 +170,7 @@ segment:
     small_plane_normal_error_deg: 3.0  # ... or, smaller, a well-determined plane: at least 6 faces and a fitted normal whose standard error, noise / sqrt(faces x its smaller in-plane variance) with the noise its RMS (floor 0.1 edge), is at most this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer slope of 24 faces at 52 cm edges; 0 = off)
     ground_max_height: 1.0  # ground: near-horizontal segments whose lowest point is within this of the lowest point of the segments of at least ``min_area`` (a spike below the ground does not count)
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
-    min_width: 0.5  # roof planes are at least this wide on average (2 x area / perimeter, in mesh units: metres), which keeps parapet caps and wall tops out
+    min_width: 0.5  # roof planes' footprints are at least this wide on average (2 x area / perimeter of the plane projected on the ground, in mesh units: metres), which keeps parapet caps, wall tops and a parapet's inner wall fitted with its cap as a steep plane out
     release_angle_deg: 30.0  # before the rules: faces of a segment with a dominant plane that face more than this away from it and lie off it (``release_sigmas``) leave it as segments of their own (a dormer's wall strip taken in by its roof slope; 0 = off) [deg]
     release_sigmas: 3.0  # ... farther than this many noise levels (the robust noise level of the mesh's segments, with a floor of a tenth of the median edge)
     max_normal_spread_deg: 20.0  # and their (filtered) face normals agree with the plane: the area-weighted median angle between them is at most this (a few degrees on a noisy plane, 45 for two perpendicular walls in one segment, more in a tree crown)

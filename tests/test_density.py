@@ -13,8 +13,9 @@ the dormer's 2.8 m² slopes at 52 cm edges are 5-9 triangles each.  Under the 20
 (5.3 m²) of the area rule, they pass it as well-determined planes
 (RoofConfig.small_plane_normal_error_deg): at 1 cm noise two of them do (4 / 6 planes,
 2 / 6 before the rule); the other two (5 and 9 triangles) merge with the dormer's walls;
-at 3 cm noise no 9 triangles determine a normal to 3° (2 / 6).  The flat roof's 0.3 m parapet, one triangle
-wide at 27 cm edges, passes with its inner wall as a 75° plane at 3 cm noise.  (The
+at 3 cm noise no 9 triangles determine a normal to 3° (2 / 6).  (The flat roof's 0.35 m
+parapet cap, one triangle wide at 27 cm edges, passed with its inner wall as a 76° plane at 3
+cm noise until the width rule measured footprints: RoofConfig.min_width.)  (The
 dormer slopes at 21 cm edges, 18 triangles each, were merged into the main roof by the
 face-count clean-up until a well-determined small plane was let stand: MergeConfig.
 small_plane_normal_error_deg.)
@@ -32,8 +33,7 @@ from rooftops.synth.polymesh import mesh_polygons
 
 SETTINGS = [(0.28, 0.02), (0.6, 0.01), (0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
 KNOWN = {("dormer", 1.15, 0.01): "two dormer slopes of 5 and 9 triangles merge with the dormer's walls (4 / 6)",
-         ("dormer", 1.15, 0.03): "9 triangles at 3 cm noise: the slopes' normal errors exceed 3° (2 / 6)",
-         ("flat", 0.6, 0.03): "the parapet and its inner wall pass as a plane"}
+         ("dormer", 1.15, 0.03): "9 triangles at 3 cm noise: the slopes' normal errors exceed 3° (2 / 6)"}
 
 
 def _cases():

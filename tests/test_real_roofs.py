@@ -184,3 +184,40 @@ def test_the_walls_of_a_box_leave_its_top_one_segment_per_side(noise):
         assert main != 0 and area[wall & (out == main)].sum() >= 0.7 * area[wall].sum()
         sides.append(main)
     assert len(set(sides)) == 4
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.01])
+def test_a_slope_and_a_wall_of_the_same_size_in_one_segment_come_apart(noise):
+    """A 3.1 m² dormer slope (45°) and the 3.4 m² front wall below it in one segment (a
+    fresh clone's demo run, dormer house: its second dormer's slope, its walls and a strip
+    of the other slope, 1054 faces).  The mean shift from the segment's mean normal, 22°
+    from both, settles on the bent faces between them and finds no dominant plane (4 %
+    of the area), so nothing was released and both of that dormer's slopes were lost (4 /
+    6).  Started again from the largest normal mode, the wall is the dominant plane
+    and the slope leaves it, whole."""
+    from rooftops.core.mesh import Mesh
+    from rooftops.core.planes import robust_planes
+    from rooftops.roofs.planes import release_off_plane
+    from rooftops.segment.s2_denoise import filter_normals
+
+    w, d, h = 2.2, 1.0, 1.55  # slope: 2.2 m wide, 1 m deep, 1 m rise; wall 2.2 x 1.55 m under its lower edge
+    slope = np.array([[0, 0, h], [w, 0, h], [w, d, h + d], [0, d, h + d]], float)
+    wall = np.array([[0, 0, 0], [w, 0, 0], [w, 0, h], [0, 0, h]], float)
+    polys = [Polygon(slope, "roof", np.array([0, -1.0, 1.0]) / np.sqrt(2), 0, []),
+             Polygon(wall, "wall", np.array([0, -1.0, 0]), -1, [])]
+    v, f, face_poly = mesh_polygons(polys, 0.12, seed=1, uneven=True)
+    v = v + np.random.default_rng(0).normal(scale=noise, size=v.shape)
+    mesh, normals, _ = filter_normals(Mesh(v, f))
+    one = np.zeros(len(f), dtype=np.int64)
+    area = mesh.face_areas
+    on_roof = face_poly == 0
+    assert 0.85 < area[on_roof].sum() / area[~on_roof].sum() < 1.0
+    fits = {start: robust_planes(one, 1, mesh.face_moments, normals, mesh.face_centres, 20.0, floor=0.012, start=start)
+            for start in ("mean", "mode")}
+    assert fits["mode"][4][0] > 0.45
+    if noise == 0:  # on the clean mesh the mean start finds no dominant plane (with noise it may drift to one)
+        assert fits["mean"][4][0] < 0.35
+    out = release_off_plane(mesh, one, normals)
+    assert np.isin(out, [0, 1]).all()
+    moved = [area[part & (out == 1)].sum() / area[part].sum() for part in (on_roof, ~on_roof)]
+    assert max(moved) >= 0.9 and min(moved) <= 0.1  # one of the two left, whole, the other stayed

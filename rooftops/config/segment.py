@@ -176,8 +176,9 @@ class RoofConfig:
     ground_max_tilt_deg: float = param(10.0, min=0, max=90, unit="deg",
                                        doc="ground segments are at most this far from horizontal")
     min_width: float = param(0.5, min=0, unit="m",
-                             doc="roof planes are at least this wide on average (2 x area / perimeter, in mesh units: "
-                                 "metres), which keeps parapet caps and wall tops out")
+                             doc="roof planes' footprints are at least this wide on average (2 x area / perimeter of "
+                                 "the plane projected on the ground, in mesh units: metres), which keeps parapet caps, "
+                                 "wall tops and a parapet's inner wall fitted with its cap as a steep plane out")
     release_angle_deg: float = param(30.0, min=0, max=180, unit="deg",
                                      doc="before the rules: faces of a segment with a dominant plane that face more than "
                                          "this away from it and lie off it (``release_sigmas``) leave it as segments of "

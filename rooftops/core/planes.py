@@ -170,8 +170,25 @@ def weighted_median(values, weights, label, k: int) -> np.ndarray:
     return np.where(end > start, values[order[np.minimum(pos, len(order) - 1)]], 0.0)
 
 
+def _mode_normals(label, n, normals, area):
+    """(n, 3) a start for the mean shift near each region's largest mode of face normals:
+    the mean normal of its faces in the direction cell (a grid of 0.4 on the unit
+    normal's coordinates, about 23°) that holds most of its area."""
+    cell = np.clip(np.rint(np.asarray(normals) * 2.5).astype(np.int64) + 3, 0, 6)
+    key = np.asarray(label, np.int64) * 343 + cell[:, 0] * 49 + cell[:, 1] * 7 + cell[:, 2]
+    keys, inverse = np.unique(key, return_inverse=True)
+    mass = np.bincount(inverse, weights=area, minlength=len(keys))
+    order = np.lexsort((-mass, keys // 343))
+    first = order[np.r_[True, (keys[order] // 343)[1:] != (keys[order] // 343)[:-1]]]
+    best = np.full(n, -1)
+    best[keys[first] // 343] = first
+    w = area * (inverse == best[label])
+    s = np.stack([np.bincount(label, weights=w * c, minlength=n) for c in np.asarray(normals).T], axis=1)
+    return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
+
+
 def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_deg: float, sigma: float | None = None,
-                  iterations: int = 3, floor: float = 0.0):
+                  iterations: int = 3, floor: float = 0.0, start: str = "mean"):
     """Plane models of regions that a minority of foreign faces does not tilt.
 
     label (m,) region per face 0..n-1; face_moments the faces' :class:`Moments`;
@@ -184,6 +201,10 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     median offset along it).  The noise level is ``sigma`` (None: the
     median over the regions of the agreeing faces' median absolute deviation from
     that start, x 1.4826) combined with ``floor`` (exact meshes have none).
+    ``start`` is where the mean shift starts: "mean", the region's mean normal, or
+    "mode", the mean normal of its most populated direction cell (:func:`_mode_normals`:
+    of a slope and a wall of about the same area in one region, the mean lies on
+    neither, and the shift from it settles on the bent faces between them).
 
     Returns normal (n, 3), offset (n,), rms (n,) of the inliers, inlier (m,)
     bool, inlier_share (n,) (inlier area / region area) and the sigma used.
@@ -197,7 +218,9 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
         s = np.stack([np.bincount(label, weights=w * c, minlength=n) for c in normals_t], axis=1)
         return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
 
-    est = mean_normal(area)
+    if start not in ("mean", "mode"):
+        raise ValueError(f"robust_planes: start must be 'mean' or 'mode', got {start!r}")
+    est = mean_normal(area) if start == "mean" else _mode_normals(label, n, normals, area)
     cos_own = np.einsum("ij,ij->i", normals, est.take(label, axis=0))
     for angle in (30.0, 20.0, max_angle_deg):
         inlier = cos_own >= np.cos(np.radians(angle))

@@ -18,7 +18,7 @@ none depends on the size of the largest plane or of the scene.
 - ``roof``: faces up, tilted at most ``max_tilt_deg``, at least ``min_area``
   (and ``min_area_edge_factor`` x median edge², enough triangles for a
   plane, or fewer triangles that determine their plane well:
-  ``small_plane_normal_error_deg``) and ``min_width`` wide on average, with face normals that agree
+  ``small_plane_normal_error_deg``), a footprint ``min_width`` wide on average, with face normals that agree
   with its plane (area-weighted median angle at most
   ``max_normal_spread_deg``: two walls merged into one segment, or a tree
   crown, are no roof), an RMS distance to the plane of at most
@@ -114,7 +114,8 @@ def _fit_planes(label, face_moments: Moments, normals, areas) -> SegmentPlanes:
 class Adjacency:
     """Segment adjacency over manifold edges: pairs i < j (p,), (p,), shared
     boundary length (p,), mean height of the shared boundary (p,); and per
-    segment (k,) whether it touches the mesh border, and its perimeter."""
+    segment (k,) whether it touches the mesh border, its perimeter and the
+    perimeter of its footprint (the border edges' horizontal lengths)."""
 
     i: np.ndarray
     j: np.ndarray
@@ -122,6 +123,7 @@ class Adjacency:
     height: np.ndarray
     border: np.ndarray
     perimeter: np.ndarray
+    plan_perimeter: np.ndarray
 
     def matrix(self, k: int, keep: np.ndarray | None = None) -> sp.csr_matrix:
         """Symmetric (k, k) adjacency, optionally only pairs ``keep`` (p,) bool."""
@@ -139,7 +141,13 @@ def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
     border_faces = np.flatnonzero((topo.edge_count[topo.face_edges] == 1).any(axis=1))
     border = np.zeros(k, dtype=bool)
     border[label[border_faces]] = True
-    return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter)
+    # the same border edges (mesh border, non-manifold, between segments) by their horizontal length
+    e = topo.edges
+    plan = np.hypot(*(mesh.vertices[e[:, 1], :2] - mesh.vertices[e[:, 0], :2]).T)
+    nb = topo.neighbour
+    outer = (nb < 0) | (label[np.maximum(nb, 0)] != label[:, None])
+    plan_perimeter = np.bincount(label, weights=(plan[topo.face_edges] * outer).sum(axis=1), minlength=k)
+    return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter, plan_perimeter)
 
 
 def surface_z_range(vertices, faces, lowest, area, min_area: float) -> tuple[float, float]:
@@ -199,7 +207,9 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     level = np.abs(nz) >= np.cos(np.radians(config.ground_max_tilt_deg))
     ground = level & low & big & (adj.border | (nz < 0))
     cls[ground] = GROUND
-    wide = 2.0 * planes.area >= config.min_width * adj.perimeter
+    # the footprint's mean width: a parapet's inner wall with its cap, fitted as a 76° plane,
+    # is 0.6 m wide in 3D and 0.15 m on the ground
+    wide = 2.0 * planes.area * np.abs(planes.normal[:, 2]) >= config.min_width * adj.plan_perimeter
     planar = planes.spread <= config.max_normal_spread_deg
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
     height = planes.centre[:, 2] - ground_z
@@ -339,6 +349,19 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     floor = 0.1 * mesh.median_edge_length
     normal, offset, _, _, share, sigma = robust_planes(label, k, mesh.face_moments, normals, centre, spread_deg,
                                                        floor=floor)
+    # segments without a dominant plane from their mean normal: again from their largest
+    # normal mode (a dormer slope and its walls, about as large, in one segment: the mean
+    # shift from the mean normal settles on the bent faces between them)
+    retry = np.flatnonzero(share < min_share)
+    if len(retry):
+        again = np.full(k, -1)
+        again[retry] = np.arange(len(retry))
+        at = np.flatnonzero(again[label] >= 0)
+        sub = Moments.of_packed(mesh.face_moments.packed()[:, at])
+        n2, o2, _, _, s2, _ = robust_planes(again[label[at]], len(retry), sub, normals[at], centre[at], spread_deg,
+                                            sigma=sigma, floor=floor, start="mode")
+        better = s2 > share[retry]
+        normal[retry[better]], offset[retry[better]], share[retry[better]] = n2[better], o2[better], s2[better]
     dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
     facing = np.einsum("ij,ij->i", normals, normal[label])
     away = facing < np.cos(np.radians(angle_deg))

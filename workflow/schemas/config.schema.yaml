@@ -981,9 +981,10 @@ properties:
             type: number
             minimum: 0
             $ref: '#/$defs/finite'
-            description: 'roof planes are at least this wide on average (2 x area
-              / perimeter, in mesh units: metres), which keeps parapet caps and wall
-              tops out'
+            description: 'roof planes'' footprints are at least this wide on average
+              (2 x area / perimeter of the plane projected on the ground, in mesh
+              units: metres), which keeps parapet caps, wall tops and a parapet''s
+              inner wall fitted with its cap as a steep plane out'
             default: 0.5
           release_angle_deg:
             type: number
