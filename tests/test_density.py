@@ -11,8 +11,8 @@ per density.  The whole grid (edges of 5-7 cm too, 300k-700k faces, and every no
 Known limits, strict xfails (they fail today and must be looked at when they pass):
 the dormer's 2.8 m² slopes at 52 cm edges are 5-9 triangles each.  Under the 20 edge²
 (5.3 m²) of the area rule, they pass it as well-determined planes
-(RoofConfig.small_plane_normal_error_deg): at 1 cm noise two of them do (4 / 6 planes,
-2 / 6 before the rule); the other two (5 and 9 triangles) merge with the dormer's walls;
+(RoofConfig.small_plane_normal_error_deg): at 1 cm noise three of them do (5 / 6 planes,
+2 / 6 before the rule and the release rule's mode start); the fourth is 5 triangles;
 at 3 cm noise no 9 triangles determine a normal to 3° (2 / 6).  (The flat roof's 0.35 m
 parapet cap, one triangle wide at 27 cm edges, passed with its inner wall as a 76° plane at 3
 cm noise until the width rule measured footprints: RoofConfig.min_width.)  (The
@@ -32,7 +32,7 @@ from rooftops.synth.buildings import ARCHETYPES, building_polygons
 from rooftops.synth.polymesh import mesh_polygons
 
 SETTINGS = [(0.28, 0.02), (0.6, 0.01), (0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
-KNOWN = {("dormer", 1.15, 0.01): "two dormer slopes of 5 and 9 triangles merge with the dormer's walls (4 / 6)",
+KNOWN = {("dormer", 1.15, 0.01): "a dormer slope of 5 triangles, under the 6 of a plane fit (5 / 6)",
          ("dormer", 1.15, 0.03): "9 triangles at 3 cm noise: the slopes' normal errors exceed 3° (2 / 6)"}
 
 
