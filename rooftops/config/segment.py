@@ -168,7 +168,7 @@ class RoofConfig:
                                                     "fitted normal whose standard error, noise / sqrt(faces x its smaller "
                                                     "in-plane variance) with the noise its RMS (floor 0.1 edge), is at "
                                                     "most this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer "
-                                                    "slope of 24 faces at 52 cm edges; 0 = off)")
+                                                    "slope of 7-9 faces at 52 cm edges; 0 = off)")
     ground_max_height: float = param(1.0, min=0, unit="m",
                                      doc="ground: near-horizontal segments whose lowest point is within this of the "
                                          "lowest point of the segments of at least ``min_area`` (a spike below the "
@@ -203,7 +203,7 @@ class RoofConfig:
                                                "metres; the roofs of cars in a reconstructed scene stay below it) ...")
     vehicle_max_area: float = param(15.0, min=0, unit="m²",
                                     doc="... a rule only for candidates smaller than this (a vehicle's roof: a pickup "
-                                        "is 5.5 x 2 m, two cars parked nose to tail in one mesh segment about 15 m²); "
+                                        "is 5.5 x 2 m, 11 m², a car's roof 2-4 m², the synthetic cars' box tops 7.9 m²); "
                                         "larger ones need only be ``ground_max_height`` above the ground (a 20 m² "
                                         "annex roof 1.45 m up, Fürth DEBY_LOD2_2870516)")
     isolated_max_area: float = param(50.0, min=0, unit="m²",

@@ -960,7 +960,7 @@ properties:
               and a fitted normal whose standard error, noise / sqrt(faces x its smaller
               in-plane variance) with the noise its RMS (floor 0.1 edge), is at most
               this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer slope of
-              24 faces at 52 cm edges; 0 = off)'
+              7-9 faces at 52 cm edges; 0 = off)'
             default: 3.0
           ground_max_height:
             type: number
@@ -1048,8 +1048,8 @@ properties:
             minimum: 0
             $ref: '#/$defs/finite'
             description: '... a rule only for candidates smaller than this (a vehicle''s
-              roof: a pickup is 5.5 x 2 m, two cars parked nose to tail in one mesh
-              segment about 15 m²); larger ones need only be ``ground_max_height``
+              roof: a pickup is 5.5 x 2 m, 11 m², a car''s roof 2-4 m², the synthetic
+              cars'' box tops 7.9 m²); larger ones need only be ``ground_max_height``
               above the ground (a 20 m² annex roof 1.45 m up, Fürth DEBY_LOD2_2870516)'
             default: 15.0
           isolated_max_area:
