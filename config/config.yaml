@@ -167,7 +167,7 @@ segment:
     max_tilt_deg: 80.0  # segments whose normal is within this of vertical (and that face up) are roof candidates [deg]
     min_area: 1.0  # roof planes are at least this large (a dormer cheek is 2-3 m²; smaller segments are noise, chimney sides or clutter)
     min_area_edge_factor: 20.0  # and at least this factor times the squared median edge length (about 2.3 triangles of median size per unit: 20 is about 46 triangles) ... [x median edge length²]
-    small_plane_normal_error_deg: 3.0  # ... or, smaller, a well-determined plane: at least 6 faces and a fitted normal whose standard error, noise / sqrt(faces x its smaller in-plane variance) with the noise its RMS (floor 0.1 edge), is at most this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer slope of 7-9 faces at 52 cm edges; 0 = off)
+    small_plane_normal_error_deg: 3.0  # ... or, smaller, a well-determined plane: the test of merge.small_plane_normal_error_deg with this bound (a 2.8 m² dormer slope of 7-9 faces at 52 cm edges; 0 = off)
     ground_max_height: 1.0  # ground: near-horizontal segments whose lowest point is within this of the lowest point of the segments of at least ``min_area`` (a spike below the ground does not count)
     ground_max_tilt_deg: 10.0  # ground segments are at most this far from horizontal [deg]
     min_width: 0.5  # roof planes' footprints are at least this wide on average (2 x area / perimeter of the plane projected on the ground, in mesh units: metres), which keeps parapet caps, wall tops and a parapet's inner wall fitted with its cap as a steep plane out

@@ -269,8 +269,7 @@ def test_small_candidates_must_border_walls_or_roofs():
                            np.full(7, 100))
     i, j = np.array([0, 1, 3, 1, 1, 5]), np.array([2, 2, 4, 5, 6, 6])
     adj = Adjacency(i, j, np.array([40.0, 20.0, 5.0, 3.0, 2.0, 2.0]), np.array([0.0, 5.0, 5.0, 6.0, 5.8, 6.6]),
-                    np.zeros(7, dtype=bool) | (np.arange(7) == 0), np.array([80.0, 40.0, 20.0, 5.0, 6.0, 5.0, 5.0]),
-                    np.array([80.0, 40.0, 20.0, 5.0, 6.0, 5.0, 5.0]))
+                    np.zeros(7, dtype=bool) | (np.arange(7) == 0), np.array([80.0, 40.0, 20.0, 5.0, 6.0, 5.0, 5.0]))
     cls, rules = classify_segments(planes, adj, (0.0, 8.0), 0.2, RoofConfig())
     assert cls[1] == ROOF and cls[5] == ROOF
     assert not rules["carried"][3] and rules["carried"][5] and all(ok[3] for name, ok in rules.items() if name != "carried")
@@ -327,8 +326,7 @@ def test_a_coarse_small_plane_passes_the_area_rule_when_well_determined():
     assert np.bincount(label).tolist() == [12, 4, 12]
     planes = segment_planes(Mesh(v, f), label)
     assert np.allclose(planes.area[:2], 2.8) and planes.area[2] == pytest.approx(2.9, abs=0.1)
-    adj = Adjacency(np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros(3, bool), np.full(3, 6.8),
-                    np.full(3, 6.8))
+    adj = Adjacency(np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros(0), np.zeros(3, bool), np.full(3, 6.8))
     _, rules = classify_segments(planes, adj, (0.0, 7.0), 0.52, RoofConfig())
     assert rules["area"].tolist() == [True, False, False]
     _, rules = classify_segments(planes, adj, (0.0, 7.0), 0.52, RoofConfig(small_plane_normal_error_deg=0.0))

@@ -164,11 +164,9 @@ class RoofConfig:
                                         doc="and at least this factor times the squared median edge length (about "
                                             "2.3 triangles of median size per unit: 20 is about 46 triangles) ...")
     small_plane_normal_error_deg: float = param(3.0, min=0, max=90, unit="deg",
-                                                doc="... or, smaller, a well-determined plane: at least 6 faces and a "
-                                                    "fitted normal whose standard error, noise / sqrt(faces x its smaller "
-                                                    "in-plane variance) with the noise its RMS (floor 0.1 edge), is at "
-                                                    "most this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer "
-                                                    "slope of 7-9 faces at 52 cm edges; 0 = off)")
+                                                doc="... or, smaller, a well-determined plane: the test of "
+                                                    "merge.small_plane_normal_error_deg with this bound (a 2.8 m² "
+                                                    "dormer slope of 7-9 faces at 52 cm edges; 0 = off)")
     ground_max_height: float = param(1.0, min=0, unit="m",
                                      doc="ground: near-horizontal segments whose lowest point is within this of the "
                                          "lowest point of the segments of at least ``min_area`` (a spike below the "

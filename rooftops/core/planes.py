@@ -120,6 +120,18 @@ def normal_error_deg(area, first, second, count, sigma):
     return np.degrees(np.arctan(np.asarray(sigma, float) / np.sqrt(np.maximum(count, 1) * spread)))
 
 
+def well_determined(count, area, first, second, rms, floor: float, max_error_deg: float) -> np.ndarray:
+    """Whether planes fitted to few faces are well determined all the same (broadcasts over
+    leading axes): at least :data:`MIN_PLANE_FACES` faces and a normal standard error
+    (:func:`normal_error_deg`, noise their RMS with the ``floor``) of at most
+    ``max_error_deg`` (0: never).  The small dormer slopes of a coarse mesh are; the
+    fragments a noisy dense mesh breaks into, of the same face count, are not."""
+    if max_error_deg <= 0:
+        return np.zeros(np.shape(count), dtype=bool)
+    error = normal_error_deg(area, first, second, count, np.hypot(rms, floor))
+    return (np.asarray(count) >= MIN_PLANE_FACES) & (error <= max_error_deg)
+
+
 def _stable_argsort(values: np.ndarray) -> np.ndarray:
     """``np.argsort(values, kind="stable")`` of a 1-d float array, by a quicksort of the finite
     values and a pass over its runs of ties (the infinities and NaNs placed in index order)."""
@@ -177,11 +189,12 @@ def _mode_normals(label, n, normals, area):
     cell = np.clip(np.rint(np.asarray(normals) * 2.5).astype(np.int64) + 3, 0, 6)
     key = np.asarray(label, np.int64) * 343 + cell[:, 0] * 49 + cell[:, 1] * 7 + cell[:, 2]
     keys, inverse = np.unique(key, return_inverse=True)
+    region = keys // 343
     mass = np.bincount(inverse, weights=area, minlength=len(keys))
-    order = np.lexsort((-mass, keys // 343))
-    first = order[np.r_[True, (keys[order] // 343)[1:] != (keys[order] // 343)[:-1]]]
+    order = np.lexsort((-mass, region))
+    first = order[np.r_[True, region[order][1:] != region[order][:-1]]]  # each region's heaviest cell
     best = np.full(n, -1)
-    best[keys[first] // 343] = first
+    best[region[first]] = first
     w = area * (inverse == best[label])
     s = np.stack([np.bincount(label, weights=w * c, minlength=n) for c in np.asarray(normals).T], axis=1)
     return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]

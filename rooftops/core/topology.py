@@ -142,9 +142,12 @@ def dihedral_angles(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     return beta
 
 
-def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarray, lengths: np.ndarray):
+def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarray, lengths: np.ndarray,
+                      perimeter_lengths: np.ndarray | None = None):
     """Per adjacent region pair (i < j): common border length, and the sum and
-    count of the boundary vertices' values.  Also per-region perimeter (r,).
+    count of the boundary vertices' values.  Also per-region perimeter (r,), summed
+    over ``perimeter_lengths`` (e,) (default ``lengths``: a footprint's perimeter
+    sums horizontal edge lengths).
     """
     r = int(label.max()) + 1
     ef = topo.edge_faces
@@ -157,7 +160,7 @@ def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarra
     m_faces = np.repeat(np.arange(len(topo.face_edges)), 3)
     edge_ids = topo.face_edges.reshape(-1)
     border = ~man[edge_ids] | cross[edge_ids]
-    np.add.at(perimeter, label[m_faces[border]], lengths[edge_ids[border]])
+    np.add.at(perimeter, label[m_faces[border]], (lengths if perimeter_lengths is None else perimeter_lengths)[edge_ids[border]])
     a, b = np.minimum(li[cross], lj[cross]), np.maximum(li[cross], lj[cross])
     key = a * r + b
     uniq, inv = np.unique(key, return_inverse=True)

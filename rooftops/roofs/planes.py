@@ -54,7 +54,7 @@ from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import MIN_PLANE_FACES, Moments, normal_error_deg, plane_fit, robust_planes, weighted_median
+from rooftops.core.planes import Moments, plane_fit, robust_planes, weighted_median, well_determined
 from rooftops.core.topology import face_components, region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
@@ -114,8 +114,8 @@ def _fit_planes(label, face_moments: Moments, normals, areas) -> SegmentPlanes:
 class Adjacency:
     """Segment adjacency over manifold edges: pairs i < j (p,), (p,), shared
     boundary length (p,), mean height of the shared boundary (p,); and per
-    segment (k,) whether it touches the mesh border, its perimeter and the
-    perimeter of its footprint (the border edges' horizontal lengths)."""
+    segment (k,) whether it touches the mesh border, and the perimeter of its
+    footprint (its border edges' horizontal lengths)."""
 
     i: np.ndarray
     j: np.ndarray
@@ -123,7 +123,6 @@ class Adjacency:
     height: np.ndarray
     border: np.ndarray
     perimeter: np.ndarray
-    plan_perimeter: np.ndarray
 
     def matrix(self, k: int, keep: np.ndarray | None = None) -> sp.csr_matrix:
         """Symmetric (k, k) adjacency, optionally only pairs ``keep`` (p,) bool."""
@@ -137,17 +136,14 @@ def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
     label = np.asarray(labels)
     k = int(label.max()) + 1
     topo = mesh.topology
-    i, j, length, zsum, zcount, perimeter = region_boundaries(label, topo, mesh.vertices[:, 2:3], mesh.edge_lengths)
+    e = topo.edges
+    plan = np.hypot(*(mesh.vertices[e[:, 1], :2] - mesh.vertices[e[:, 0], :2]).T)  # horizontal edge lengths
+    i, j, length, zsum, zcount, perimeter = region_boundaries(label, topo, mesh.vertices[:, 2:3], mesh.edge_lengths,
+                                                              perimeter_lengths=plan)
     border_faces = np.flatnonzero((topo.edge_count[topo.face_edges] == 1).any(axis=1))
     border = np.zeros(k, dtype=bool)
     border[label[border_faces]] = True
-    # the same border edges (mesh border, non-manifold, between segments) by their horizontal length
-    e = topo.edges
-    plan = np.hypot(*(mesh.vertices[e[:, 1], :2] - mesh.vertices[e[:, 0], :2]).T)
-    nb = topo.neighbour
-    outer = (nb < 0) | (label[np.maximum(nb, 0)] != label[:, None])
-    plan_perimeter = np.bincount(label, weights=(plan[topo.face_edges] * outer).sum(axis=1), minlength=k)
-    return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter, plan_perimeter)
+    return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter)
 
 
 def surface_z_range(vertices, faces, lowest, area, min_area: float) -> tuple[float, float]:
@@ -161,18 +157,6 @@ def surface_z_range(vertices, faces, lowest, area, min_area: float) -> tuple[flo
     large = area >= min_area
     zmin = float(lowest[large].min()) if large.any() else float(z.min())
     return zmin, float(z.max())
-
-
-def _well_determined(planes: SegmentPlanes, at: np.ndarray, scale: float, config: RoofConfig) -> np.ndarray:
-    """Whether the planes of segments ``at`` (s,) are well determined however few their faces: at least
-    :data:`~rooftops.core.planes.MIN_PLANE_FACES` faces and a normal standard error
-    (:func:`~rooftops.core.planes.normal_error_deg`, noise its RMS with a floor of 0.1
-    median edge, as the merging's) of at most ``small_plane_normal_error_deg``."""
-    if config.small_plane_normal_error_deg <= 0:
-        return np.zeros(len(at), dtype=bool)
-    mom, count = planes.moments, planes.count[at]
-    error = normal_error_deg(mom.area[at], mom.first[at], mom.second[at], count, np.hypot(planes.rms[at], 0.1 * scale))
-    return (count >= MIN_PLANE_FACES) & (error <= config.small_plane_normal_error_deg)
 
 
 def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None,
@@ -202,14 +186,18 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     big = planes.area >= max(config.min_area, config.min_area_edge_factor * scale**2)
     small = (planes.area >= config.min_area) & ~big
     if small.any():
-        big[small] = _well_determined(planes, np.flatnonzero(small), scale, config)
+        # fewer triangles than that, but enough to determine the plane (floor: 0.1 edge, as the merging's)
+        at = np.flatnonzero(small)
+        mom = planes.moments
+        big[at] = well_determined(planes.count[at], mom.area[at], mom.first[at], mom.second[at], planes.rms[at],
+                                  0.1 * scale, config.small_plane_normal_error_deg)
     low = (planes.centre[:, 2] if lowest is None else lowest) - zmin <= config.ground_max_height
     level = np.abs(nz) >= np.cos(np.radians(config.ground_max_tilt_deg))
     ground = level & low & big & (adj.border | (nz < 0))
     cls[ground] = GROUND
     # the footprint's mean width: a parapet's inner wall with its cap, fitted as a 76° plane,
     # is 0.6 m wide in 3D and 0.15 m on the ground
-    wide = 2.0 * planes.area * np.abs(planes.normal[:, 2]) >= config.min_width * adj.plan_perimeter
+    wide = 2.0 * planes.area * np.abs(planes.normal[:, 2]) >= config.min_width * adj.perimeter
     planar = planes.spread <= config.max_normal_spread_deg
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
     height = planes.centre[:, 2] - ground_z

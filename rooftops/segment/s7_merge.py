@@ -39,7 +39,7 @@ import numpy as np
 
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import MIN_PLANE_FACES, Moments, normal_error_deg, plane_fit, robust_planes
+from rooftops.core.planes import MIN_PLANE_FACES, Moments, plane_fit, robust_planes, well_determined
 from rooftops.core.topology import face_centres, face_components, region_boundaries
 
 
@@ -140,16 +140,11 @@ def _compact(label, value):
 
 def _small_plane(count, area, first, second, rms, floor, config: MergeConfig):
     """Whether regions of fewer faces than the face-count rules ask (count, area (r,),
-    first (r, 3), second (r, 3, 3), their plane RMS (r,)) are well-determined planes all
-    the same: at least :data:`MIN_PLANE_FACES` faces, ``split_min_area`` of surface and a
-    normal whose standard error (noise: their RMS with the ``floor``) is at most
-    ``small_plane_normal_error_deg``.  The small dormer slopes of a coarse mesh are; the
-    fragments a noisy dense mesh breaks into, of the same face count, are not."""
-    if config.small_plane_normal_error_deg <= 0:
-        return np.zeros(np.shape(count), dtype=bool)
-    error = normal_error_deg(area, first, second, count, np.hypot(rms, floor))
-    return (np.asarray(count) >= MIN_PLANE_FACES) & (np.asarray(area) >= config.split_min_area) & (
-        error <= config.small_plane_normal_error_deg)
+    first (r, 3), second (r, 3, 3), their plane RMS (r,)) are planes all the same: at least
+    ``split_min_area`` of surface and well determined
+    (:func:`~rooftops.core.planes.well_determined`, ``small_plane_normal_error_deg``)."""
+    return (np.asarray(area) >= config.split_min_area) & well_determined(
+        count, area, first, second, rms, floor, config.small_plane_normal_error_deg)
 
 
 def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, face_moments):

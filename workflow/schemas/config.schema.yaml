@@ -956,11 +956,9 @@ properties:
             minimum: 0
             maximum: 90
             $ref: '#/$defs/finite'
-            description: '... or, smaller, a well-determined plane: at least 6 faces
-              and a fitted normal whose standard error, noise / sqrt(faces x its smaller
-              in-plane variance) with the noise its RMS (floor 0.1 edge), is at most
-              this (as merge.small_plane_normal_error_deg: a 2.8 m² dormer slope of
-              7-9 faces at 52 cm edges; 0 = off)'
+            description: '... or, smaller, a well-determined plane: the test of merge.small_plane_normal_error_deg
+              with this bound (a 2.8 m² dormer slope of 7-9 faces at 52 cm edges;
+              0 = off)'
             default: 3.0
           ground_max_height:
             type: number
