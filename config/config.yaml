@@ -182,6 +182,8 @@ segment:
     isolated_max_area: 50.0  # a roof candidate smaller than this must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown) [m²]
     min_carrier_contact: 0.25  # share of the border of a small roof candidate on walls or other roof candidates
     join_angle_deg: 4.0  # adjacent roof segments are one plane when their normals differ by at most this [deg]
+    join_error_sigmas: 3.0  # ... or by at most this many standard errors of the two normals (``normal_error_deg``, combined), never more than ``join_max_angle_deg``: the two halves of a 7 m² dormer slope at 28 cm edges and 3 cm noise, 22 and 26 faces, fitted 9.5° apart (3D BAG 0503100000031927); 0 turns this off
+    join_max_angle_deg: 15.0  # the most that ``join_error_sigmas`` lets two joined normals differ [deg]
     join_step_sigmas: 4.0  # ... unless their joint fit implies a step between them of more than this many noise levels (robust: see rooftops.roofs.planes.noise_level): a lower annex, one level of a stepped flat roof
     join_step_factor: 0.5  # ... or of this factor x median edge length, whichever is larger
     object_max_area: 30.0  # roof objects (chimneys, tanks, antennas): raised parts bounded only by roof planes, of at most this total surface area [m²]

@@ -66,6 +66,25 @@ def test_planes_next_to_walls_are_won_back(bag):
     assert s["n_truth"] == 5 and s["tp"] >= 4  # 3 before issue 14
 
 
+def test_the_halves_of_a_noisy_small_plane_are_joined(bag):
+    """3D BAG 0503100000031927 at 25 cm edges: a 7.4 m² dormer slope grows as two segments of
+    22 and 26 faces whose fits are 9.5° apart, more than ``roof.join_angle_deg`` (4°) but
+    within three standard errors of their normals at 3 cm noise.  They are one plane (before:
+    a spurious 3.6 m² plane, which a width rule on mesh edges dropped by luck, 0.49 m wide)."""
+    from rooftops.synth.citymodel import labelled_mesh
+
+    m = labelled_mesh(bag["0503100000031927"], edge=0.25)
+    seg, s = _scores(m.vertices, m.faces, m.plane)
+    assert s["n_truth"] == 5 and s["tp"] == 5 and s["n_pred"] == 5
+    # without the normals' errors the halves stay apart
+    from rooftops.config import load_config
+
+    rng = np.random.default_rng(0)
+    apart = segment_mesh(m.vertices + rng.normal(scale=NOISE, size=m.vertices.shape), m.faces,
+                         load_config(overrides=["roof.join_error_sigmas=0"]))
+    assert len(apart.roofs.planes) > 5
+
+
 def test_a_large_low_roof_is_no_vehicle():
     """Fürth DEBY_LOD2_2870516: a 20.7 m² flat annex roof 1.45 m above the ground.  The
     height rule (2 m: cars) refused it; candidates of ``roof.vehicle_max_area`` (15 m²) and
@@ -221,3 +240,63 @@ def test_a_slope_and_a_wall_of_the_same_size_in_one_segment_come_apart(noise):
     assert np.isin(out, [0, 1]).all()
     moved = [area[part & (out == 1)].sum() / area[part].sum() for part in (on_roof, ~on_roof)]
     assert max(moved) >= 0.9 and min(moved) <= 0.1  # one of the two left, whole, the other stayed
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.01])
+def test_a_speckle_far_off_its_segments_plane_leaves_it(noise):
+    """A fresh clone's demo run, dormer house: a 3.07 m² dormer slope's segment held 16
+    faces (0.06 m², under the release's 4 edge² of a piece) of the main roof 1.2 m off
+    its plane; they alone made its RMS distance 15 cm, the planarity rule refused the
+    slope and the house had 5 of its 6 planes.  A speckle that near the plane stays
+    (it hardly moves it); one beyond the planarity tolerance leaves, however small."""
+    from rooftops.core.mesh import Mesh
+    from rooftops.roofs.planes import release_off_plane, segment_planes
+    from rooftops.segment.s2_denoise import filter_normals
+
+    w, d = 2.2, 1.0  # a 45° slope and, 1.2 m above it, a 0.15 m square of flat roof
+    slope = np.array([[0, 0, 0], [w, 0, 0], [w, d, d], [0, d, d]], float)
+    patch = np.array([[1.0, 0.4, 1.6], [1.15, 0.4, 1.6], [1.15, 0.55, 1.6], [1.0, 0.55, 1.6]], float)
+    polys = [Polygon(slope, "roof", np.array([0, -1.0, 1.0]) / np.sqrt(2), 0, []),
+             Polygon(patch, "roof", np.array([0, 0, 1.0]), 1, [])]
+    v, f, face_poly = mesh_polygons(polys, 0.12, seed=1, uneven=False)
+    v = v + np.random.default_rng(0).normal(scale=noise, size=v.shape)
+    mesh, normals, _ = filter_normals(Mesh(v, f))
+    one = np.zeros(len(f), dtype=np.int64)
+    speck = face_poly == 1
+    assert mesh.face_areas[speck].sum() < 4 * mesh.median_edge_length**2  # a speckle by the old rule
+    assert segment_planes(mesh, one).rms[0] > 0.05
+    planarity = (20.0, 0.5, 0.3)  # the roof defaults: max_rms_sigmas, max_rms_factor, max_rms
+    out = release_off_plane(mesh, one, normals, planarity=planarity)
+    assert (out[speck] != 0).all() and (out[~speck] == 0).all()
+    assert segment_planes(mesh, out).rms[0] < max(3 * noise, 0.01)
+    # without the planarity tolerance the speckle is under the release's size and stays
+    assert (release_off_plane(mesh, one, normals)[speck] == 0).all()
+
+
+def test_the_width_rule_measures_the_outline_not_the_zigzag_of_mesh_edges():
+    """The same demo run's other dormer failure: a clean 3.1 m² slope (RMS 2 cm), 0.75 m wide
+    on the ground, measured 0.48 m by 2A/P on its 10.6 m of mesh edges (their zigzag along
+    the segment's border), under the 0.5 m of ``roof.min_width``.  Its outline gives 0.64 m.
+    Here: the faces of a finely meshed 35° roof whose centres fall in a 2.4 x 1.1 m
+    footprint, a segment with a border as ragged as a merged one."""
+    import shapely
+
+    from rooftops.core.mesh import Mesh
+    from rooftops.roofs.planes import outline_widths, segment_adjacency, segment_planes
+
+    t = np.tan(np.radians(35.0))
+    roof = np.array([[0, 0, 0], [4, 0, 0], [4, 3, 3 * t], [0, 3, 3 * t]], float)
+    normal = np.array([0, -t, 1.0]) / np.hypot(t, 1.0)
+    v, f, _ = mesh_polygons([Polygon(roof, "roof", normal, 0, [])], 0.14, seed=3, uneven=False)
+    mesh = Mesh(v, f)
+    c = mesh.face_centres
+    inside = (np.abs(c[:, 0] - 2.0) < 1.2) & (np.abs(c[:, 1] - 1.5) < 0.55)
+    label = np.where(inside, 0, 1)
+    truth = shapely.box(0.8, 0.95, 3.2, 2.05)
+    true_width = 2 * truth.area / truth.length  # 0.76 m
+    planes, adj = segment_planes(mesh, label), segment_adjacency(mesh, label)
+    raw = 2 * planes.area[0] * abs(planes.normal[0, 2]) / adj.perimeter[0]
+    scale = mesh.median_edge_length
+    measured = outline_widths(mesh, label, np.array([0]), planes, 1.5 * scale, 20 * scale**2)[0]
+    assert raw < 0.85 * true_width  # the zigzag of the mesh edges
+    assert abs(measured - true_width) < 0.1 * true_width

@@ -212,6 +212,13 @@ class RoofConfig:
                                        doc="share of the border of a small roof candidate on walls or other roof candidates")
     join_angle_deg: float = param(4.0, min=0, max=180, unit="deg",
                                   doc="adjacent roof segments are one plane when their normals differ by at most this")
+    join_error_sigmas: float = param(3.0, min=0,
+                                     doc="... or by at most this many standard errors of the two normals "
+                                         "(``normal_error_deg``, combined), never more than ``join_max_angle_deg``: the two "
+                                         "halves of a 7 m² dormer slope at 28 cm edges and 3 cm noise, 22 and 26 faces, "
+                                         "fitted 9.5° apart (3D BAG 0503100000031927); 0 turns this off")
+    join_max_angle_deg: float = param(15.0, min=0, max=180, unit="deg",
+                                      doc="the most that ``join_error_sigmas`` lets two joined normals differ")
     join_step_sigmas: float = param(4.0, min=0,
                                     doc="... unless their joint fit implies a step between them of more than this many "
                                         "noise levels (robust: see rooftops.roofs.planes.noise_level): a lower annex, one level "

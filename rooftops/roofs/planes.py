@@ -54,7 +54,7 @@ from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, plane_fit, robust_planes, weighted_median, well_determined
+from rooftops.core.planes import Moments, normal_error_deg, plane_fit, robust_planes, weighted_median, well_determined
 from rooftops.core.topology import face_components, region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
@@ -160,7 +160,7 @@ def surface_z_range(vertices, faces, lowest, area, min_area: float) -> tuple[flo
 
 
 def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None,
-                      noise: float = 0.0, dominant: np.ndarray | None = None):
+                      noise: float = 0.0, dominant: np.ndarray | None = None, width: np.ndarray | None = None):
     """Class (k,) of every segment, indices into :data:`CLASSES`, and the roof rules.
 
     lowest : (k,) the lowest point of every segment (default its centre's height)
@@ -170,6 +170,9 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
         dominant normal do (the least-squares plane of a noisy 1 m parapet strip
         leans 10-15° off vertical through the bent faces at its foot; a tree
         crown's side may have a mode that is less steep than its plane)
+    width : (k,) the footprints' mean widths (m); default 2A/P of the area and
+        the mesh-edge perimeter projected on the ground (:func:`outline_widths`
+        measures it without the edges' zigzag)
 
     Returns ``(classes, rules)``: ``rules`` maps each roof rule's name to a
     (k,) bool array, True where the segment passes it (a roof passes all).
@@ -197,7 +200,9 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     cls[ground] = GROUND
     # the footprint's mean width: a parapet's inner wall with its cap, fitted as a 76° plane,
     # is 0.6 m wide in 3D and 0.15 m on the ground
-    wide = 2.0 * planes.area * np.abs(planes.normal[:, 2]) >= config.min_width * adj.perimeter
+    if width is None:
+        width = 2.0 * planes.area * np.abs(planes.normal[:, 2]) / np.maximum(adj.perimeter, 1e-12)
+    wide = width >= config.min_width
     planar = planes.spread <= config.max_normal_spread_deg
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
     height = planes.centre[:, 2] - ground_z
@@ -325,7 +330,9 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     planarity rule's tolerance (``max_rms_sigmas`` noise levels or
     ``max_rms_factor`` edges, at most ``max_rms``): faces farther than it
     leave whichever way they face (a parapet's cap, a coarse mesh's strip of
-    faces too narrow for the merging's split to take it out).
+    faces too narrow for the merging's split to take it out), and those
+    leave however small their piece (a dormer slope that kept 0.06 m² of the
+    main roof 1.2 m off its plane had an RMS distance of 15 cm).
     Old segments keep their ids; new ones follow.
     """
     label = np.asarray(labels)
@@ -353,18 +360,22 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
     facing = np.einsum("ij,ij->i", normals, normal[label])
     away = facing < np.cos(np.radians(angle_deg))
+    far = np.zeros(len(label), dtype=bool)
     if planarity is not None:
-        away |= np.abs(dist) > planarity_tolerance(*planarity, sigma, mesh.median_edge_length)
+        far = np.abs(dist) > planarity_tolerance(*planarity, sigma, mesh.median_edge_length)
+        away |= far
     off = (share >= min_share)[label] & (np.abs(dist) > sigmas * np.hypot(sigma, floor)) & away
     if not off.any():
         return label
     nb = mesh.topology.neighbour
     piece = face_components(nb, np.where(off, label, -1))[off]
     area = np.bincount(piece, weights=mesh.face_areas[off])
-    big = area >= min_area_edges * mesh.median_edge_length**2
+    # a speckle stays unless it is beyond the planarity tolerance: 0.06 m² of the main roof
+    # 1.2 m off a 3 m² dormer slope alone make its RMS distance 15 cm
+    big = (area >= min_area_edges * mesh.median_edge_length**2)[piece] | far[off]
     if not big.any():
         return label
-    moved = np.flatnonzero(off)[big[piece]]
+    moved = np.flatnonzero(off)[big]
     # ... in pieces of one orientation: the walls of a box that a flat roof took in
     # become walls, not one crumpled segment that no rule can call anything
     joins = np.zeros(nb.shape, dtype=bool)
@@ -374,6 +385,30 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     group[moved] = label[moved]
     out = label.copy()
     out[moved] = k + face_components(nb, group, joins)[moved]
+    return out
+
+
+def outline_widths(mesh: Mesh, labels: np.ndarray, which: np.ndarray, planes: SegmentPlanes,
+                   tolerance: float, min_part: float) -> np.ndarray:
+    """Mean footprint widths 2A/P (m) of segments ``which`` (w,) of ``labels`` (m,),
+    measured on their outlines (:func:`~rooftops.roofs.outline.plane_outline`,
+    simplified to ``tolerance``, parts under ``min_part`` m² dropped) projected on the ground, not on the mesh edges
+    along their borders: a border of mesh edges zigzags and is a fifth to a half
+    longer than the line it follows (a fresh clone's demo dormer: a 3.1 m² slope,
+    0.75 m wide, measured 0.48 m on its 10.6 m of mesh edges at 14 cm edges and
+    0.64 m on its 7.1 m outline).  A segment without a closed outline gets 0."""
+    keep = np.full(len(planes.area), -1, dtype=np.int64)
+    keep[which] = which
+    loops = boundary_loops(mesh.faces, keep[labels], mesh.topology)
+    out = np.zeros(len(which))
+    for n, s in enumerate(which):
+        if int(s) not in loops:
+            continue
+        polygons, area = plane_outline([mesh.vertices[r] for r in loops[int(s)]], planes.normal[s], planes.centre[s],
+                                       tolerance, min_part)
+        rings = [ring for outer, holes in polygons for ring in (outer, *holes)]
+        perimeter = sum(float(np.hypot(*(np.roll(r[:, :2], -1, axis=0) - r[:, :2]).T).sum()) for r in rings)
+        out[n] = 2.0 * area * abs(planes.normal[s, 2]) / perimeter if perimeter > 0 else 0.0
     return out
 
 
@@ -397,7 +432,12 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
     """Roof-plane id (k,) per segment (-1 off roof planes), 0..p-1 by decreasing area.
 
     Adjacent roof segments are joined greedily, most parallel pair first,
-    while the joined plane stays within the angle and RMS tolerances.
+    while the joined plane stays within the angle and RMS tolerances.  The
+    angle tolerance is ``join_angle_deg`` or ``join_error_sigmas`` standard
+    errors of the two normals (:func:`~rooftops.core.planes.normal_error_deg`,
+    noise their RMS with a floor of 0.1 edge), whichever is larger, at most
+    ``join_max_angle_deg``: the normals of a few dozen noisy faces, or of a
+    narrow strip, are not known to 4°.
     """
     k = len(cls)
     roof = cls == ROOF
@@ -412,14 +452,22 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
     mom = planes.moments
     area, first, second = mom.area.copy(), mom.first.copy(), mom.second.copy()
     normal, rms = planes.normal.copy(), planes.rms.copy()
+    count = planes.count.astype(float)
+    floor = 0.1 * scale
+    error = normal_error_deg(area, first, second, count, np.hypot(rms, floor))
     cand = roof[adj.i] & roof[adj.j]
     pi, pj = adj.i[cand], adj.j[cand]
     cos = np.abs(np.einsum("ij,ij->i", normal[pi], normal[pj]))
-    limit = np.cos(np.radians(config.join_angle_deg))
     max_step = max(config.join_step_sigmas * noise, config.join_step_factor * scale)
+
+    def limit(a, b) -> float:
+        angle = max(config.join_angle_deg, min(config.join_error_sigmas * np.hypot(error[a], error[b]),
+                                               config.join_max_angle_deg))
+        return np.cos(np.radians(angle))
+
     for t in np.argsort(-cos, kind="stable"):
         a, b = find(pi[t]), find(pj[t])
-        if a == b or abs(normal[a] @ normal[b]) < limit:
+        if a == b or abs(normal[a] @ normal[b]) < limit(a, b):
             continue
         n_ab, _, rms_ab = plane_fit(area[a] + area[b], first[a] + first[b], second[a] + second[b])
         if _step(area[a], area[b], rms[a], rms[b], rms_ab) > max_step:
@@ -428,8 +476,10 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
         area[a] += area[b]
         first[a] += first[b]
         second[a] += second[b]
+        count[a] += count[b]
         normal[a] = n_ab if n_ab @ normal[a] >= 0 else -n_ab
         rms[a] = rms_ab
+        error[a] = normal_error_deg(area[a], first[a], second[a], count[a], np.hypot(rms_ab, floor))
     root = np.array([find(a) for a in range(k)])
     ids = np.full(k, -1, dtype=np.int64)
     roots = np.unique(root[roof])
@@ -500,6 +550,8 @@ def find_roof_planes(
     isolated_max_area: float = 50.0,
     min_carrier_contact: float = 0.25,
     join_angle_deg: float = 4.0,
+    join_error_sigmas: float = 3.0,
+    join_max_angle_deg: float = 15.0,
     join_step_sigmas: float = 4.0,
     join_step_factor: float = 0.5,
     object_max_area: float = 30.0,
@@ -534,6 +586,14 @@ def find_roof_planes(
     z_range = surface_z_range(vertices, faces, lowest, seg.area, config.min_area)
     noise, dominant = noise_level(mesh, label, normals, config.max_normal_spread_deg)
     cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise, dominant)
+    # the mesh edges' zigzag lengthens a border by a fifth to a half: candidates that fail
+    # the width rule alone are measured again on their outlines
+    narrow = ~rules["width"] & np.logical_and.reduce([ok for r, ok in rules.items() if r not in ("width", "carried")])
+    if narrow.any():
+        width = 2.0 * seg.area * np.abs(seg.normal[:, 2]) / np.maximum(adj.perimeter, 1e-12)
+        width[narrow] = outline_widths(mesh, label, np.flatnonzero(narrow), seg,
+                                       config.outline_tolerance_factor * scale, config.min_area_edge_factor * scale**2)
+        cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise, dominant, width)
     plane_of_segment = join_planes(cls, seg, adj, scale, config, noise)
     face_plane = plane_of_segment[label]
     p = int(plane_of_segment.max()) + 1

@@ -1074,6 +1074,24 @@ properties:
             description: adjacent roof segments are one plane when their normals differ
               by at most this [deg]
             default: 4.0
+          join_error_sigmas:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: '... or by at most this many standard errors of the two normals
+              (``normal_error_deg``, combined), never more than ``join_max_angle_deg``:
+              the two halves of a 7 m² dormer slope at 28 cm edges and 3 cm noise,
+              22 and 26 faces, fitted 9.5° apart (3D BAG 0503100000031927); 0 turns
+              this off'
+            default: 3.0
+          join_max_angle_deg:
+            type: number
+            minimum: 0
+            maximum: 180
+            $ref: '#/$defs/finite'
+            description: the most that ``join_error_sigmas`` lets two joined normals
+              differ [deg]
+            default: 15.0
           join_step_sigmas:
             type: number
             minimum: 0
