@@ -300,3 +300,34 @@ def test_the_width_rule_measures_the_outline_not_the_zigzag_of_mesh_edges():
     measured = outline_widths(mesh, label, np.array([0]), planes, 1.5 * scale, 20 * scale**2)[0]
     assert raw < 0.85 * true_width  # the zigzag of the mesh edges
     assert abs(measured - true_width) < 0.1 * true_width
+
+
+def test_a_narrow_piece_of_a_wide_plane_is_judged_with_it():
+    """A fresh clone's demo run (sixth stop's code), mansard: its 66.6 m² steep (62°) lower slope
+    grew as two segments, 22.5 m² and 29.6 m²; the second, ragged, measures 0.39 m wide on its
+    outline and failed the width rule, so the plane was found at 34 % of its area and missed.
+    A segment that fails the width rule alone takes the width of the plane it joins (0.52 m
+    there).  Here: a 62° slope, 10 m long and 1.2 m deep on the ground, as three segments,
+    one a strip 0.35 m deep along its top, 4 m long, with a wall below and a ground beside it."""
+    from rooftops.core.mesh import Mesh
+    from rooftops.roofs.planes import find_roof_planes, outline_widths, segment_planes
+
+    t = np.tan(np.radians(62.0))
+    depth, z0 = 1.2, 4.0
+    slope = np.array([[0, 0, z0], [10, 0, z0], [10, depth, z0 + depth * t], [0, depth, z0 + depth * t]], float)
+    ground = np.array([[-2, -3, 0], [12, -3, 0], [12, -1, 0], [-2, -1, 0]], float)
+    wall = np.array([[0, 0, 0], [10, 0, 0], [10, 0, z0], [0, 0, z0]], float)
+    normal = np.array([0, -t, 1.0]) / np.hypot(t, 1.0)
+    v, f, face_poly = mesh_polygons([Polygon(slope, "roof", normal, 0, []), Polygon(ground, "ground", np.array([0, 0, 1.0]), -1, []),
+                                     Polygon(wall, "wall", np.array([0, -1.0, 0]), -1, [])],
+                                    0.12, seed=2, uneven=False)
+    mesh = Mesh(v, f)
+    c = mesh.face_centres
+    strip = (face_poly == 0) & (c[:, 0] > 6) & (c[:, 1] > depth - 0.35)
+    label = np.select([face_poly == 2, face_poly == 1, strip, (face_poly == 0) & (c[:, 0] > 6)], [4, 3, 2, 1], 0)
+    scale = mesh.median_edge_length
+    alone = outline_widths(mesh, label, np.array([2]), segment_planes(mesh, label), 1.5 * scale, 20 * scale**2)[0]
+    assert alone < 0.5  # the strip alone fails roof.min_width
+    r = find_roof_planes(mesh, label)
+    assert r.segment_plane[2] >= 0 and len(set(r.segment_plane[:3].tolist())) == 1
+    assert len(r.planes) == 1

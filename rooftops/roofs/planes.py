@@ -47,6 +47,7 @@ adjacency (:func:`roof_type`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
@@ -412,6 +413,31 @@ def outline_widths(mesh: Mesh, labels: np.ndarray, which: np.ndarray, planes: Se
     return out
 
 
+def _joined_widths(mesh, label, width, narrow, classify, seg, adj, scale, config, noise, tolerance, min_part):
+    """Footprint widths (k,) where each ``narrow`` segment (fails the width rule alone)
+    that joins other roof candidates (:func:`join_planes`, the width rule lifted for the
+    narrow ones) takes the width of the joined plane's outline (:func:`outline_widths`)."""
+    lifted = width.copy()
+    lifted[narrow] = np.inf
+    cls, _ = classify(width=lifted)
+    plane = join_planes(cls, seg, adj, scale, config, noise)
+    members = np.bincount(plane[plane >= 0], minlength=int(plane.max()) + 1)
+    joined = np.unique(plane[narrow & (plane >= 0)])
+    joined = joined[members[joined] > 1]
+    if not len(joined):
+        return width
+    which = np.full(len(members), -1, dtype=np.int64)
+    which[joined] = np.arange(len(joined))
+    union = np.where(plane >= 0, which[np.maximum(plane, 0)], -1)
+    union = np.where(union >= 0, union, len(joined))[label]  # the rest: one more label
+    widths = outline_widths(mesh, union, np.arange(len(joined)), segment_planes(mesh, union), tolerance, min_part)
+    out = width.copy()
+    at = narrow & (plane >= 0)
+    at[at] = which[plane[at]] >= 0
+    out[at] = widths[which[plane[at]]]
+    return out
+
+
 def noise_level(mesh: Mesh, labels: np.ndarray, normals: np.ndarray, angle_deg: float) -> tuple[float, np.ndarray]:
     """The mesh's noise level and the segments' dominant normals (k, 3).
 
@@ -585,15 +611,28 @@ def find_roof_planes(
     np.minimum.at(lowest, label, vertices[faces, 2].min(axis=1))
     z_range = surface_z_range(vertices, faces, lowest, seg.area, config.min_area)
     noise, dominant = noise_level(mesh, label, normals, config.max_normal_spread_deg)
-    cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise, dominant)
-    # the mesh edges' zigzag lengthens a border by a fifth to a half: candidates that fail
-    # the width rule alone are measured again on their outlines
-    narrow = ~rules["width"] & np.logical_and.reduce([ok for r, ok in rules.items() if r not in ("width", "carried")])
+    classify = partial(classify_segments, seg, adj, z_range, scale, config, lowest, noise, dominant)
+    cls, rules = classify()
+    tolerance = config.outline_tolerance_factor * scale
+    min_part = config.min_area_edge_factor * scale**2  # outline parts smaller than the smallest plane are dropped
+
+    def narrow_only(rules):
+        return ~rules["width"] & np.logical_and.reduce([ok for r, ok in rules.items() if r not in ("width", "carried")])
+
+    narrow = narrow_only(rules)
     if narrow.any():
+        # the mesh edges' zigzag lengthens a border by a fifth to a half: candidates that
+        # fail the width rule alone are measured again on their outlines ...
         width = 2.0 * seg.area * np.abs(seg.normal[:, 2]) / np.maximum(adj.perimeter, 1e-12)
-        width[narrow] = outline_widths(mesh, label, np.flatnonzero(narrow), seg,
-                                       config.outline_tolerance_factor * scale, config.min_area_edge_factor * scale**2)
-        cls, rules = classify_segments(seg, adj, z_range, scale, config, lowest, noise, dominant, width)
+        width[narrow] = outline_widths(mesh, label, np.flatnonzero(narrow), seg, tolerance, min_part)
+        cls, rules = classify(width=width)
+        narrow = narrow_only(rules)
+        if narrow.any():
+            # ... and where they still fail it, as part of the plane they join: a fragment
+            # of a steep slope is no parapet cap
+            width = _joined_widths(mesh, label, width, narrow, classify, seg, adj, scale, config, noise,
+                                   tolerance, min_part)
+            cls, rules = classify(width=width)
     plane_of_segment = join_planes(cls, seg, adj, scale, config, noise)
     face_plane = plane_of_segment[label]
     p = int(plane_of_segment.max()) + 1
@@ -604,8 +643,6 @@ def find_roof_planes(
     _, obj_id = np.unique(np.where(obj, comp, -1), return_inverse=True)
     obj_id = np.where(obj, obj_id - (0 if obj.all() else 1), -1)
 
-    tolerance = config.outline_tolerance_factor * scale
-    min_part = config.min_area_edge_factor * scale**2  # outline parts smaller than the smallest plane are dropped
     planes = plane_records(mesh, face_plane, p, normals, tolerance, min_part, config, offset)
     adjacent = np.zeros((p, p), dtype=bool)
     pa, pb = plane_of_segment[adj.i], plane_of_segment[adj.j]
