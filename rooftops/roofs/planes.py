@@ -18,7 +18,9 @@ none depends on the size of the largest plane or of the scene.
 - ``roof``: faces up, tilted at most ``max_tilt_deg``, at least ``min_area``
   (and ``min_area_edge_factor`` x median edge², enough triangles for a
   plane, or fewer triangles that determine their plane well:
-  ``small_plane_normal_error_deg``), a footprint ``min_width`` wide on average, with face normals that agree
+  ``small_plane_normal_error_deg``), a footprint ``min_width`` wide on average (on its
+  outline where the mesh edges along its border say less; where it still is not, as part of
+  the plane it joins: :func:`outline_widths`), with face normals that agree
   with its plane (area-weighted median angle at most
   ``max_normal_spread_deg``: two walls merged into one segment, or a tree
   crown, are no roof), an RMS distance to the plane of at most
@@ -33,7 +35,8 @@ none depends on the size of the largest plane or of the scene.
 - ``other``: the rest (small fragments, downward-facing overhangs).
 
 Adjacent roof segments that lie on one plane (normals within
-``join_angle_deg``) become one roof plane unless their joint fit implies a
+``join_angle_deg``, or within ``join_error_sigmas`` standard errors of the two
+normals) become one roof plane unless their joint fit implies a
 step between them (:func:`_step`) of more than ``join_step_sigmas`` noise
 levels or ``join_step_factor`` median edges: parallel planes at different
 heights stay two planes.  A segment that spans two true planes stays one
