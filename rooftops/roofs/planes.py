@@ -174,9 +174,8 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
         dominant normal do (the least-squares plane of a noisy 1 m parapet strip
         leans 10-15° off vertical through the bent faces at its foot; a tree
         crown's side may have a mode that is less steep than its plane)
-    width : (k,) the footprints' mean widths (m); default 2A/P of the area and
-        the mesh-edge perimeter projected on the ground (:func:`outline_widths`
-        measures it without the edges' zigzag)
+    width : (k,) the footprints' mean widths (m); default :func:`footprint_widths`
+        (:func:`outline_widths` measures them without the edges' zigzag)
 
     Returns ``(classes, rules)``: ``rules`` maps each roof rule's name to a
     (k,) bool array, True where the segment passes it (a roof passes all).
@@ -205,7 +204,7 @@ def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: flo
     # the footprint's mean width: a parapet's inner wall with its cap, fitted as a 76° plane,
     # is 0.6 m wide in 3D and 0.15 m on the ground
     if width is None:
-        width = 2.0 * planes.area * np.abs(planes.normal[:, 2]) / np.maximum(adj.perimeter, 1e-12)
+        width = footprint_widths(planes, adj)
     wide = width >= config.min_width
     planar = planes.spread <= config.max_normal_spread_deg
     ground_z = np.average(planes.centre[ground, 2], weights=planes.area[ground]) if ground.any() else zmin
@@ -390,6 +389,12 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
     out = label.copy()
     out[moved] = k + face_components(nb, group, joins)[moved]
     return out
+
+
+def footprint_widths(planes: SegmentPlanes, adj: Adjacency) -> np.ndarray:
+    """Mean footprint widths 2A/P (k,) (m): the segments' areas and mesh-edge perimeters
+    projected on the ground (:func:`outline_widths` measures them on outlines)."""
+    return 2.0 * planes.area * np.abs(planes.normal[:, 2]) / np.maximum(adj.perimeter, 1e-12)
 
 
 def outline_widths(mesh: Mesh, labels: np.ndarray, which: np.ndarray, planes: SegmentPlanes,
@@ -626,7 +631,7 @@ def find_roof_planes(
     if narrow.any():
         # the mesh edges' zigzag lengthens a border by a fifth to a half: candidates that
         # fail the width rule alone are measured again on their outlines ...
-        width = 2.0 * seg.area * np.abs(seg.normal[:, 2]) / np.maximum(adj.perimeter, 1e-12)
+        width = footprint_widths(seg, adj)
         width[narrow] = outline_widths(mesh, label, np.flatnonzero(narrow), seg, tolerance, min_part)
         cls, rules = classify(width=width)
         narrow = narrow_only(rules)
