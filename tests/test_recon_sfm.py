@@ -46,8 +46,11 @@ from rooftops.core.georef import Georeference
 from rooftops.recon.georeference import (
     align_reconstruction,
     down_direction,
+    fit_to_gps,
+    fit_with_rotation,
     level_transform,
     robust_similarity,
+    rotation_consensus,
 )
 from rooftops.recon.georeference import fit_similarity as umeyama
 from rooftops.recon.mapping import estimate_rig, rig_stats
@@ -327,6 +330,31 @@ def test_robust_similarity_rejects_outliers():
     # batched Umeyama = one at a time
     sb, Rb, _ = umeyama(np.stack([src, src[::-1]]), np.stack([dst, dst[::-1]]))
     assert np.allclose(sb[0], sb[1]) and np.allclose(Rb[0], Rb[1])
+
+
+def test_one_line_fit_with_cameras_sharing_a_gps_position():
+    """Two exposures of a rig, three cameras registered: two share one GPS
+    position.  The scale guess is not zero (a median distance from the median
+    point was), and a known rotation with a pair-sampled fit keeps the
+    majority and names the camera glued 20 m off."""
+    rng = np.random.default_rng(5)
+    R = _random_rotation(rng)
+    dst = np.array([[0.0, -12.6, 32.0], [0.0, -12.6, 32.0], [0.0, 12.6, 32.0]])
+    src = (dst - [1.0, 2.0, 3.0]) @ R / 4.0  # dst = 4 R src + (1, 2, 3)
+    views = np.array([[0.0, 0.0, -1.0], [0.7071, 0.0, -0.7071], [0.0, 0.0, -1.0]]) @ R
+    s, R1, t, inliers, how = fit_to_gps(src, dst, views, 5.0)
+    assert "one line" in how and s == pytest.approx(4.0, rel=0.05) and inliers.all()
+    s, t, inliers = fit_with_rotation(src, dst, R, 5.0)
+    assert s == pytest.approx(4.0) and np.allclose(t, [1.0, 2.0, 3.0]) and inliers.all()
+    glued = src.copy()
+    glued[1] += np.array([20.0, 0.0, 0.0]) @ R / 4.0
+    s, t, inliers = fit_with_rotation(np.vstack([glued, src[2:] + 0.01]), np.vstack([dst, dst[2:]]), R, 5.0)
+    assert s == pytest.approx(4.0, rel=0.01) and inliers.tolist() == [True, False, True, True]
+    assert np.isnan(fit_with_rotation(src[:2], dst[:2], R, 5.0)[0])  # one GPS position: no scale
+    # the consensus rotation: the turned one is left out
+    turned = np.array([R, R @ _random_rotation(rng), R, R])
+    mean, agree = rotation_consensus(turned, 5.0)
+    assert agree.tolist() == [True, False, True, True] and np.allclose(mean, R)
 
 
 def test_levelling_turns_the_nadir_views_down():
@@ -686,11 +714,22 @@ def test_tiny_block_glued_in_the_wrong_place_is_placed_by_its_gps(tiny, tiny_spa
                                     _config(), 5.0)
     print(f"\nrepair: {repair}")
     assert set(repair["tried"]) == block and set(repair["placed"]) | set(repair["not_placed"]) == block
-    assert {"nadir/0000.jpg", "nadir/0001.jpg"} <= set(repair["placed"]) and repair["blocks"] == 1
+    # which images the sub-model registers, and which of them agree, is COLMAP's
+    # (its four images can come out as two pairs apart); both exposures go back
+    assert repair["blocks"] == 1 and {n.split("/")[1] for n in repair["placed"]} == {"0000.jpg", "0001.jpg"}
     true = _true_centres(tiny, georef)
+    truth = pycolmap.Reconstruction(tiny / "gt" / "sparse")
+    true_r = {im.name: im.cam_from_world().rotation.matrix() for im in truth.images.values()}
+    posed = {im.name: im for im in rec.images.values() if im.has_pose}
     for im in rec.images.values():
         if im.name in repair["not_placed"]:
             assert not im.has_pose
         else:
             limit = 0.05 if im.name in block else TINY_MAX_CENTRE_FRACTION  # a block: as good as its own GPS fit
             assert np.linalg.norm(im.projection_center() - true[im.name]) <= limit * altitude, im.name
+    for name in repair["placed"]:  # the attitude too, against an exposure left in place (frame-free)
+        other = name.split("/")[0] + "/0002.jpg"
+        got = posed[name].cam_from_world().rotation.matrix() @ posed[other].cam_from_world().rotation.matrix().T
+        want = true_r[name] @ true_r[other].T
+        angle = np.degrees(np.arccos(np.clip((np.trace(got.T @ want) - 1) / 2, -1, 1)))
+        assert angle < 1.0, (name, angle)

@@ -15,7 +15,16 @@ is the set of images far from their GPS positions
 3. **placed by its GPS**: the sub-model's own robust similarity to the GPS
    positions (:func:`~rooftops.recon.georeference.fit_to_gps`), then its
    frames and 3D points copied into the model (same database, so the same
-   image, frame and keypoint ids).
+   image, frame and keypoint ids).  A block on one flight line (two exposures
+   of a rig: every camera of an exposure shares its GPS position) leaves the
+   roll about the line open, and its few mixed views do not show which are
+   nadir; its rotation is then the consensus of its images' attitudes in the
+   model (:func:`~rooftops.recon.georeference.rotation_consensus`: a texture
+   period shifts a block, it does not turn it), and its scale and shift a
+   pair-sampled fit (:func:`~rooftops.recon.georeference.fit_with_rotation`).
+   Before, such a block went back tilted by 22 degrees (the mean of its nadir and
+   oblique views taken for down), or not at all (a zero scale guess when two
+   of three cameras shared a position).
 
 Images the sub-model cannot register, or that still disagree after their
 block's fit, stay out and are returned; the pipeline refuses the model while
@@ -39,9 +48,16 @@ from rooftops.recon.georeference import (
     ALIGN_MIN_IMAGES,
     ALIGN_MIN_INLIER_FRACTION,
     apply_similarity,
+    collinear,
     fit_to_gps,
+    fit_with_rotation,
+    rotation_consensus,
 )
 from rooftops.recon.mapping import map_images
+
+#: a block on one flight line takes its rotation from the model's (see
+#: :func:`place_disagreeing`); its images must agree with it within this angle
+BLOCK_ROTATION_TOLERANCE_DEG = 5.0
 
 
 def _frames_of(rec: pycolmap.Reconstruction, names: set[str]) -> set[int]:
@@ -73,6 +89,10 @@ def place_disagreeing(rec: pycolmap.Reconstruction, database: Path, image_dir: P
     # the whole exposures move: every image of a frame of a disagreeing image
     block = sorted({im.name for im in registered_images(rec) if int(im.frame_id) in frames})
     stats: dict = {"tried": block, "blocks": 0, "placed": [], "not_placed": list(block)}
+    # the block's orientations in the model: the glue is a shift by a texture
+    # period, the matches inside the block and its attitude are right
+    model_rotation = {im.name: im.cam_from_world().rotation.matrix() for im in registered_images(rec)
+                      if im.name in block}
     for fid in frames:
         rec.deregister_frame(fid)
     models, _ = map_images(database, image_dir, work_dir, block, config)
@@ -87,14 +107,24 @@ def place_disagreeing(rec: pycolmap.Reconstruction, database: Path, image_dir: P
         views = np.array([im.viewing_direction() for im in ims])
         if np.linalg.svd(dst - dst.mean(axis=0), compute_uv=False)[0] < accuracy_m:
             continue  # one exposure's GPS: no scale
-        s, R, t, inliers, _ = fit_to_gps(src, dst, views, accuracy_m, seed)
+        if collinear(dst) and all(im.name in model_rotation for im in ims):
+            # one flight line (two exposures of a rig): the GPS leaves the roll
+            # about it open, and the nadir views of a few mixed cameras cannot
+            # be told from the obliques; the model's own attitude fixes it
+            world_from_sub = np.array([model_rotation[im.name].T @ im.cam_from_world().rotation.matrix()
+                                       for im in ims])
+            R, agree = rotation_consensus(world_from_sub, BLOCK_ROTATION_TOLERANCE_DEG)
+            s, t, inliers = fit_with_rotation(src, dst, R, accuracy_m)
+            inliers &= agree
+        else:
+            s, R, t, inliers, _ = fit_to_gps(src, dst, views, accuracy_m, seed)
         if not np.isfinite(s) or inliers.sum() < ALIGN_MIN_INLIER_FRACTION * len(ims):
             continue
         apply_similarity(sub, s, R, t)
         stats["blocks"] += 1
         res = {im.name: float(np.linalg.norm(sub.images[im.image_id].projection_center() - gps_model[im.name]))
                for im in ims}
-        good = {n for n, r in res.items() if r <= accuracy_m}
+        good = {im.name for im, inlier in zip(ims, inliers) if inlier and res[im.name] <= accuracy_m}
         # a frame goes back whole, and only when all its images with GPS agree
         sub_frames = {}
         for im in registered_images(sub):

@@ -108,9 +108,18 @@ def _residuals(s: float, R: np.ndarray, t: np.ndarray, src: np.ndarray, dst: np.
     return np.linalg.norm(s * src @ R.T + t - dst, axis=1)
 
 
-def _median_spread(points: np.ndarray) -> float:
-    """Median distance (float) of points (n, 3) from their coordinate-wise median: a robust size."""
-    return float(np.median(np.linalg.norm(points - np.median(points, axis=0), axis=1)))
+def _scale_guess(src: np.ndarray, dst: np.ndarray) -> float:
+    """A robust guess (float) of the scale from src (n, 3) to dst (n, 3): the
+    median ratio of their pairwise distances, over the pairs that are apart in
+    both.  Pairs, not distances from a centre: several cameras of one exposure
+    share a GPS position, and a median distance from the median point is then
+    zero (two exposures of two cameras each, one camera not registered).
+    NaN where no pair is apart."""
+    i, j = np.triu_indices(len(src), k=1)
+    ds = np.linalg.norm(src[i] - src[j], axis=1)
+    dd = np.linalg.norm(dst[i] - dst[j], axis=1)
+    apart = (ds > EPS * max(float(ds.max(initial=0.0)), 1.0)) & (dd > EPS * max(float(dd.max(initial=0.0)), 1.0))
+    return float(np.median(dd[apart] / ds[apart])) if apart.any() else float("nan")
 
 
 def robust_similarity(src: np.ndarray, dst: np.ndarray, threshold: float, seed: int = 0):
@@ -248,7 +257,9 @@ def fit_to_gps(src: np.ndarray, dst: np.ndarray, views: np.ndarray, threshold: f
     # much as all the cameras together.  Its model-frame length needs the
     # scale: first a robust guess from the spreads, then the fitted one.
     d, _ = down_direction(views)
-    scale = _median_spread(dst) / max(_median_spread(src), EPS)
+    scale = _scale_guess(src, dst)
+    if not np.isfinite(scale):
+        return scale, np.full((3, 3), np.nan), np.full(3, np.nan), np.zeros(len(src), dtype=bool), "gps (no baseline)"
     inliers = np.ones(len(src), dtype=bool)
     for robust in (True, False):
         span = float(np.linalg.norm(dst[inliers] - dst[inliers].mean(axis=0), axis=1).max())
@@ -264,6 +275,48 @@ def fit_to_gps(src: np.ndarray, dst: np.ndarray, views: np.ndarray, threshold: f
         if not inliers.any():
             break
     return scale, R, t, inliers, "gps + nadir views (GPS positions on one line)"
+
+
+def rotation_consensus(rotations: np.ndarray, tolerance_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation most of ``rotations`` (n, 3, 3) agree with, and which agree
+    ((n,) bool): the one with the most others within ``tolerance_deg``, then
+    the chordal mean (the SVD projection of the sum) of those."""
+    r = np.asarray(rotations, dtype=np.float64)
+    cos = (np.einsum("aij,bij->ab", r, r) - 1.0) / 2.0  # cos of the angle between each pair
+    near = cos >= np.cos(np.radians(tolerance_deg))
+    agree = near[int(np.argmax(near.sum(axis=1)))]
+    u, _, vt = np.linalg.svd(r[agree].sum(axis=0))
+    mean = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    return mean, agree
+
+
+def fit_with_rotation(src: np.ndarray, dst: np.ndarray, R: np.ndarray, threshold: float):
+    """Scale and shift dst ~ s R src + t for a known rotation R (3, 3), robust
+    to outliers: every pair of points apart in both sets is a minimal sample
+    (its s and t), the one with the most points within ``threshold`` wins (ties:
+    the smaller sum of their residuals), then least squares on its inliers.
+
+    Returns s (float, NaN without a pair apart), t (3,), inliers (n,) bool.
+    """
+    a = np.asarray(src, dtype=np.float64) @ np.asarray(R, dtype=np.float64).T
+    b = np.asarray(dst, dtype=np.float64)
+    i, j = np.triu_indices(len(a), k=1)
+    da, db = a[j] - a[i], b[j] - b[i]
+    na, nb = np.linalg.norm(da, axis=1), np.linalg.norm(db, axis=1)
+    apart = (na > EPS * max(float(na.max(initial=0.0)), 1.0)) & (nb > EPS * max(float(nb.max(initial=0.0)), 1.0))
+    if not apart.any():
+        return float("nan"), np.full(3, np.nan), np.zeros(len(a), dtype=bool)
+    i, j, da, db = i[apart], j[apart], da[apart], db[apart]
+    s = np.einsum("ij,ij->i", da, db) / np.einsum("ij,ij->i", da, da)  # (h,) one hypothesis per pair
+    t = (b[i] + b[j]) / 2 - s[:, None] * (a[i] + a[j]) / 2
+    res = np.linalg.norm(s[:, None, None] * a[None] + t[:, None] - b[None], axis=2)  # (h, n)
+    within = (res <= threshold) & (s[:, None] > 0)
+    best = np.lexsort((np.where(within, res, 0.0).sum(axis=1), -within.sum(axis=1)))[0]
+    inliers = within[best]
+    p, q = a[inliers] - a[inliers].mean(axis=0), b[inliers] - b[inliers].mean(axis=0)
+    scale = float(np.sum(p * q) / max(np.sum(p * p), EPS))
+    shift = b[inliers].mean(axis=0) - scale * a[inliers].mean(axis=0)
+    return scale, shift, np.linalg.norm(scale * a + shift - b, axis=1) <= threshold
 
 
 def target_crs(config, default):
