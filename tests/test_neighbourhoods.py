@@ -1,14 +1,13 @@
-"""The vectorised mesh walk of the geodesic neighbourhoods against a plain per-vertex walk."""
+"""The compiled walk of the geodesic neighbourhoods (rooftops.core.geodesic) against a plain per-vertex walk."""
 
 from collections import deque
 
 import numpy as np
 import pytest
 
+from rooftops.core.geodesic import ball_cover, ball_matrix, ball_sums, best_plane
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import vertex_adjacency
-from rooftops.segment import s4_curvature
-from rooftops.segment.s4_curvature import _walk
 
 
 def reference_walk(mesh, starts, steps, radius):
@@ -54,24 +53,61 @@ def fan(k=40):
     return v, f
 
 
-def check(mesh, starts, steps, radius):
-    got = _walk(mesh, starts, steps, radius)
+def reference_balls(mesh, starts, steps, radius, sheet):
+    """The Euclidean ball (KD-tree) of each start, or its walk where the ball holds a vertex
+    whose ``sheet`` normal points away from the start's."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(mesh.vertices)
+    walked = reference_walk(mesh, starts, steps, radius)
+    rows = []
+    for s, walk in zip(starts, walked):
+        ball = sorted(tree.query_ball_point(mesh.vertices[s], radius))
+        rows.append(walk if (sheet[ball] @ sheet[s] < 0).any() else ball)
+    return rows
+
+
+def check(mesh, starts, steps, radius, sheet=None):
+    adj = vertex_adjacency(mesh.topology.edges, len(mesh.vertices))
+    got = ball_matrix(adj, mesh.vertices, starts, radius, steps=steps, sheet=sheet)
     assert got.shape == (len(starts), len(mesh.vertices))
     assert np.all(got.data == 1.0) and got.data.dtype == np.float32
-    want = reference_walk(mesh, starts, steps, radius)
+    want = reference_walk(mesh, starts, steps, radius) if sheet is None else \
+        reference_balls(mesh, starts, steps, radius, sheet)
     for r, row in enumerate(want):
         assert got.indices[got.indptr[r]:got.indptr[r + 1]].tolist() == row
+    # the sums and counts are those of the members
+    values = np.random.default_rng(0).random((len(mesh.vertices), 4))
+    sums, count = ball_sums(adj, mesh.vertices, starts, radius, values, steps=steps, sheet=sheet)
+    assert np.allclose(sums, got @ values) and np.array_equal(count, np.diff(got.indptr))
+    # with the ring: the ball and the start's 1-ring, however far its vertices lie
+    ringed = ball_matrix(adj, mesh.vertices, starts, radius, steps=steps, ring=True, sheet=sheet)
+    union = (got + adj.tocsr()[starts].astype(np.float32)).tocsr()
+    union.data[:] = 1.0
+    assert abs(ringed - union).nnz == 0
+    held = ball_cover(adj, mesh.vertices, starts, radius, steps=steps, ring=True, sheet=sheet)
+    assert np.array_equal(held, np.bincount(ringed.indices, minlength=len(mesh.vertices)) > 0)
 
 
 @pytest.mark.parametrize("radius", [1.2, 2.5, 4.0])
-@pytest.mark.parametrize("block", [1, 50, 1 << 24])
-def test_walk_matches_reference(monkeypatch, radius, block):
-    monkeypatch.setattr(s4_curvature, "WALK_BLOCK", block)
+def test_walk_matches_reference(radius):
     v, f = grid()
     mesh = Mesh(v, f, scale=1.0)
     starts = np.arange(0, len(v), 7)
     check(mesh, starts, 64, radius)
     check(mesh, starts, 2, radius)  # the step limit
+    # the Euclidean ball where it holds one sheet, the walk where it catches the folded one
+    sheet = mesh.vertex_face_matrix @ mesh.face_normals
+    check(mesh, starts, 64, radius, sheet)
+    check(mesh, starts, 2, radius, sheet)
+
+
+
+def test_walk_of_more_starts_than_a_parallel_chunk():
+    v, f = grid(nx=100, ny=50)  # 10,000 vertices: two chunks of starts
+    mesh = Mesh(v, f, scale=1.0)
+    check(mesh, np.arange(len(v))[::-1], 64, 2.5)
+    check(mesh, np.arange(len(v))[::-1], 64, 2.5, mesh.vertex_face_matrix @ mesh.face_normals)
 
 
 def test_walk_high_degree():
@@ -80,3 +116,25 @@ def test_walk_high_degree():
     check(mesh, np.arange(len(v)), 64, 1.5)
     check(mesh, np.arange(len(v)), 64, 0.5)  # only the centre and itself
     check(mesh, np.array([3]), 1, 5.0)
+
+
+def test_best_plane_is_the_first_least_cost_ball():
+    """Each vertex takes, of the balls that hold it, the one of the least residual plus
+    squared distance to its plane; ties go to the first ball; -1 where none holds it."""
+    v, f = grid(noise=0.0)
+    mesh = Mesh(v, f, scale=1.0)
+    adj = vertex_adjacency(mesh.topology.edges, len(v))
+    starts = np.arange(0, len(v) // 2, 37)  # the lower sheet only: the upper is held by none
+    rng = np.random.default_rng(1)
+    mu, normal = rng.normal(size=(len(starts), 3)), rng.normal(size=(len(starts), 3))
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    residual = np.round(rng.random(len(starts)), 1)  # ties
+    got = best_plane(adj, v, starts, 2.5, v, mu, normal, residual)
+    w = ball_matrix(adj, v, starts, 2.5).T.tocsr()
+    for u in range(len(v)):
+        balls = w.indices[w.indptr[u]:w.indptr[u + 1]]
+        if not len(balls):
+            assert got[u] == -1
+            continue
+        cost = residual[balls] + np.einsum("ij,ij->i", v[u] - mu[balls], normal[balls]) ** 2
+        assert got[u] == balls[np.flatnonzero(cost == cost.min())[0]]

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import DenoiseConfig
+from rooftops.core.geodesic import ball_cover, ball_sums, best_plane
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import dihedral_angles, face_centres, vertex_adjacency
 
@@ -77,19 +78,6 @@ def patch_centres(vertices: np.ndarray, spacing: float) -> np.ndarray:
     return np.sort(order[first])
 
 
-def _patches(mesh: Mesh, centres: np.ndarray, radius: float, side: np.ndarray) -> sp.csr_matrix:
-    """(c, n) CSR of ones: row i holds the vertices of the patch of vertex ``centres[i]``: its
-    geodesic ball of ``radius`` (:func:`rooftops.segment.s4_curvature.neighbourhoods`, the
-    other-sheet test on the ``side`` normals), its 1-ring and itself."""
-    from rooftops.segment.s4_curvature import neighbourhoods
-
-    ball = neighbourhoods(mesh, radius, side, rows=centres)
-    ring = vertex_adjacency(mesh.topology.edges, len(mesh.vertices)).tocsr()[centres]
-    w = (ball + ring.astype(np.float32)).tocsr()
-    w.data[:] = 1.0
-    return w
-
-
 def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float = 0.5):
     """Robust face normals (m, 3) from the most planar nearby patch, and
     vertices (n, 3) projected onto their best patch's plane.
@@ -99,9 +87,10 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     (:func:`patch_centres`; one vertex in 8-12 on a noisy mesh, where a
     patch per vertex cost tens of seconds on a 100k-face mesh and gave no
     better normals).  A patch holds the vertices reached within ``radius``
-    along the mesh (:func:`_patches`) and its centre's 1-ring (where the triangles are larger than
-    the radius, on uneven meshes, a ball alone would hold its centre by
-    itself and no plane), with its least-squares plane and residual
+    along the mesh and its centre's 1-ring (:mod:`rooftops.core.geodesic`,
+    with ``ring``, the other-sheet test on the vertex normals smoothed: where the triangles are larger than the radius, on
+    uneven meshes, a ball alone would hold its centre by itself and no
+    plane), with its least-squares plane and residual
     (smallest covariance eigenvalue).  Each vertex adopts, among the
     patches that hold it, the one with the lowest residual plus squared
     distance of the vertex to the patch plane, and each face the best of its
@@ -121,17 +110,17 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     vf = mesh.vertex_face_matrix
     side = vf @ (vf.T @ (vf @ (vf.T @ vnormal)))
     radius = ball_radius(mesh, radius)
+    adjacency = vertex_adjacency(mesh.topology.edges, n)
     centres = patch_centres(vertices, spacing * radius) if spacing > 0 else np.arange(n)
-    w = _patches(mesh, centres, radius, side)
-    held = np.bincount(w.indices, minlength=n) > 0
+    held = ball_cover(adjacency, vertices, centres, radius, ring=True, sheet=side)
     if not held.all():  # vertices no patch holds (cut off by the walk) centre patches of their own
         centres = np.union1d(centres, np.flatnonzero(~held))
-        w = _patches(mesh, centres, radius, side)
-    count = np.asarray(w.sum(axis=1)).reshape(-1)
     x = vertices - vertices.mean(axis=0)
     pairs = np.einsum("ni,nj->nij", x, x).reshape(n, 9)
-    # the patch sums of x, x xᵀ and the vertex normals in one pass over the patches
-    sums = w @ np.concatenate([x, pairs, vnormal], axis=1)
+    # the patch sums of x, x xᵀ and the vertex normals in one walk of each patch
+    sums, count = ball_sums(adjacency, vertices, centres, radius, np.concatenate([x, pairs, vnormal], axis=1),
+                            ring=True, sheet=side)
+    del pairs
     mu = sums[:, :3] / count[:, None]
     cov = sums[:, 3:12].reshape(-1, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
     values, vectors = np.linalg.eigh(cov)
@@ -139,22 +128,10 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     # orient each patch plane along the patch's summed face normals (single
     # noisy faces may be folded over; the patch sum is not)
     normal *= np.where(np.einsum("ij,ij->i", normal, sums[:, 12:]) < 0, -1.0, 1.0)[:, None]
-    # best patch among those that hold each vertex (sparse row-wise argmin): the
-    # patch residual plus the squared distance of the vertex to that plane, so
-    # that a vertex keeps to patches on its own side of a crease
-    held_by = w.T.tocsr()  # (n, c)
-    per_row = np.diff(held_by.indptr)
-    rows = np.repeat(np.arange(n), per_row)
-    off = np.einsum("ij,ij->i", x.take(rows, axis=0) - mu.take(held_by.indices, axis=0),
-                    normal.take(held_by.indices, axis=0))
-    cost = residual.take(held_by.indices) + off * off
-    del off
-    # the first minimum of each row, in one pass over the rows' runs (no sort)
-    at_min = np.flatnonzero(cost == np.repeat(np.minimum.reduceat(cost, held_by.indptr[:-1]), per_row))
-    first = np.ones(len(at_min), dtype=bool)
-    first[1:] = rows[at_min[1:]] != rows[at_min[:-1]]
-    best = np.empty(n, dtype=np.int64)
-    best[rows[at_min[first]]] = held_by.indices[at_min[first]]
+    # best patch among those that hold each vertex: the patch residual plus the squared
+    # distance of the vertex to that plane, so that a vertex keeps to patches on its own
+    # side of a crease (the first such patch on ties)
+    best = best_plane(adjacency, vertices, centres, radius, x, mu, normal, residual, ring=True, sheet=side)
     # each face takes the best of its three vertices' patches by residual plus the squared
     # distance of the face's centroid to the patch plane beyond what the noise explains
     # (3 sigma / sqrt 3): a face whose corners all lie on a crease keeps to a patch on its own side

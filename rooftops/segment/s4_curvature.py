@@ -8,9 +8,9 @@ B(v) is either the geodesic disk of radius r — the vertices reached from v by
 walking mesh edges without leaving the ball of radius r — or the n-ring.  An
 edge counts with the share of its two endpoints that lie in B(v) (the whole
 length inside, half at the rim), and area(B) is the sum of the barycentric
-vertex areas in B(v), so both sums are one sparse product ``R @ star``
-of the neighbourhood matrix R with per-vertex "half-star" sums.  There is no
-per-vertex Python loop.
+vertex areas in B(v), so both sums are one sum over B(v) of per-vertex
+"half-star" sums: the compiled walk of :mod:`rooftops.core.geodesic`
+accumulates them ball by ball (the rings: a sparse product ``R @ star``).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
+from rooftops.core.geodesic import ball_matrix, ball_sums
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import cross3, dihedral_angles, vertex_adjacency, vertex_face_matrix
 
@@ -65,102 +66,38 @@ def ball_radius(mesh: Mesh, radius: float) -> float:
     return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * mesh.vertex_density))))
 
 
-#: :func:`_opposed` tests this many pairs at a time
-PAIR_BLOCK = 1 << 20
-
-
-def _opposed(vnormal: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(k,) bool: the vertex pairs (a, b) (k,) whose normals ``vnormal`` (n, 3) point apart
-    (negative dot product, in float32): pairs on two sheets of the surface.  In blocks: the
-    gathered normals of all pairs would be 24 bytes a pair."""
-    vn = vnormal.astype(np.float32)
-    out = np.empty(len(a), dtype=bool)
-    for lo in range(0, len(a), PAIR_BLOCK):
-        hi = lo + PAIR_BLOCK
-        out[lo:hi] = np.einsum("ij,ij->i", vn.take(a[lo:hi], axis=0), vn.take(b[lo:hi], axis=0)) < 0
-    return out
-
-
-def _ball(mesh: Mesh, radius, vnormal):
-    """Pairs (k, 2) of vertices closer than ``radius`` (KD-tree), the rows
-    whose ball also catches another sheet of the surface (vertices with
-    opposite normals), and those rows recomputed by the mesh walk (COO)."""
-    from scipy.spatial import cKDTree
-
-    radius = ball_radius(mesh, radius)
-    pairs = cKDTree(mesh.vertices).query_pairs(radius, output_type="ndarray")
-    if len(vnormal) < 2**31:  # 8 bytes a pair, not 16
-        pairs = pairs.astype(np.int32)
-    other_sheet = _opposed(vnormal, pairs[:, 0], pairs[:, 1])
-    suspect = np.zeros(len(vnormal), dtype=bool)
-    suspect[pairs[other_sheet].reshape(-1)] = True
-    suspect = np.flatnonzero(suspect)
-    walked = _walk(mesh, suspect, 64, radius).tocoo() if len(suspect) else None
-    return pairs, suspect, walked
-
-
 def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourhood: str = "geodesic", rings: int = 2,
                    rows: np.ndarray | None = None) -> sp.csr_matrix:
     """Boolean-valued (r, n) matrix: row i holds the vertices of B(rows[i])
     (``rows`` (r,) vertex ids; None: every vertex, r = n), the vertex itself included.
 
     Geodesic: the vertices reached from v along mesh edges without leaving
-    the ball of ``radius``.  That set is the Euclidean ball (found with a
-    KD-tree) except where the ball also catches another sheet of the surface
-    (a thin parapet, the far side of a steep ridge); rows whose ball holds
-    vertices with opposite normals (``vnormal``, (n, 3)) are recomputed by
-    the mesh walk.  ``neighbourhood="ring"``: the ``rings``-ring instead.
+    the ball of ``radius`` (:func:`rooftops.core.geodesic.ball_matrix`): the
+    Euclidean ball except where it also catches another sheet of the surface
+    (vertices whose normals ``vnormal`` (n, 3) point away from v's), and
+    there the walk.  ``neighbourhood="ring"``: the ``rings``-ring instead.
     """
-    from scipy.spatial import cKDTree
-
     n = len(mesh.vertices)
     rows = np.arange(n) if rows is None else np.asarray(rows, dtype=np.int64)
     if neighbourhood == "ring":
         return _rings(mesh, rows, rings)
-    r = len(rows)
-    radius = ball_radius(mesh, radius)
-    pairs = cKDTree(mesh.vertices[rows]).sparse_distance_matrix(cKDTree(mesh.vertices), radius, output_type="ndarray")
-    ri, vj = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    del pairs
-    suspect = np.unique(ri[_opposed(vnormal, rows.take(ri), vj)])
-    keep = np.ones(r, dtype=bool)
-    keep[suspect] = False
-    ok = keep[ri]
-    row_ids, cols = [ri[ok], np.arange(r)], [vj[ok], rows]
-    if len(suspect):
-        walked = _walk(mesh, rows[suspect], 64, radius).tocoo()
-        row_ids.append(suspect[walked.row])
-        cols.append(walked.col)
-    row_ids, cols = np.concatenate(row_ids), np.concatenate(cols)
-    out = sp.csr_matrix((np.ones(len(row_ids), dtype=np.float32), (row_ids, cols)), shape=(r, n))
-    out.sum_duplicates()
-    out.data[:] = 1.0
-    return out
+    return ball_matrix(vertex_adjacency(mesh.topology.edges, n), mesh.vertices, rows, ball_radius(mesh, radius),
+                       sheet=vnormal)
 
 
-def neighbourhood_sums(
-    mesh: Mesh, radius: float, vnormal, values: np.ndarray, *, neighbourhood: str = "geodesic", rings: int = 2
-) -> np.ndarray:
+def neighbourhood_sums(mesh: Mesh, radius: float, vnormal: np.ndarray, values: np.ndarray, *,
+                       neighbourhood: str = "geodesic", rings: int = 2) -> np.ndarray:
     """Σ over u in B(v) of values[u], (n, k), for every vertex v.
 
-    The same neighbourhoods as :func:`neighbourhoods`, summed straight from
-    the KD-tree pairs (no n x n matrix is built on the fast path).
+    The same neighbourhoods as :func:`neighbourhoods`; the geodesic sums are
+    taken ball by ball as each is gathered (:func:`rooftops.core.geodesic.ball_sums`:
+    no n x n matrix, no list of vertex pairs).
     """
     n = len(mesh.vertices)
     if neighbourhood == "ring":
         return neighbourhoods(mesh, radius, vnormal, neighbourhood="ring", rings=rings) @ values
-    pairs, suspect, walked = _ball(mesh, radius, vnormal)
-    # R = I + U + U^T with U the upper-triangle pairs: half the matrix to build
-    upper = sp.csr_matrix((np.ones(len(pairs), dtype=np.float32), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    del pairs
-    lower = upper.T
-    out = np.empty_like(values)
-    for k in range(values.shape[1]):  # a column at a time: no (n, k) temporaries
-        column = np.ascontiguousarray(values[:, k])
-        out[:, k] = column + upper @ column + lower @ column
-    if walked is not None:
-        out[suspect] = sp.csr_matrix((walked.data, (walked.row, walked.col)), shape=(len(suspect), n)) @ values
-    return out
+    adjacency = vertex_adjacency(mesh.topology.edges, n)
+    return ball_sums(adjacency, mesh.vertices, np.arange(n), ball_radius(mesh, radius), values, sheet=vnormal)[0]
 
 
 def _rings(mesh: Mesh, starts, steps):
@@ -182,111 +119,6 @@ def _rings(mesh: Mesh, starts, steps):
         frontier = cand
     reached.data[:] = 1.0
     return reached
-
-
-#: :func:`_walk` walks a block of starts at a time, its table of the block's
-#: (start, vertex) pairs about this many entries (int32, 64 MiB)
-WALK_BLOCK = 1 << 24
-
-
-def _walk(mesh: Mesh, starts, steps, radius):
-    """Rows ``starts`` of the geodesic neighbourhood matrix by a breadth-first
-    walk along mesh edges, each step masked to the ball of ``radius``.
-    Returns a (len(starts), n) CSR matrix of ones, indices sorted.
-
-    Row s holds the vertices reached from ``starts[s]`` in at most ``steps``
-    edges through vertices u with ``|x_u - x_start|² <= radius²`` (Euclidean,
-    from the start).  The walk is vectorised over a block of starts at a time:
-    its state is the frontier of (start, vertex) pairs as keys
-    ``local start * (n + 1) + vertex``, and a dense int32 table over the
-    block's keys (about :data:`WALK_BLOCK` entries) marks the pairs already seen
-    (reached, or cut by the ball), so that each pair is tested once.  The
-    frontier is expanded through an (n, width) neighbour table, each vertex
-    through as many columns as it has neighbours (the frontier grouped by
-    degree); column n of the seen table is the always-seen target of the
-    padding, and vertices of more neighbours than the width take the rest
-    from the CSR adjacency.  It walks on the vertices relabelled cell by cell
-    of a grid of cells of ``radius``, so that a ball's pairs lie in a few runs
-    of the seen table.
-    """
-    n = len(mesh.vertices)
-    k = len(starts)
-    width = n + 1
-    if not k or not n:
-        return sp.csr_matrix((k, n), dtype=np.float32)
-    # the walk runs on the vertices relabelled cell by cell of a grid of cells of the
-    # radius, so that a ball's vertices lie in a few runs of the labels (and of the table)
-    cell = np.floor((mesh.vertices - mesh.vertices.min(axis=0)) / (radius if radius > 0 else 1.0))
-    label = np.lexsort(cell.T[::-1])  # new label -> vertex
-    rank = np.empty(n, dtype=np.int64)
-    rank[label] = np.arange(n)
-    vertices = mesh.vertices.take(label, axis=0)
-    starts = rank.take(np.asarray(starts, dtype=np.int64))
-    adj = vertex_adjacency(rank.take(mesh.topology.edges), n)
-    indptr, indices = adj.indptr.astype(np.int64), adj.indices.astype(np.int64)
-    degree = np.diff(indptr)
-    # the neighbour table: u - v for the first `wide` neighbours u of v, padding n - v
-    wide = int(min(degree.max(), 2 * np.ceil(degree.mean())))
-    col = np.arange(wide)
-    at = np.minimum(indptr[:-1, None] + col, max(len(indices) - 1, 0))
-    table = (np.where(col >= degree[:, None], n, indices[at] if len(indices) else n) - np.arange(n)[:, None]).astype(np.int32)
-    del at
-    more = degree > wide  # vertices with neighbours beyond the table
-    cap = np.minimum(degree, wide).astype(np.int16)  # the table's columns each vertex uses
-    widths = np.unique(cap).astype(np.int64)
-    block = max(1, min(k, WALK_BLOCK // width))
-    seen = np.zeros(block * width, dtype=np.int32)  # 0: unseen
-    seen[n::width] = 1
-    r2 = radius * radius
-    parts = []
-    for lo in range(0, k, block):
-        own = starts[lo:lo + block]
-        frontier = np.arange(len(own), dtype=np.int64) * width + own
-        fv = own
-        seen[frontier] = 1
-        touched, reached = [frontier], [frontier]
-        for _ in range(steps):
-            if not len(frontier):
-                break
-            # the frontier grouped by its vertices' degree, each group through its width of the table
-            fd = cap.take(fv)
-            order = np.argsort(fd, kind="stable")
-            bounds = np.searchsorted(fd.take(order), np.append(widths, widths[-1] + 1))
-            sizes = np.diff(bounds) * widths
-            cand = np.empty(int(sizes.sum()), dtype=np.int64)
-            for w, a, b, at in zip(widths, bounds[:-1], bounds[1:], np.cumsum(sizes) - sizes):
-                if b > a:
-                    o = order[a:b]
-                    np.add(table.take(fv.take(o), axis=0)[:, :w], frontier.take(o)[:, None],
-                           out=cand[at:at + (b - a) * w].reshape(b - a, w))
-            over = np.flatnonzero(more[fv])
-            if len(over):
-                v = fv[over]
-                count = degree[v] - wide
-                ends = np.cumsum(count)
-                at = np.repeat(indptr[v] + wide - ends + count, count) + np.arange(int(ends[-1]))
-                cand = np.concatenate([cand, np.repeat(frontier[over] - v, count) + indices[at]])
-            # (index arrays, not boolean masks: those branch on every element)
-            cand = cand.take(np.flatnonzero(seen.take(cand) == 0))
-            # one of each pair: where the scatter of the positions is read back
-            mark = np.arange(2, len(cand) + 2, dtype=np.int32)
-            seen[cand] = mark
-            cand = cand.take(np.flatnonzero(seen.take(cand) == mark))
-            touched.append(cand)
-            local, u = np.divmod(cand, width)
-            d = vertices.take(u, axis=0) - vertices.take(own.take(local), axis=0)
-            inside = np.flatnonzero(~(np.einsum("ij,ij->i", d, d) > r2))
-            frontier, fv = cand.take(inside), u.take(inside)
-            reached.append(frontier)
-        seen[np.concatenate(touched)] = 0
-        local, u = np.divmod(np.concatenate(reached), width)
-        parts.append(np.sort((local + lo) * width + label.take(u)))  # in the mesh's labels
-    keys = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-    rows, cols = np.divmod(keys, width)
-    index = np.int32 if max(len(keys), n) < 2**31 else np.int64
-    indptr_out = np.zeros(k + 1, dtype=index)
-    np.cumsum(np.bincount(rows, minlength=k), out=indptr_out[1:])
-    return sp.csr_matrix((np.ones(len(keys), dtype=np.float32), cols.astype(index), indptr_out), shape=(k, n))
 
 
 #: the (i, j) of the packed symmetric 3 x 3 entries (xx, xy, xz, yy, yz, zz)
@@ -353,8 +185,8 @@ def curvature_tensor(
     per_vertex[:, 12] = vertex_area
     del unit, smooth, sharp_part, half
     # one pass over the neighbourhoods: the 12 tensor sums and area(B)
-    summed = neighbourhood_sums(mesh, radius, vnormal, per_vertex,
-                                neighbourhood=config.neighbourhood, rings=config.rings)
+    summed = neighbourhood_sums(mesh, radius, vnormal, per_vertex, neighbourhood=config.neighbourhood,
+                                rings=config.rings)
     del per_vertex
     area = np.maximum(summed[:, 12], 1e-300)
     t_smooth = summed[:, :6] / area[:, None]

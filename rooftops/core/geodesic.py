@@ -1,0 +1,274 @@
+"""Geodesic balls of a triangle mesh, gathered and summed by compiled kernels (numba).
+
+The geodesic ball B(s) of a start vertex s and radius r holds the vertices
+reached from s along mesh edges, in at most ``steps`` edges, without leaving
+the Euclidean ball of radius r around s (a vertex u is entered when
+``|x_u - x_s|² <= r²``).  That set is the Euclidean ball itself except where
+the ball also catches another sheet of the surface (a thin parapet, the far
+side of a steep ridge).  So, given per-vertex ``sheet`` normals, a ball is
+the Euclidean one (a grid of cells of r finds it) unless it holds a vertex
+whose sheet normal points away from its start's (negative dot product), and
+then it is walked; without them every ball is walked.  With ``ring`` the
+1-ring of s belongs to the ball as well, wherever its vertices lie (a walk
+goes on only from those inside).
+
+Each ball is gathered into a work array and what a caller wants of it (the
+sum of per-vertex values, its members, the best of several balls for each
+vertex) is taken before the next, so no (starts x vertices) matrix or list of
+vertex pairs is built: balls of 400 vertices around each of a million
+vertices are 4e8 pairs, 3 GiB as int64 pairs.  The balls of different starts
+are independent and are gathered in parallel (``numba.prange``, chunks of
+starts); every result is the same whatever the thread count.  The vertices
+are relabelled cell by cell of the grid first, so that a ball's vertices lie
+in a few runs of memory (twice as fast on a noisy million-face mesh as in a
+mesher's order).
+
+``adjacency`` is the vertex graph as a CSR matrix (n, n)
+(:func:`rooftops.core.topology.vertex_adjacency`); ``vertices`` (n, 3).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+#: a walk takes at most this many edges from its start (a ball of a few median edges
+#: is crossed in a handful; the limit only bounds walks along slivers)
+WALK_STEPS = 64
+
+#: starts per parallel chunk at most (each chunk holds two (n,) int64 work arrays)
+_CHUNK = 8192
+
+
+@numba.njit(cache=True, nogil=True)
+def _walk(s, g, stamp, queue):
+    """The walked ball of s into ``queue[:count]`` (s first, then breadth-first, then with
+    ``ring`` the 1-ring vertices outside the Euclidean ball); ``stamp`` (n,) marks the
+    vertices seen from s (stamp s).  Returns count."""
+    indptr, indices, vertices, r2, steps, ring = g[0], g[1], g[2], g[3], g[4], g[5]
+    n = len(stamp)
+    x0, y0, z0 = vertices[s, 0], vertices[s, 1], vertices[s, 2]
+    stamp[s] = s
+    queue[0] = s
+    head, tail, outside, depth = 0, 1, 0, 0
+    while head < tail and depth < steps:
+        level_end = tail
+        while head < level_end:
+            v = queue[head]
+            head += 1
+            for p in range(indptr[v], indptr[v + 1]):
+                u = indices[p]
+                if stamp[u] == s:
+                    continue
+                stamp[u] = s
+                dx, dy, dz = vertices[u, 0] - x0, vertices[u, 1] - y0, vertices[u, 2] - z0
+                if not (dx * dx + dy * dy + dz * dz > r2):
+                    queue[tail] = u
+                    tail += 1
+                elif ring and depth == 0:  # a member the walk does not go on from: kept at the back
+                    outside += 1
+                    queue[n - outside] = u
+        depth += 1
+    for q in range(outside):  # forward: the target never runs ahead of the source
+        queue[tail + q] = queue[n - outside + q]
+    return tail + outside
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather(s, g, stamp, queue):
+    """The ball of s into ``queue[:count]``; returns count (see the module docstring)."""
+    indptr, indices, vertices, r2, ring, sheet = g[0], g[1], g[2], g[3], g[5], g[6]
+    if len(sheet) == 0:
+        return _walk(s, g, stamp, queue)
+    keys, ptr, cell, dims = g[7], g[8], g[9], g[10]
+    x0, y0, z0 = vertices[s, 0], vertices[s, 1], vertices[s, 2]
+    a0, a1, a2 = sheet[s, 0], sheet[s, 1], sheet[s, 2]
+    cx, cy, cz = cell[s, 0], cell[s, 1], cell[s, 2]
+    count = 0
+    opposed = False
+    for ix in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+        for iy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+            column = (ix * dims[1] + iy) * dims[2]
+            lo = np.searchsorted(keys, column + max(cz - 1, 0))
+            hi = np.searchsorted(keys, column + min(cz + 1, dims[2] - 1), side="right")
+            for u in range(ptr[lo], ptr[hi]):
+                dx, dy, dz = vertices[u, 0] - x0, vertices[u, 1] - y0, vertices[u, 2] - z0
+                if not (dx * dx + dy * dy + dz * dz > r2):
+                    queue[count] = u
+                    count += 1
+                    if a0 * sheet[u, 0] + a1 * sheet[u, 1] + a2 * sheet[u, 2] < 0:
+                        opposed = True
+    if opposed:  # another sheet in the ball: the walk decides
+        return _walk(s, g, stamp, queue)
+    if ring:
+        for p in range(indptr[s], indptr[s + 1]):
+            u = indices[p]
+            dx, dy, dz = vertices[u, 0] - x0, vertices[u, 1] - y0, vertices[u, 2] - z0
+            if dx * dx + dy * dy + dz * dz > r2:
+                queue[count] = u
+                count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _ball_sums(g, starts, values):
+    """(k, c) sums of values (n, c) over the balls of ``starts`` (k,), and (k,) member counts."""
+    n, c = values.shape
+    k = len(starts)
+    out = np.zeros((k, c))
+    count = np.zeros(k, dtype=np.int64)
+    for chunk in numba.prange((k + _CHUNK - 1) // _CHUNK):
+        stamp = np.full(n, -1, dtype=np.int64)
+        queue = np.empty(n, dtype=np.int64)
+        for i in range(chunk * _CHUNK, min(k, (chunk + 1) * _CHUNK)):
+            m = _gather(starts[i], g, stamp, queue)
+            for q in range(m):
+                u = queue[q]
+                for j in range(c):
+                    out[i, j] += values[u, j]
+            count[i] = m
+    return out, count
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _ball_members(g, starts, rowptr, fill):
+    """Member counts (k,) of the balls of ``starts``, and with ``fill`` their members in
+    CSR columns (rowptr[-1],) (each row in gathering order)."""
+    n = len(g[2])
+    k = len(starts)
+    count = np.zeros(k, dtype=np.int64)
+    cols = np.empty(rowptr[-1] if fill else 0, dtype=np.int64)
+    for chunk in numba.prange((k + _CHUNK - 1) // _CHUNK):
+        stamp = np.full(n, -1, dtype=np.int64)
+        queue = np.empty(n, dtype=np.int64)
+        for i in range(chunk * _CHUNK, min(k, (chunk + 1) * _CHUNK)):
+            m = _gather(starts[i], g, stamp, queue)
+            count[i] = m
+            if fill:
+                cols[rowptr[i]:rowptr[i] + m] = queue[:m]
+    return count, cols
+
+
+@numba.njit(cache=True, nogil=True)
+def _best_plane(g, starts, x, mu, normal, residual, index):
+    """(n,) for every vertex u the ball i (of those holding it) of the least
+    ``residual[i] + ((x[u] - mu[i]) . normal[i])²``, on ties the one of the least
+    ``index[i]`` (the caller's order of the starts); -1 where no ball holds u.  One ball
+    after another (a vertex's minimum is over the balls of many starts)."""
+    n = len(g[2])
+    best = np.full(n, -1, dtype=np.int64)
+    cost = np.full(n, np.inf)
+    stamp = np.full(n, -1, dtype=np.int64)
+    queue = np.empty(n, dtype=np.int64)
+    for i in range(len(starts)):
+        m = _gather(starts[i], g, stamp, queue)
+        for q in range(m):
+            u = queue[q]
+            d = ((x[u, 0] - mu[i, 0]) * normal[i, 0] + (x[u, 1] - mu[i, 1]) * normal[i, 1]
+                 + (x[u, 2] - mu[i, 2]) * normal[i, 2])
+            e = residual[i] + d * d
+            if e < cost[u] or (e == cost[u] and index[i] < index[best[u]]):
+                cost[u] = e
+                best[u] = i
+    return best
+
+
+class _Balls:
+    """The arguments of the kernels: the graph and the vertices relabelled cell by cell of
+    a grid of cells of the radius, the grid (sorted cell keys, each cell's first vertex,
+    each vertex's cell, the grid's size), the starts in the new labels, sorted, and the
+    maps back."""
+
+    def __init__(self, adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float,
+                 steps: int, ring: bool, sheet: np.ndarray | None):
+        v = np.asarray(vertices, dtype=np.float64)
+        n = len(v)
+        if sheet is not None and np.shape(sheet) != (n, 3):
+            raise ValueError(f"geodesic balls: sheet normals must be ({n}, 3), got {np.shape(sheet)}")
+        cell = np.floor((v - v.min(axis=0)) / (radius if radius > 0 else 1.0)).astype(np.int64) if n else \
+            np.zeros((0, 3), dtype=np.int64)
+        self.label = np.lexsort(cell.T[::-1]) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
+        rank = np.empty(n, dtype=np.int64)
+        rank[self.label] = np.arange(n)
+        a = adjacency.tocoo()
+        graph = sp.csr_matrix((np.ones(len(a.row), dtype=np.int8), (rank[a.row], rank[a.col])), shape=(n, n))
+        cell = cell[self.label]
+        dims = cell.max(axis=0) + 1 if n else np.ones(3, dtype=np.int64)
+        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+        first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if n else np.zeros(0, dtype=np.int64)
+        sheet32 = np.zeros((0, 3), dtype=np.float32) if sheet is None else \
+            np.ascontiguousarray(np.asarray(sheet)[self.label], dtype=np.float32)
+        self.n = n
+        self.g = (graph.indptr.astype(np.int64), graph.indices.astype(np.int64), np.ascontiguousarray(v[self.label]),
+                  float(radius) ** 2, int(steps), bool(ring), sheet32, np.ascontiguousarray(key[first]),
+                  np.r_[first, n].astype(np.int64), np.ascontiguousarray(cell), dims.astype(np.int64))
+        starts = rank[np.asarray(starts, dtype=np.int64)]
+        self.order = np.argsort(starts, kind="stable")  # ball i is the caller's start order[i]
+        self.starts = starts[self.order]
+
+    def per_vertex(self, a: np.ndarray) -> np.ndarray:
+        """Per-vertex input (n, ...) in the new labels."""
+        return np.ascontiguousarray(np.asarray(a, dtype=np.float64)[self.label])
+
+    def unsort(self, a: np.ndarray) -> np.ndarray:
+        """Per-ball output (k, ...) back in the order of the caller's starts."""
+        out = np.empty_like(a)
+        out[self.order] = a
+        return out
+
+
+def ball_sums(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float,
+              values: np.ndarray, *, steps: int = WALK_STEPS, ring: bool = False,
+              sheet: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Sums (k, c) of ``values`` (n, c) over the balls of ``starts`` (k,) and the balls'
+    member counts (k,) int64.  ``sheet``: (n, 3) normals for the other-sheet test (None:
+    every ball walked)."""
+    values = np.asarray(values)
+    if values.ndim != 2 or len(values) != len(vertices):
+        raise ValueError(f"ball_sums: values must be ({len(vertices)}, c), got {values.shape}")
+    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
+    sums, count = _ball_sums(b.g, b.starts, b.per_vertex(values))
+    return b.unsort(sums), b.unsort(count)
+
+
+def ball_matrix(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float, *,
+                steps: int = WALK_STEPS, ring: bool = False, sheet: np.ndarray | None = None) -> sp.csr_matrix:
+    """(k, n) CSR of ones (float32, indices sorted): row i the ball of ``starts[i]``.  For
+    tests and small row sets: the sums and the best ball need no matrix."""
+    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
+    count, _ = _ball_members(b.g, b.starts, np.zeros(1, dtype=np.int64), False)
+    ptr = np.zeros(len(count) + 1, dtype=np.int64)
+    np.cumsum(count, out=ptr[1:])
+    _, cols = _ball_members(b.g, b.starts, ptr, True)
+    row = np.repeat(b.order, count)
+    at = np.lexsort((b.label[cols], row))
+    rowptr = np.zeros(len(count) + 1, dtype=np.int64)
+    np.cumsum(b.unsort(count), out=rowptr[1:])
+    return sp.csr_matrix((np.ones(len(cols), dtype=np.float32), b.label[cols][at], rowptr), shape=(len(count), b.n))
+
+
+def ball_cover(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float, *,
+               steps: int = WALK_STEPS, ring: bool = False, sheet: np.ndarray | None = None) -> np.ndarray:
+    """(n,) bool: the vertices that a ball of ``starts`` holds."""
+    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
+    k = len(b.starts)
+    best = _best_plane(b.g, b.starts, np.zeros((b.n, 3)), np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k), b.order)
+    held = np.empty(b.n, dtype=bool)
+    held[b.label] = best >= 0
+    return held
+
+
+def best_plane(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float, x: np.ndarray,
+               mu: np.ndarray, normal: np.ndarray, residual: np.ndarray, *, steps: int = WALK_STEPS,
+               ring: bool = False, sheet: np.ndarray | None = None) -> np.ndarray:
+    """(n,) for each vertex the ball (index into ``starts``) among those that hold it whose
+    plane (centroid ``mu`` (k, 3), unit ``normal`` (k, 3), ``residual`` (k,)) fits it best:
+    the least residual plus squared distance of ``x[u]`` (n, 3) to the plane, the first
+    ball on ties; -1 where no ball holds the vertex."""
+    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
+    planes = [np.ascontiguousarray(np.asarray(a, dtype=np.float64)[b.order]) for a in (mu, normal, residual)]
+    best = _best_plane(b.g, b.starts, b.per_vertex(x), *planes, b.order)
+    out = np.full(b.n, -1, dtype=np.int64)
+    out[b.label] = np.where(best >= 0, b.order[np.maximum(best, 0)], -1)
+    return out
