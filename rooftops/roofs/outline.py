@@ -94,11 +94,16 @@ def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: flo
     dropped, and rings are oriented outer
     counter-clockwise, holes clockwise.
     """
-    region = None
-    for xy in loops_xy:
-        ring = shapely.make_valid(Polygon(xy))
-        ring = MultiPolygon([g for g in getattr(ring, "geoms", [ring]) if isinstance(g, Polygon)])
-        region = ring if region is None else region.symmetric_difference(ring)
+    rings = []
+    for ring in shapely.make_valid(np.array([Polygon(xy) for xy in loops_xy] + [None], dtype=object)[:-1]):
+        rings.append(MultiPolygon([g for g in getattr(ring, "geoms", [ring]) if isinstance(g, Polygon)]))
+    # even-odd: the symmetric difference of all loops, pairwise in a balanced tree (one
+    # region growing loop by loop costs the square of the loop count: the speckle holes of
+    # a noisy roof are hundreds)
+    while len(rings) > 1:
+        paired = shapely.symmetric_difference(np.array(rings[0:-1:2], dtype=object), np.array(rings[1::2], dtype=object))
+        rings = list(paired) + ([rings[-1]] if len(rings) % 2 else [])
+    region = rings[0] if rings else None
     if region is None or region.is_empty:
         return MultiPolygon()
     region = shapely.make_valid(region).simplify(tolerance, preserve_topology=True)

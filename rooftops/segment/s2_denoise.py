@@ -15,6 +15,7 @@ through unchanged.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -166,18 +167,28 @@ def _face_neighbours(mesh: Mesh) -> sp.csr_matrix:
     return ff
 
 
-def _upper_mirror(ff: sp.csr_matrix, i: np.ndarray, j: np.ndarray):
-    """Entries of the CSR pattern ``ff`` (rows ``i``, columns ``j``, (nnz,)) that a symmetric
-    kernel is computed on, (h,) positions, and the position (h,) of the mirror entry (j, i) of
-    each; on a pattern that is not symmetric (or not sorted) every entry, mirrored onto itself."""
-    nnz = ff.nnz
-    t = sp.csr_matrix((np.arange(nnz, dtype=np.float64), ff.indices, ff.indptr), shape=ff.shape).T.tocsr()
-    t.sort_indices()
-    if ff.has_sorted_indices and np.array_equal(t.indptr, ff.indptr) and np.array_equal(t.indices, ff.indices):
-        half = np.flatnonzero(j >= i)
-        return half, t.data.astype(np.int64)[half]
-    every = np.arange(nnz)
-    return every, every
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _bilateral(indptr, indices, ws, normals, iterations, inv_two_sigma2):
+    """``iterations`` passes of n_i <- normalised sum over the faces j of row i of the
+    pattern (indptr, indices) of ws_ij exp(-|n_i - n_j|² inv_two_sigma2) n_j; (m, 3)."""
+    m = len(normals)
+    cur = normals.copy()
+    nxt = np.empty_like(cur)
+    for _ in range(iterations):
+        for i in numba.prange(m):
+            a0, a1, a2 = cur[i, 0], cur[i, 1], cur[i, 2]
+            s0 = s1 = s2 = 0.0
+            for p in range(indptr[i], indptr[i + 1]):
+                j = indices[p]
+                d0, d1, d2 = a0 - cur[j, 0], a1 - cur[j, 1], a2 - cur[j, 2]
+                w = ws[p] * np.exp(-(d0 * d0 + d1 * d1 + d2 * d2) * inv_two_sigma2)
+                s0 += w * cur[j, 0]
+                s1 += w * cur[j, 1]
+                s2 += w * cur[j, 2]
+            norm = max(np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 1e-300)
+            nxt[i, 0], nxt[i, 1], nxt[i, 2] = s0 / norm, s1 / norm, s2 / norm
+        cur, nxt = nxt, cur
+    return cur
 
 
 def patch_radius(mesh: Mesh, config: DenoiseConfig) -> float:
@@ -235,30 +246,15 @@ def filter_normals(
     info.update(patch_radius=radius, vertex_noise=sigma)
     normals, projected = patch_normals(mesh, radius, sigma, config.patch_spacing_factor)
     denoised = mesh.with_vertices(projected)
-    faces = denoised.faces
-    m = len(faces)
     ff = _face_neighbours(denoised)
     counts = np.diff(ff.indptr)
-    i, j = np.repeat(np.arange(m), counts), ff.indices
     centre = denoised.face_centres
-    apart = np.repeat(centre, counts, axis=0) - centre.take(j, axis=0)  # centre[i] - centre[j]
-    ds2 = np.einsum("ij,ij->i", apart, apart)
+    apart = np.repeat(centre, counts, axis=0) - centre.take(ff.indices, axis=0)  # centre[i] - centre[j]
+    ws = areas.take(ff.indices) * np.exp(-np.einsum("ij,ij->i", apart, apart) / (2.0 * (config.sigma_spatial * scale) ** 2))
     del apart
-    ws = areas.take(j) * np.exp(-ds2 / (2.0 * (config.sigma_spatial * scale) ** 2))
-    # the normal term is symmetric in (i, j) and so is the pattern: it is computed on the
-    # upper triangle (and diagonal) alone and mirrored, and the matrix is built once
-    half, mirror = _upper_mirror(ff, i, j)
-    hi, hj = i[half], j[half]
-    lower = j[half] > hi
-    kernel = sp.csr_matrix((ws.copy(), ff.indices, ff.indptr), shape=(m, m))
-    full = np.empty(ff.nnz)
-    for _ in range(config.normal_iterations):
-        d = normals.take(hi, axis=0) - normals.take(hj, axis=0)
-        e = np.exp(-np.einsum("ij,ij->i", d, d) / (2.0 * config.sigma_normal**2))
-        full[half] = e
-        full[mirror[lower]] = e[lower]
-        np.multiply(ws, full, out=kernel.data)
-        normals = kernel @ normals
-        normals /= np.maximum(np.linalg.norm(normals, axis=1), 1e-300)[:, None]
+    # the bilateral iterations (compiled: one pass over the pattern each, the range kernel
+    # exp(-|n_i - n_j|² / 2 sigma_normal²) computed as it goes, nothing (nnz,) kept)
+    normals = _bilateral(ff.indptr.astype(np.int64), ff.indices.astype(np.int64), ws, np.ascontiguousarray(normals),
+                         int(config.normal_iterations), 1.0 / (2.0 * config.sigma_normal**2))
     info["filtered_median_dihedral_deg"] = _median_dihedral(denoised, normals)
     return denoised, normals, info
