@@ -1,9 +1,17 @@
-"""Area-weighted plane fits from accumulated moments."""
+"""Area-weighted plane fits from accumulated moments.
+
+The per-face passes that every stage repeats (moments summed per region, the
+mean shift of face normals, weighted medians per region) are compiled
+kernels (numba): one pass over the faces each, in face order, so that they
+sum the same floats in the same order as ``np.bincount`` and ``np.cumsum``
+would, without their temporaries.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 
@@ -84,9 +92,29 @@ class PackedMoments(Moments):
         return self._rows
 
 
-def _reduce_packed(packed, label, n) -> Moments:
-    """:class:`Moments` (n regions) of the packed (10, m) rows summed per label (m,)."""
-    sums = np.stack([np.bincount(label, weights=row, minlength=n) for row in packed], axis=1)
+@numba.njit(cache=True, nogil=True)
+def _packed_sums(packed, label, n, mask):
+    """(n, rows) sums of the packed rows (rows, m) per label (m,) over the faces of ``mask``
+    (m,) bool (all faces when it is empty)."""
+    rows, m = packed.shape
+    out = np.zeros((n, rows))
+    every = len(mask) == 0
+    for f in range(m):
+        if every or mask[f]:
+            lab = label[f]
+            for r in range(rows):
+                out[lab, r] += packed[r, f]
+    return out
+
+
+_NO_MASK = np.zeros(0, dtype=np.bool_)
+
+
+def _reduce_packed(packed, label, n, mask=None) -> Moments:
+    """:class:`Moments` (n regions) of the packed (10, m) rows summed per label (m,)
+    (only over the faces of ``mask`` (m,) bool, if given)."""
+    sums = _packed_sums(np.asarray(packed, dtype=np.float64), np.asarray(label, dtype=np.int64), int(n),
+                        _NO_MASK if mask is None else np.asarray(mask, dtype=np.bool_))
     return Moments(sums[:, 0], sums[:, 1:4], sums[:, [4, 5, 6, 5, 7, 8, 6, 8, 9]].reshape(n, 3, 3))
 
 
@@ -132,54 +160,52 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
     return (np.asarray(count) >= MIN_PLANE_FACES) & (error <= max_error_deg)
 
 
-def _stable_argsort(values: np.ndarray) -> np.ndarray:
-    """``np.argsort(values, kind="stable")`` of a 1-d float array, by a quicksort of the finite
-    values and a pass over its runs of ties (the infinities and NaNs placed in index order)."""
-    if values.dtype.kind != "f":
-        return np.argsort(values, kind="stable")
-    finite = np.isfinite(values)
-    if finite.all():
-        order = np.argsort(values)
-    else:
-        at = np.flatnonzero(finite)
-        order = at[np.argsort(values[at])]
-    if len(order) > 1:
-        ranked = values[order]
-        tie = ranked[1:] == ranked[:-1]
-        if tie.any():
-            in_run = np.zeros(len(order), dtype=bool)
-            in_run[1:] = tie
-            in_run[:-1] |= tie
-            pos = np.flatnonzero(in_run)
-            # runs numbered in order; within a run the indices ascending (one sort of unique keys)
-            run = np.cumsum(np.r_[True, ~tie[pos[:-1]]]) - 1
-            n = len(values)
-            order[pos] = np.sort(run * n + order[pos]) % n
-    if len(order) == len(values):
-        return order
-    return np.concatenate([np.flatnonzero(values == -np.inf), order, np.flatnonzero(values == np.inf),
-                           np.flatnonzero(np.isnan(values))])
+@numba.njit(cache=True, nogil=True)
+def _weighted_median(values, weights, label, k):
+    m = len(values)
+    # the faces by label (a stable counting sort), then by value within each label (a
+    # stable merge sort): the order of np.lexsort((values, label))
+    end = np.zeros(k + 1, dtype=np.int64)
+    for f in range(m):
+        end[label[f] + 1] += 1
+    for i in range(k):
+        end[i + 1] += end[i]
+    start = end[:-1].copy()
+    fill = start.copy()
+    order = np.empty(m, dtype=np.int64)
+    for f in range(m):
+        order[fill[label[f]]] = f
+        fill[label[f]] += 1
+    for i in range(k):
+        a, b = start[i], end[i + 1]
+        if b - a > 1:
+            run = order[a:b].copy()
+            order[a:b] = run[np.argsort(values[run], kind="mergesort")]
+    # the running sum of the weights in that order, and each label's first position
+    # where it reaches half its label's weight
+    cum = np.empty(m)
+    total = 0.0
+    for i in range(m):
+        total += weights[order[i]]
+        cum[i] = total
+    out = np.zeros(k)
+    for i in range(k):
+        a, b = start[i], end[i + 1]
+        if b > a:
+            base = cum[a - 1] if a > 0 else 0.0
+            at = min(np.searchsorted(cum, base + 0.5 * (cum[b - 1] - base)), b - 1)
+            out[i] = values[order[at]]
+    return out
 
 
 def weighted_median(values, weights, label, k: int) -> np.ndarray:
-    """(k,) weighted median of ``values`` (m,) per label 0..k-1 (0 for empty labels)."""
-    values, label = np.asarray(values), np.asarray(label)
-    # the order of np.lexsort((values, label)), by its two stable passes: the label pass a
-    # radix sort where the labels fit 16 bits, the values pass a quicksort with its ties
-    # (equal values: zero-weight infinities, say) put back in index order
-    order = _stable_argsort(values)
-    key = label[order]
-    if len(key) and key.min() >= 0 and key.max() < 2**16:
-        key = key.astype(np.uint16)
-    order = order[np.argsort(key, kind="stable")]
-    lab, w = label[order], weights[order]
-    cum = np.cumsum(w)
-    start = np.searchsorted(lab, np.arange(k))
-    end = np.searchsorted(lab, np.arange(k), side="right")
-    base = np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0)
-    half = base + 0.5 * np.where(end > start, cum[np.maximum(end - 1, 0)] - base, 0.0)
-    pos = np.minimum(np.searchsorted(cum, half), np.maximum(end - 1, 0))
-    return np.where(end > start, values[order[np.minimum(pos, len(order) - 1)]], 0.0)
+    """(k,) weighted median of ``values`` (m,) per label 0..k-1 (0 for empty labels): of
+    each label's values in ascending order (ties: in face order), the first where the
+    running weight reaches half the label's weight."""
+    label = np.asarray(label, dtype=np.int64)
+    if len(label) and (label.min() < 0 or label.max() >= k):
+        raise ValueError(f"weighted_median: labels must lie in 0..{k - 1}")
+    return _weighted_median(np.asarray(values, dtype=np.float64), np.asarray(weights, dtype=np.float64), label, int(k))
 
 
 def _mode_normals(label, n, normals, area):
@@ -198,6 +224,21 @@ def _mode_normals(label, n, normals, area):
     w = area * (inverse == best[label])
     s = np.stack([np.bincount(label, weights=w * c, minlength=n) for c in np.asarray(normals).T], axis=1)
     return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
+
+
+@numba.njit(cache=True, nogil=True)
+def _shifted_sums(label, n, weight, normals, est, cos_min):
+    """(n, 3) sums of weight (m,) x normals (m, 3) per label (m,) over the faces whose
+    normal's dot product with their label's ``est`` (n, 3) is at least ``cos_min``."""
+    out = np.zeros((n, 3))
+    for f in range(len(label)):
+        lab = label[f]
+        if normals[f, 0] * est[lab, 0] + normals[f, 1] * est[lab, 1] + normals[f, 2] * est[lab, 2] >= cos_min:
+            w = weight[f]
+            out[lab, 0] += w * normals[f, 0]
+            out[lab, 1] += w * normals[f, 1]
+            out[lab, 2] += w * normals[f, 2]
+    return out
 
 
 def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_deg: float, sigma: float | None = None,
@@ -222,32 +263,30 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     Returns normal (n, 3), offset (n,), rms (n,) of the inliers, inlier (m,)
     bool, inlier_share (n,) (inlier area / region area) and the sigma used.
     """
-    label = np.asarray(label)
-    area = face_moments.area
+    label = np.asarray(label, dtype=np.int64)
+    area = np.asarray(face_moments.area, dtype=np.float64)
+    normals = np.ascontiguousarray(normals, dtype=np.float64)
 
-    normals_t = np.ascontiguousarray(np.asarray(normals).T)  # (3, m): contiguous weights for bincount
-
-    def mean_normal(w):
-        s = np.stack([np.bincount(label, weights=w * c, minlength=n) for c in normals_t], axis=1)
+    def mean_normal(est, angle):
+        # the area-weighted mean normal of the faces within ``angle`` of est (all: None)
+        cos_min = -np.inf if angle is None else np.cos(np.radians(angle))
+        s = _shifted_sums(label, n, area, normals, est, cos_min)
         return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
 
     if start not in ("mean", "mode"):
         raise ValueError(f"robust_planes: start must be 'mean' or 'mode', got {start!r}")
-    est = mean_normal(area) if start == "mean" else _mode_normals(label, n, normals, area)
-    cos_own = np.einsum("ij,ij->i", normals, est.take(label, axis=0))
+    est = mean_normal(np.zeros((n, 3)), None) if start == "mean" else _mode_normals(label, n, normals, area)
     for angle in (30.0, 20.0, max_angle_deg):
-        inlier = cos_own >= np.cos(np.radians(angle))
-        new = mean_normal(area * inlier)
+        new = mean_normal(est, angle)
         est = np.where((np.linalg.norm(new, axis=1) > 0.5)[:, None], new, est)
-        cos_own = np.einsum("ij,ij->i", normals, est.take(label, axis=0))
+    cos_own = np.einsum("ij,ij->i", normals, est.take(label, axis=0))
     agree = cos_own >= np.cos(np.radians(max_angle_deg))
 
     packed = face_moments.packed()
 
     def fit(mask):
         # the faces of the mask alone (the others would add zeros)
-        at = np.flatnonzero(mask)
-        mom = _reduce_packed(packed.take(at, axis=1), label[at], n)
+        mom = _reduce_packed(packed, label, n, mask)
         normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
         normal *= np.where(np.einsum("ij,ij->i", normal, est) < 0, -1.0, 1.0)[:, None]
         return normal, np.einsum("ij,ij->i", normal, mu), rms, mom.area
