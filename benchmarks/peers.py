@@ -47,7 +47,7 @@ Time: wall seconds of one call from (vertices, faces) to per-face labels (the
 peers' point-set construction included: the CGAL bindings take no arrays, so
 the points go through a binary PLY in a temporary folder; the roof filter and
 the scoring are not timed).  Every worker runs one call at a time on one
-thread (``OMP_NUM_THREADS=1`` and the like; Open3D is told the same), so
+thread (``OMP_NUM_THREADS=1``, ``NUMBA_NUM_THREADS=1`` and the like; Open3D is told the same), so
 ``--jobs 2`` runs two meshes side by side.  ``ratio`` is a call's seconds over
 rooftops' default seconds on the same mesh in the same worker.
 
@@ -85,7 +85,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 for _var in THREAD_VARS:  # one thread per call, before numpy and Open3D load (workers inherit it)
     os.environ.setdefault(_var, "1")
 

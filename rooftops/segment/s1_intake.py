@@ -105,16 +105,19 @@ def intake(
     degenerate = repeated | (face_areas(new_vertices, f) <= config.min_face_area * scale**2)
     sorted_f = np.sort(f, axis=1)
     nv = len(new_vertices)
+    pair = sorted_f[:, 0] * nv + sorted_f[:, 1]
     if nv < 2_000_000:  # one int64 key per vertex triple
-        key = (sorted_f[:, 0] * nv + sorted_f[:, 1]) * nv + sorted_f[:, 2]
-        order = np.lexsort((np.arange(len(f)), degenerate, key))
+        order = np.argsort(pair * nv + sorted_f[:, 2], kind="stable")
     else:
-        order = np.lexsort((np.arange(len(f)), degenerate, sorted_f[:, 2], sorted_f[:, 1], sorted_f[:, 0]))
+        order = np.lexsort((sorted_f[:, 2], pair))
     s = sorted_f[order]
     new_group = np.ones(len(f), dtype=bool)
     new_group[1:] = np.any(s[1:] != s[:-1], axis=1)
     group = np.cumsum(new_group) - 1
-    group_first = order[new_group]  # representative of each distinct vertex triple
+    # representative of each distinct vertex triple: its first face that is not
+    # degenerate, else its first face
+    rank = degenerate[order] * np.int64(len(f)) + order
+    group_first = np.minimum.reduceat(rank, np.flatnonzero(new_group)) % len(f)
     twin = np.empty(len(f), dtype=np.int64)
     twin[order] = group_first[group]
     keep = (~degenerate) & (twin == np.arange(len(f)))
