@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
-from rooftops.core.geodesic import ball_matrix, ball_sums
+from rooftops.core.geodesic import ball_sums
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import cross3, dihedral_angles, vertex_adjacency, vertex_face_matrix
 
@@ -66,36 +66,21 @@ def ball_radius(mesh: Mesh, radius: float) -> float:
     return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * mesh.vertex_density))))
 
 
-def neighbourhoods(mesh: Mesh, radius: float, vnormal: np.ndarray, *, neighbourhood: str = "geodesic", rings: int = 2,
-                   rows: np.ndarray | None = None) -> sp.csr_matrix:
-    """Boolean-valued (r, n) matrix: row i holds the vertices of B(rows[i])
-    (``rows`` (r,) vertex ids; None: every vertex, r = n), the vertex itself included.
-
-    Geodesic: the vertices reached from v along mesh edges without leaving
-    the ball of ``radius`` (:func:`rooftops.core.geodesic.ball_matrix`): the
-    Euclidean ball except where it also catches another sheet of the surface
-    (vertices whose normals ``vnormal`` (n, 3) point away from v's), and
-    there the walk.  ``neighbourhood="ring"``: the ``rings``-ring instead.
-    """
-    n = len(mesh.vertices)
-    rows = np.arange(n) if rows is None else np.asarray(rows, dtype=np.int64)
-    if neighbourhood == "ring":
-        return _rings(mesh, rows, rings)
-    return ball_matrix(vertex_adjacency(mesh.topology.edges, n), mesh.vertices, rows, ball_radius(mesh, radius),
-                       sheet=vnormal)
-
-
 def neighbourhood_sums(mesh: Mesh, radius: float, vnormal: np.ndarray, values: np.ndarray, *,
                        neighbourhood: str = "geodesic", rings: int = 2) -> np.ndarray:
     """Σ over u in B(v) of values[u], (n, k), for every vertex v.
 
-    The same neighbourhoods as :func:`neighbourhoods`; the geodesic sums are
-    taken ball by ball as each is gathered (:func:`rooftops.core.geodesic.ball_sums`:
-    no n x n matrix, no list of vertex pairs).
+    Geodesic: B(v) holds the vertices reached from v along mesh edges without
+    leaving the ball of ``radius``: the Euclidean ball except where it also
+    catches another sheet of the surface (vertices whose normals ``vnormal``
+    (n, 3) point away from v's), and there the walk; the sums are taken ball
+    by ball as each is gathered (:func:`rooftops.core.geodesic.ball_sums`: no
+    n x n matrix, no list of vertex pairs).  ``neighbourhood="ring"``: the
+    ``rings``-ring instead (a sparse product).
     """
     n = len(mesh.vertices)
     if neighbourhood == "ring":
-        return neighbourhoods(mesh, radius, vnormal, neighbourhood="ring", rings=rings) @ values
+        return _rings(mesh, np.arange(n), rings) @ values
     adjacency = vertex_adjacency(mesh.topology.edges, n)
     return ball_sums(adjacency, mesh.vertices, np.arange(n), ball_radius(mesh, radius), values, sheet=vnormal)[0]
 
