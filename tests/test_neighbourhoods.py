@@ -103,8 +103,8 @@ def test_walk_matches_reference(radius):
 
 
 
-def test_walk_of_more_starts_than_a_parallel_chunk():
-    v, f = grid(nx=100, ny=50)  # 10,000 vertices: two chunks of starts
+def test_walk_of_many_starts_in_parallel_chunks():
+    v, f = grid(nx=100, ny=50)  # 10,000 vertices: several chunks of starts on each thread
     mesh = Mesh(v, f, scale=1.0)
     check(mesh, np.arange(len(v))[::-1], 64, 2.5)
     check(mesh, np.arange(len(v))[::-1], 64, 2.5, mesh.vertex_face_matrix @ mesh.face_normals)

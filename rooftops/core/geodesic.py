@@ -37,8 +37,13 @@ import scipy.sparse as sp
 #: is crossed in a handful; the limit only bounds walks along slivers)
 WALK_STEPS = 64
 
-#: starts per parallel chunk at most (each chunk holds two (n,) int64 work arrays)
-_CHUNK = 8192
+#: parallel chunks of starts per thread (each chunk allocates two (n,) int64 work arrays:
+#: a fixed count, not a fixed size, or their cost would grow with the square of the mesh)
+CHUNKS_PER_THREAD = 4
+
+
+def _chunks(k: int) -> int:
+    return max(1, min(k, CHUNKS_PER_THREAD * numba.get_num_threads()))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -112,16 +117,17 @@ def _gather(s, g, stamp, queue):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _ball_sums(g, starts, values):
+def _ball_sums(g, starts, values, chunks):
     """(k, c) sums of values (n, c) over the balls of ``starts`` (k,), and (k,) member counts."""
     n, c = values.shape
     k = len(starts)
     out = np.zeros((k, c))
     count = np.zeros(k, dtype=np.int64)
-    for chunk in numba.prange((k + _CHUNK - 1) // _CHUNK):
+    size = (k + chunks - 1) // chunks
+    for chunk in numba.prange(chunks):
         stamp = np.full(n, -1, dtype=np.int64)
         queue = np.empty(n, dtype=np.int64)
-        for i in range(chunk * _CHUNK, min(k, (chunk + 1) * _CHUNK)):
+        for i in range(chunk * size, min(k, (chunk + 1) * size)):
             m = _gather(starts[i], g, stamp, queue)
             for q in range(m):
                 u = queue[q]
@@ -132,17 +138,18 @@ def _ball_sums(g, starts, values):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _ball_members(g, starts, rowptr, fill):
+def _ball_members(g, starts, rowptr, fill, chunks):
     """Member counts (k,) of the balls of ``starts``, and with ``fill`` their members in
     CSR columns (rowptr[-1],) (each row in gathering order)."""
     n = len(g[2])
     k = len(starts)
     count = np.zeros(k, dtype=np.int64)
     cols = np.empty(rowptr[-1] if fill else 0, dtype=np.int64)
-    for chunk in numba.prange((k + _CHUNK - 1) // _CHUNK):
+    size = (k + chunks - 1) // chunks
+    for chunk in numba.prange(chunks):
         stamp = np.full(n, -1, dtype=np.int64)
         queue = np.empty(n, dtype=np.int64)
-        for i in range(chunk * _CHUNK, min(k, (chunk + 1) * _CHUNK)):
+        for i in range(chunk * size, min(k, (chunk + 1) * size)):
             m = _gather(starts[i], g, stamp, queue)
             count[i] = m
             if fill:
@@ -228,7 +235,7 @@ def ball_sums(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray
     if values.ndim != 2 or len(values) != len(vertices):
         raise ValueError(f"ball_sums: values must be ({len(vertices)}, c), got {values.shape}")
     b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
-    sums, count = _ball_sums(b.g, b.starts, b.per_vertex(values))
+    sums, count = _ball_sums(b.g, b.starts, b.per_vertex(values), _chunks(len(b.starts)))
     return b.unsort(sums), b.unsort(count)
 
 
@@ -237,10 +244,10 @@ def ball_matrix(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarr
     """(k, n) CSR of ones (float32, indices sorted): row i the ball of ``starts[i]``.  For
     tests and small row sets: the sums and the best ball need no matrix."""
     b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
-    count, _ = _ball_members(b.g, b.starts, np.zeros(1, dtype=np.int64), False)
+    count, _ = _ball_members(b.g, b.starts, np.zeros(1, dtype=np.int64), False, _chunks(len(b.starts)))
     ptr = np.zeros(len(count) + 1, dtype=np.int64)
     np.cumsum(count, out=ptr[1:])
-    _, cols = _ball_members(b.g, b.starts, ptr, True)
+    _, cols = _ball_members(b.g, b.starts, ptr, True, _chunks(len(b.starts)))
     row = np.repeat(b.order, count)
     at = np.lexsort((b.label[cols], row))
     rowptr = np.zeros(len(count) + 1, dtype=np.int64)
