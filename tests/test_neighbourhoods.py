@@ -5,7 +5,7 @@ from collections import deque
 import numpy as np
 import pytest
 
-from rooftops.core.geodesic import ball_cover, ball_matrix, ball_sums, best_plane
+from rooftops.core.geodesic import GeodesicBalls
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import vertex_adjacency
 
@@ -69,7 +69,8 @@ def reference_balls(mesh, starts, steps, radius, sheet):
 
 def check(mesh, starts, steps, radius, sheet=None):
     adj = vertex_adjacency(mesh.topology.edges, len(mesh.vertices))
-    got = ball_matrix(adj, mesh.vertices, starts, radius, steps=steps, sheet=sheet)
+    balls = GeodesicBalls(mesh.vertices, mesh.topology.edges, radius, steps=steps, sheet=sheet)
+    got = balls.members(starts)
     assert got.shape == (len(starts), len(mesh.vertices))
     assert np.all(got.data == 1.0) and got.data.dtype == np.float32
     want = reference_walk(mesh, starts, steps, radius) if sheet is None else \
@@ -78,14 +79,15 @@ def check(mesh, starts, steps, radius, sheet=None):
         assert got.indices[got.indptr[r]:got.indptr[r + 1]].tolist() == row
     # the sums and counts are those of the members
     values = np.random.default_rng(0).random((len(mesh.vertices), 4))
-    sums, count = ball_sums(adj, mesh.vertices, starts, radius, values, steps=steps, sheet=sheet)
+    sums, count = balls.sums(starts, values)
     assert np.allclose(sums, got @ values) and np.array_equal(count, np.diff(got.indptr))
     # with the ring: the ball and the start's 1-ring, however far its vertices lie
-    ringed = ball_matrix(adj, mesh.vertices, starts, radius, steps=steps, ring=True, sheet=sheet)
+    ringed_balls = GeodesicBalls(mesh.vertices, mesh.topology.edges, radius, steps=steps, ring=True, sheet=sheet)
+    ringed = ringed_balls.members(starts)
     union = (got + adj.tocsr()[starts].astype(np.float32)).tocsr()
     union.data[:] = 1.0
     assert abs(ringed - union).nnz == 0
-    held = ball_cover(adj, mesh.vertices, starts, radius, steps=steps, ring=True, sheet=sheet)
+    held = ringed_balls.cover(starts)
     assert np.array_equal(held, np.bincount(ringed.indices, minlength=len(mesh.vertices)) > 0)
 
 
@@ -123,14 +125,14 @@ def test_best_plane_is_the_first_least_cost_ball():
     squared distance to its plane; ties go to the first ball; -1 where none holds it."""
     v, f = grid(noise=0.0)
     mesh = Mesh(v, f, scale=1.0)
-    adj = vertex_adjacency(mesh.topology.edges, len(v))
+    balls = GeodesicBalls(v, mesh.topology.edges, 2.5)
     starts = np.arange(0, len(v) // 2, 37)  # the lower sheet only: the upper is held by none
     rng = np.random.default_rng(1)
     mu, normal = rng.normal(size=(len(starts), 3)), rng.normal(size=(len(starts), 3))
     normal /= np.linalg.norm(normal, axis=1)[:, None]
     residual = np.round(rng.random(len(starts)), 1)  # ties
-    got = best_plane(adj, v, starts, 2.5, v, mu, normal, residual)
-    w = ball_matrix(adj, v, starts, 2.5).T.tocsr()
+    got = balls.best(starts, v, mu, normal, residual)
+    w = balls.members(starts).T.tocsr()
     for u in range(len(v)):
         balls = w.indices[w.indptr[u]:w.indptr[u + 1]]
         if not len(balls):

@@ -23,8 +23,8 @@ are relabelled cell by cell of the grid first, so that a ball's vertices lie
 in a few runs of memory (twice as fast on a noisy million-face mesh as in a
 mesher's order).
 
-``adjacency`` is the vertex graph as a CSR matrix (n, n)
-(:func:`rooftops.core.topology.vertex_adjacency`); ``vertices`` (n, 3).
+:class:`GeodesicBalls` holds a mesh's balls of one radius; its methods take
+the starts.
 """
 
 from __future__ import annotations
@@ -32,6 +32,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 import scipy.sparse as sp
+
+from rooftops.core.topology import vertex_adjacency
 
 #: a walk takes at most this many edges from its start (a ball of a few median edges
 #: is crossed in a handful; the limit only bounds walks along slivers)
@@ -117,12 +119,16 @@ def _gather(s, g, stamp, queue):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _ball_sums(g, starts, values, chunks):
-    """(k, c) sums of values (n, c) over the balls of ``starts`` (k,), and (k,) member counts."""
+def _ball_sums(g, starts, values, rowptr, chunks):
+    """(k, c) sums of values (n, c) over the balls of ``starts`` (k,), (k,) member counts,
+    and, where ``rowptr`` (k + 1,) is given (else empty), the members as CSR columns
+    (rowptr[-1],) (each row in gathering order)."""
     n, c = values.shape
     k = len(starts)
     out = np.zeros((k, c))
     count = np.zeros(k, dtype=np.int64)
+    fill = len(rowptr) == k + 1
+    cols = np.empty(rowptr[-1] if fill else 0, dtype=np.int64)
     size = (k + chunks - 1) // chunks
     for chunk in numba.prange(chunks):
         stamp = np.full(n, -1, dtype=np.int64)
@@ -134,27 +140,9 @@ def _ball_sums(g, starts, values, chunks):
                 for j in range(c):
                     out[i, j] += values[u, j]
             count[i] = m
-    return out, count
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _ball_members(g, starts, rowptr, fill, chunks):
-    """Member counts (k,) of the balls of ``starts``, and with ``fill`` their members in
-    CSR columns (rowptr[-1],) (each row in gathering order)."""
-    n = len(g[2])
-    k = len(starts)
-    count = np.zeros(k, dtype=np.int64)
-    cols = np.empty(rowptr[-1] if fill else 0, dtype=np.int64)
-    size = (k + chunks - 1) // chunks
-    for chunk in numba.prange(chunks):
-        stamp = np.full(n, -1, dtype=np.int64)
-        queue = np.empty(n, dtype=np.int64)
-        for i in range(chunk * size, min(k, (chunk + 1) * size)):
-            m = _gather(starts[i], g, stamp, queue)
-            count[i] = m
             if fill:
                 cols[rowptr[i]:rowptr[i] + m] = queue[:m]
-    return count, cols
+    return out, count, cols
 
 
 @numba.njit(cache=True, nogil=True)
@@ -181,14 +169,16 @@ def _best_plane(g, starts, x, mu, normal, residual, index):
     return best
 
 
-class _Balls:
-    """The arguments of the kernels: the graph and the vertices relabelled cell by cell of
-    a grid of cells of the radius, the grid (sorted cell keys, each cell's first vertex,
-    each vertex's cell, the grid's size), the starts in the new labels, sorted, and the
-    maps back."""
+class GeodesicBalls:
+    """The geodesic balls of radius ``radius`` of one mesh (vertices (n, 3), edges (e, 2)),
+    around any starts: ``steps``, ``ring`` and ``sheet`` ((n, 3) normals for the
+    other-sheet test; None: every ball walked) as in the module docstring.  Built once
+    (the graph and vertices relabelled cell by cell of a grid of cells of the radius, and
+    the grid: sorted cell keys, each cell's first vertex, each vertex's cell, the grid's
+    size), asked as often as needed."""
 
-    def __init__(self, adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float,
-                 steps: int, ring: bool, sheet: np.ndarray | None):
+    def __init__(self, vertices: np.ndarray, edges: np.ndarray, radius: float, *, steps: int = WALK_STEPS,
+                 ring: bool = False, sheet: np.ndarray | None = None):
         v = np.asarray(vertices, dtype=np.float64)
         n = len(v)
         if sheet is not None and np.shape(sheet) != (n, 3):
@@ -196,10 +186,9 @@ class _Balls:
         cell = np.floor((v - v.min(axis=0)) / (radius if radius > 0 else 1.0)).astype(np.int64) if n else \
             np.zeros((0, 3), dtype=np.int64)
         self.label = np.lexsort(cell.T[::-1]) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
-        rank = np.empty(n, dtype=np.int64)
-        rank[self.label] = np.arange(n)
-        a = adjacency.tocoo()
-        graph = sp.csr_matrix((np.ones(len(a.row), dtype=np.int8), (rank[a.row], rank[a.col])), shape=(n, n))
+        self.rank = np.empty(n, dtype=np.int64)
+        self.rank[self.label] = np.arange(n)
+        graph = vertex_adjacency(self.rank[np.asarray(edges, dtype=np.int64)].reshape(-1, 2), n)
         cell = cell[self.label]
         dims = cell.max(axis=0) + 1 if n else np.ones(3, dtype=np.int64)
         key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
@@ -210,72 +199,61 @@ class _Balls:
         self.g = (graph.indptr.astype(np.int64), graph.indices.astype(np.int64), np.ascontiguousarray(v[self.label]),
                   float(radius) ** 2, int(steps), bool(ring), sheet32, np.ascontiguousarray(key[first]),
                   np.r_[first, n].astype(np.int64), np.ascontiguousarray(cell), dims.astype(np.int64))
-        starts = rank[np.asarray(starts, dtype=np.int64)]
-        self.order = np.argsort(starts, kind="stable")  # ball i is the caller's start order[i]
-        self.starts = starts[self.order]
 
-    def per_vertex(self, a: np.ndarray) -> np.ndarray:
-        """Per-vertex input (n, ...) in the new labels."""
-        return np.ascontiguousarray(np.asarray(a, dtype=np.float64)[self.label])
+    def _starts(self, starts):
+        """The starts in the new labels, sorted (ball i is the caller's start order[i]), and order."""
+        starts = self.rank[np.asarray(starts, dtype=np.int64)]
+        order = np.argsort(starts, kind="stable")
+        return starts[order], order
 
-    def unsort(self, a: np.ndarray) -> np.ndarray:
-        """Per-ball output (k, ...) back in the order of the caller's starts."""
-        out = np.empty_like(a)
-        out[self.order] = a
+    def _sums(self, starts, values, rowptr=np.zeros(0, dtype=np.int64)):
+        vals = np.ascontiguousarray(np.asarray(values, dtype=np.float64)[self.label])
+        return _ball_sums(self.g, starts, vals, rowptr, _chunks(len(starts)))
+
+    def sums(self, starts: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sums (k, c) of ``values`` (n, c) over the balls of ``starts`` (k,), and the balls'
+        member counts (k,) int64."""
+        values = np.asarray(values)
+        if values.ndim != 2 or len(values) != self.n:
+            raise ValueError(f"geodesic balls: values must be ({self.n}, c), got {values.shape}")
+        walk, order = self._starts(starts)
+        sums, count, _ = self._sums(walk, values)
+        out_sums, out_count = np.empty_like(sums), np.empty_like(count)
+        out_sums[order], out_count[order] = sums, count
+        return out_sums, out_count
+
+    def members(self, starts: np.ndarray) -> sp.csr_matrix:
+        """(k, n) CSR of ones (float32, indices sorted): row i the ball of ``starts[i]``.  For
+        tests and small row sets: the sums and the best ball need no matrix."""
+        walk, order = self._starts(starts)
+        none = np.zeros((self.n, 0))
+        _, count, _ = self._sums(walk, none)
+        ptr = np.zeros(len(count) + 1, dtype=np.int64)
+        np.cumsum(count, out=ptr[1:])
+        _, _, cols = self._sums(walk, none, ptr)
+        at = np.lexsort((self.label[cols], np.repeat(order, count)))
+        rowptr = np.zeros(len(count) + 1, dtype=np.int64)
+        rowptr[1:][order] = count
+        np.cumsum(rowptr, out=rowptr)
+        return sp.csr_matrix((np.ones(len(cols), dtype=np.float32), self.label[cols][at], rowptr),
+                             shape=(len(count), self.n))
+
+    def best(self, starts: np.ndarray, x: np.ndarray, mu: np.ndarray, normal: np.ndarray,
+             residual: np.ndarray) -> np.ndarray:
+        """(n,) for each vertex the ball (index into ``starts``) among those that hold it
+        whose plane (centroid ``mu`` (k, 3), unit ``normal`` (k, 3), ``residual`` (k,))
+        fits it best: the least residual plus squared distance of ``x[u]`` (n, 3) to the
+        plane, the first ball on ties; -1 where no ball holds the vertex."""
+        walk, order = self._starts(starts)
+        planes = [np.ascontiguousarray(np.asarray(a, dtype=np.float64)[order]) for a in (mu, normal, residual)]
+        x = np.ascontiguousarray(np.asarray(x, dtype=np.float64)[self.label])
+        best = _best_plane(self.g, walk, x, *planes, order)
+        out = np.full(self.n, -1, dtype=np.int64)
+        out[self.label] = np.where(best >= 0, order[np.maximum(best, 0)], -1)
         return out
 
-
-def ball_sums(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float,
-              values: np.ndarray, *, steps: int = WALK_STEPS, ring: bool = False,
-              sheet: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Sums (k, c) of ``values`` (n, c) over the balls of ``starts`` (k,) and the balls'
-    member counts (k,) int64.  ``sheet``: (n, 3) normals for the other-sheet test (None:
-    every ball walked)."""
-    values = np.asarray(values)
-    if values.ndim != 2 or len(values) != len(vertices):
-        raise ValueError(f"ball_sums: values must be ({len(vertices)}, c), got {values.shape}")
-    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
-    sums, count = _ball_sums(b.g, b.starts, b.per_vertex(values), _chunks(len(b.starts)))
-    return b.unsort(sums), b.unsort(count)
-
-
-def ball_matrix(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float, *,
-                steps: int = WALK_STEPS, ring: bool = False, sheet: np.ndarray | None = None) -> sp.csr_matrix:
-    """(k, n) CSR of ones (float32, indices sorted): row i the ball of ``starts[i]``.  For
-    tests and small row sets: the sums and the best ball need no matrix."""
-    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
-    count, _ = _ball_members(b.g, b.starts, np.zeros(1, dtype=np.int64), False, _chunks(len(b.starts)))
-    ptr = np.zeros(len(count) + 1, dtype=np.int64)
-    np.cumsum(count, out=ptr[1:])
-    _, cols = _ball_members(b.g, b.starts, ptr, True, _chunks(len(b.starts)))
-    row = np.repeat(b.order, count)
-    at = np.lexsort((b.label[cols], row))
-    rowptr = np.zeros(len(count) + 1, dtype=np.int64)
-    np.cumsum(b.unsort(count), out=rowptr[1:])
-    return sp.csr_matrix((np.ones(len(cols), dtype=np.float32), b.label[cols][at], rowptr), shape=(len(count), b.n))
-
-
-def ball_cover(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float, *,
-               steps: int = WALK_STEPS, ring: bool = False, sheet: np.ndarray | None = None) -> np.ndarray:
-    """(n,) bool: the vertices that a ball of ``starts`` holds."""
-    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
-    k = len(b.starts)
-    best = _best_plane(b.g, b.starts, np.zeros((b.n, 3)), np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k), b.order)
-    held = np.empty(b.n, dtype=bool)
-    held[b.label] = best >= 0
-    return held
-
-
-def best_plane(adjacency: sp.csr_matrix, vertices: np.ndarray, starts: np.ndarray, radius: float, x: np.ndarray,
-               mu: np.ndarray, normal: np.ndarray, residual: np.ndarray, *, steps: int = WALK_STEPS,
-               ring: bool = False, sheet: np.ndarray | None = None) -> np.ndarray:
-    """(n,) for each vertex the ball (index into ``starts``) among those that hold it whose
-    plane (centroid ``mu`` (k, 3), unit ``normal`` (k, 3), ``residual`` (k,)) fits it best:
-    the least residual plus squared distance of ``x[u]`` (n, 3) to the plane, the first
-    ball on ties; -1 where no ball holds the vertex."""
-    b = _Balls(adjacency, vertices, starts, radius, steps, ring, sheet)
-    planes = [np.ascontiguousarray(np.asarray(a, dtype=np.float64)[b.order]) for a in (mu, normal, residual)]
-    best = _best_plane(b.g, b.starts, b.per_vertex(x), *planes, b.order)
-    out = np.full(b.n, -1, dtype=np.int64)
-    out[b.label] = np.where(best >= 0, b.order[np.maximum(best, 0)], -1)
-    return out
+    def cover(self, starts: np.ndarray) -> np.ndarray:
+        """(n,) bool: the vertices that a ball of ``starts`` holds (:meth:`best` of planes
+        that fit every vertex alike)."""
+        k = len(starts)
+        return self.best(starts, np.zeros((self.n, 3)), np.zeros((k, 3)), np.zeros((k, 3)), np.zeros(k)) >= 0

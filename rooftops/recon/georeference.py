@@ -108,6 +108,16 @@ def _residuals(s: float, R: np.ndarray, t: np.ndarray, src: np.ndarray, dst: np.
     return np.linalg.norm(s * src @ R.T + t - dst, axis=1)
 
 
+def _pairs_apart(a: np.ndarray, b: np.ndarray):
+    """The pairs i < j (h,), (h,) of points a, b (n, 3) that are apart in both sets, and
+    their differences a[j] - a[i], b[j] - b[i] (h, 3)."""
+    i, j = np.triu_indices(len(a), k=1)
+    da, db = a[j] - a[i], b[j] - b[i]
+    na, nb = np.linalg.norm(da, axis=1), np.linalg.norm(db, axis=1)
+    apart = (na > EPS * max(float(na.max(initial=0.0)), 1.0)) & (nb > EPS * max(float(nb.max(initial=0.0)), 1.0))
+    return i[apart], j[apart], da[apart], db[apart]
+
+
 def _scale_guess(src: np.ndarray, dst: np.ndarray) -> float:
     """A robust guess (float) of the scale from src (n, 3) to dst (n, 3): the
     median ratio of their pairwise distances, over the pairs that are apart in
@@ -115,11 +125,8 @@ def _scale_guess(src: np.ndarray, dst: np.ndarray) -> float:
     share a GPS position, and a median distance from the median point is then
     zero (two exposures of two cameras each, one camera not registered).
     NaN where no pair is apart."""
-    i, j = np.triu_indices(len(src), k=1)
-    ds = np.linalg.norm(src[i] - src[j], axis=1)
-    dd = np.linalg.norm(dst[i] - dst[j], axis=1)
-    apart = (ds > EPS * max(float(ds.max(initial=0.0)), 1.0)) & (dd > EPS * max(float(dd.max(initial=0.0)), 1.0))
-    return float(np.median(dd[apart] / ds[apart])) if apart.any() else float("nan")
+    _, _, da, db = _pairs_apart(np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64))
+    return float(np.median(np.linalg.norm(db, axis=1) / np.linalg.norm(da, axis=1))) if len(da) else float("nan")
 
 
 def robust_similarity(src: np.ndarray, dst: np.ndarray, threshold: float, seed: int = 0):
@@ -300,13 +307,9 @@ def fit_with_rotation(src: np.ndarray, dst: np.ndarray, R: np.ndarray, threshold
     """
     a = np.asarray(src, dtype=np.float64) @ np.asarray(R, dtype=np.float64).T
     b = np.asarray(dst, dtype=np.float64)
-    i, j = np.triu_indices(len(a), k=1)
-    da, db = a[j] - a[i], b[j] - b[i]
-    na, nb = np.linalg.norm(da, axis=1), np.linalg.norm(db, axis=1)
-    apart = (na > EPS * max(float(na.max(initial=0.0)), 1.0)) & (nb > EPS * max(float(nb.max(initial=0.0)), 1.0))
-    if not apart.any():
+    i, j, da, db = _pairs_apart(a, b)
+    if not len(i):
         return float("nan"), np.full(3, np.nan), np.zeros(len(a), dtype=bool)
-    i, j, da, db = i[apart], j[apart], da[apart], db[apart]
     s = np.einsum("ij,ij->i", da, db) / np.einsum("ij,ij->i", da, da)  # (h,) one hypothesis per pair
     t = (b[i] + b[j]) / 2 - s[:, None] * (a[i] + a[j]) / 2
     res = np.linalg.norm(s[:, None, None] * a[None] + t[:, None] - b[None], axis=2)  # (h, n)

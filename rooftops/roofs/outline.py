@@ -94,15 +94,13 @@ def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: flo
     dropped, and rings are oriented outer
     counter-clockwise, holes clockwise.
     """
-    rings = []
-    for ring in shapely.make_valid(np.array([Polygon(xy) for xy in loops_xy] + [None], dtype=object)[:-1]):
-        rings.append(MultiPolygon([g for g in getattr(ring, "geoms", [ring]) if isinstance(g, Polygon)]))
+    rings = [MultiPolygon([g for g in getattr(ring, "geoms", [ring]) if isinstance(g, Polygon)])
+             for ring in shapely.make_valid([Polygon(xy) for xy in loops_xy])]
     # even-odd: the symmetric difference of all loops, pairwise in a balanced tree (one
     # region growing loop by loop costs the square of the loop count: the speckle holes of
     # a noisy roof are hundreds)
     while len(rings) > 1:
-        paired = shapely.symmetric_difference(np.array(rings[0:-1:2], dtype=object), np.array(rings[1::2], dtype=object))
-        rings = list(paired) + ([rings[-1]] if len(rings) % 2 else [])
+        rings = list(shapely.symmetric_difference(rings[0:-1:2], rings[1::2])) + rings[len(rings) - len(rings) % 2:]
     region = rings[0] if rings else None
     if region is None or region.is_empty:
         return MultiPolygon()

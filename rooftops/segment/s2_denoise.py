@@ -20,9 +20,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import DenoiseConfig
-from rooftops.core.geodesic import ball_cover, ball_sums, best_plane
+from rooftops.core.geodesic import GeodesicBalls
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import dihedral_angles, face_centres, vertex_adjacency
+from rooftops.core.topology import dihedral_angles, face_centres
 
 
 def _median_dihedral(mesh: Mesh, normals) -> float:
@@ -111,16 +111,15 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     vf = mesh.vertex_face_matrix
     side = vf @ (vf.T @ (vf @ (vf.T @ vnormal)))
     radius = ball_radius(mesh, radius)
-    adjacency = vertex_adjacency(mesh.topology.edges, n)
+    balls = GeodesicBalls(vertices, mesh.topology.edges, radius, ring=True, sheet=side)
     centres = patch_centres(vertices, spacing * radius) if spacing > 0 else np.arange(n)
-    held = ball_cover(adjacency, vertices, centres, radius, ring=True, sheet=side)
+    held = balls.cover(centres)
     if not held.all():  # vertices no patch holds (cut off by the walk) centre patches of their own
         centres = np.union1d(centres, np.flatnonzero(~held))
     x = vertices - vertices.mean(axis=0)
     pairs = np.einsum("ni,nj->nij", x, x).reshape(n, 9)
     # the patch sums of x, x xᵀ and the vertex normals in one walk of each patch
-    sums, count = ball_sums(adjacency, vertices, centres, radius, np.concatenate([x, pairs, vnormal], axis=1),
-                            ring=True, sheet=side)
+    sums, count = balls.sums(centres, np.concatenate([x, pairs, vnormal], axis=1))
     del pairs
     mu = sums[:, :3] / count[:, None]
     cov = sums[:, 3:12].reshape(-1, 3, 3) / count[:, None, None] - np.einsum("ni,nj->nij", mu, mu)
@@ -132,7 +131,7 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     # best patch among those that hold each vertex: the patch residual plus the squared
     # distance of the vertex to that plane, so that a vertex keeps to patches on its own
     # side of a crease (the first such patch on ties)
-    best = best_plane(adjacency, vertices, centres, radius, x, mu, normal, residual, ring=True, sheet=side)
+    best = balls.best(centres, x, mu, normal, residual)
     # each face takes the best of its three vertices' patches by residual plus the squared
     # distance of the face's centroid to the patch plane beyond what the noise explains
     # (3 sigma / sqrt 3): a face whose corners all lie on a crease keeps to a patch on its own side

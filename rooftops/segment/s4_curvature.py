@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
-from rooftops.core.geodesic import ball_sums
+from rooftops.core.geodesic import GeodesicBalls
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import cross3, dihedral_angles, vertex_adjacency, vertex_face_matrix
 
@@ -74,15 +74,15 @@ def neighbourhood_sums(mesh: Mesh, radius: float, vnormal: np.ndarray, values: n
     leaving the ball of ``radius``: the Euclidean ball except where it also
     catches another sheet of the surface (vertices whose normals ``vnormal``
     (n, 3) point away from v's), and there the walk; the sums are taken ball
-    by ball as each is gathered (:func:`rooftops.core.geodesic.ball_sums`: no
+    by ball as each is gathered (:class:`rooftops.core.geodesic.GeodesicBalls`: no
     n x n matrix, no list of vertex pairs).  ``neighbourhood="ring"``: the
     ``rings``-ring instead (a sparse product).
     """
     n = len(mesh.vertices)
     if neighbourhood == "ring":
         return _rings(mesh, np.arange(n), rings) @ values
-    adjacency = vertex_adjacency(mesh.topology.edges, n)
-    return ball_sums(adjacency, mesh.vertices, np.arange(n), ball_radius(mesh, radius), values, sheet=vnormal)[0]
+    balls = GeodesicBalls(mesh.vertices, mesh.topology.edges, ball_radius(mesh, radius), sheet=vnormal)
+    return balls.sums(np.arange(n), values)[0]
 
 
 def _rings(mesh: Mesh, starts, steps):
