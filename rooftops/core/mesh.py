@@ -17,6 +17,7 @@ from dataclasses import InitVar, dataclass, field
 from functools import cached_property
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from rooftops.core.errors import (  # MeshError: defined there, imported from here
@@ -119,8 +120,7 @@ class Mesh:
     def face_moments(self):
         from rooftops.core.planes import Moments
 
-        v, f = self.vertices, self.faces
-        packed = Moments.of_corners(v[f[:, 0]], v[f[:, 1]], v[f[:, 2]], self.face_areas).packed()
+        packed = Moments.of_faces(self.vertices, self.faces, self.face_areas).packed()
         return Moments.of_packed(_readonly(packed))
 
     @cached_property
@@ -130,7 +130,7 @@ class Mesh:
     @cached_property
     def edge_lengths(self) -> np.ndarray:
         e = self.topology.edges
-        return _readonly(np.linalg.norm(self.vertices[e[:, 1]] - self.vertices[e[:, 0]], axis=1))
+        return _readonly(_lengths(self.vertices, e[:, 0], e[:, 1]))
 
     @cached_property
     def vertex_face_matrix(self):
@@ -322,15 +322,27 @@ def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Median length of the non-zero sides of the faces (m, 3) of vertices (n, 3); 0 when none."""
-    lengths = np.concatenate([_lengths(vertices, faces[:, k], faces[:, (k + 1) % 3]) for k in range(3)])
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    lengths = _lengths(vertices, faces.reshape(-1), np.roll(faces, -1, axis=1).reshape(-1))
     positive = lengths[lengths > 0]
     return float(np.median(positive)) if len(positive) else 0.0
 
 
 def _lengths(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(k,) lengths |vertices[b] - vertices[a]| of the edges of vertex ids a, b (k,)."""
-    d = vertices[b] - vertices[a]
-    return np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    return _edge_lengths(np.ascontiguousarray(vertices, dtype=np.float64), np.asarray(a, dtype=np.int64),
+                         np.asarray(b, dtype=np.int64))
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _edge_lengths(vertices, a, b):
+    out = np.empty(len(a))
+    for i in numba.prange(len(a)):
+        x = vertices[b[i], 0] - vertices[a[i], 0]
+        y = vertices[b[i], 1] - vertices[a[i], 1]
+        z = vertices[b[i], 2] - vertices[a[i], 2]
+        out[i] = np.sqrt(x * x + y * y + z * z)
+    return out
 
 
 def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

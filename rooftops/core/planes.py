@@ -31,24 +31,13 @@ class Moments:
     second: np.ndarray
 
     @staticmethod
-    def of_faces(triangles: np.ndarray, areas: np.ndarray) -> "Moments":
-        """Exact moments of triangles (m, 3, 3)."""
-        return Moments.of_corners(triangles[:, 0], triangles[:, 1], triangles[:, 2], areas)
-
-    @staticmethod
-    def of_corners(a: np.ndarray, b: np.ndarray, c: np.ndarray, areas: np.ndarray) -> "Moments":
-        """Exact moments of the triangles of corners a, b, c (m, 3) and areas (m,):
-        ∫x xᵀ dA = A/12 (9 x̄ x̄ᵀ + a aᵀ + b bᵀ + c cᵀ), built row by row of :meth:`packed`
-        (no (m, 3, 3) temporaries)."""
-        centre = (a + b + c) / 3.0
-        out = np.empty((10, len(areas)))
-        out[0] = areas
-        out[1:4] = (areas[:, None] * centre).T
-        a, b, c, centre = (np.ascontiguousarray(x.T) for x in (a, b, c, centre))
-        w = areas / 12.0
-        for row, (i, j) in enumerate(_UPPER, start=4):
-            out[row] = w * (9.0 * (centre[i] * centre[j]) + (a[i] * a[j] + b[i] * b[j] + c[i] * c[j]))
-        return Moments.of_packed(out)
+    def of_faces(vertices: np.ndarray, faces: np.ndarray, areas: np.ndarray) -> "PackedMoments":
+        """Exact moments of the triangles faces (m, 3) of vertices (n, 3), of areas (m,):
+        ∫x xᵀ dA = A/12 (9 x̄ x̄ᵀ + a aᵀ + b bᵀ + c cᵀ) for corners a, b, c, in the rows
+        of :meth:`packed` (one compiled pass, no (m, 3, 3) temporaries)."""
+        return Moments.of_packed(_face_packed(np.ascontiguousarray(vertices, dtype=np.float64),
+                                              np.ascontiguousarray(faces, dtype=np.int64),
+                                              np.ascontiguousarray(areas, dtype=np.float64)))
 
     @staticmethod
     def of_packed(packed: np.ndarray) -> "PackedMoments":
@@ -90,6 +79,28 @@ class PackedMoments(Moments):
 
     def packed(self) -> np.ndarray:
         return self._rows
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _face_packed(vertices, faces, areas):
+    out = np.empty((10, len(faces)))
+    for f in numba.prange(len(faces)):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        area = areas[f]
+        w = area / 12.0
+        centre = np.empty(3)
+        for d in range(3):
+            centre[d] = (vertices[a, d] + vertices[b, d] + vertices[c, d]) / 3.0
+            out[1 + d, f] = area * centre[d]
+        out[0, f] = area
+        row = 4
+        for i in range(3):
+            for j in range(i, 3):
+                out[row, f] = w * (9.0 * (centre[i] * centre[j])
+                                   + (vertices[a, i] * vertices[a, j] + vertices[b, i] * vertices[b, j]
+                                      + vertices[c, i] * vertices[c, j]))
+                row += 1
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

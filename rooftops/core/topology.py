@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
@@ -40,44 +41,92 @@ def slot_edges(faces: np.ndarray) -> np.ndarray:
 
 
 def topology(faces: np.ndarray) -> Topology:
-    faces = np.asarray(faces, dtype=np.int64)
-    m = len(faces)
-    slots = slot_edges(faces).reshape(-1, 2)  # half-edge h = 3 * face + slot
-    lo, hi = np.minimum(slots[:, 0], slots[:, 1]), np.maximum(slots[:, 0], slots[:, 1])
-    n = int(faces.max()) + 1
-    keys = lo * n + hi
-    # the order of a stable sort of the keys: a quicksort, then each run of equal keys
-    # (the half-edges of one edge) put in index order by one sort of unique keys
-    order = np.argsort(keys)
-    sk = keys[order]
-    new = np.ones(len(sk), dtype=bool)
-    new[1:] = sk[1:] != sk[:-1]
-    in_run = np.zeros(len(sk), dtype=bool)
-    in_run[1:] = ~new[1:]
-    in_run[:-1] |= ~new[1:]
-    pos = np.flatnonzero(in_run)
-    h = len(sk)
-    order[pos] = np.sort(np.cumsum(new)[pos] * h + order[pos]) % h
-    starts = np.flatnonzero(new)
-    count = np.diff(np.append(starts, h))
-    first = order[starts]
-    edges = np.stack([lo[first], hi[first]], axis=1)
-    inverse = np.empty(h, dtype=np.int64)
-    inverse[order] = np.cumsum(new) - 1
-    face_edges = inverse.reshape(m, 3)
-    # manifold edges: their two half-edges are consecutive in sorted order
-    edge_faces = np.full((len(edges), 2), -1, dtype=np.int64)
-    man = count == 2
-    edge_faces[man, 0] = first[man] // 3
-    edge_faces[man, 1] = order[starts[man] + 1] // 3
-    a = edge_faces[face_edges, 0]
-    b = edge_faces[face_edges, 1]
-    own = np.arange(m)[:, None]
-    neighbour = np.where(a == own, b, a)
-    neighbour[~man[face_edges]] = -1
+    """The edge topology of faces (m, 3): the edges in order of their (low, high) vertex
+    pair, each face's edges, and the faces on each edge.  One compiled pass: the
+    half-edges bucketed by their low vertex (a counting sort), each bucket sorted by the
+    high vertex (a stable insertion sort: the order of a stable sort of the pair keys),
+    the runs of equal pairs numbered as edges."""
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    n = int(faces.max()) + 1 if len(faces) else 0
+    edges, face_edges, count, edge_faces, neighbour = _edge_table(faces, n)
     # int32 where every index fits (half the memory: the topology is kept while a mesh lives)
-    index = np.int32 if max(n, h) < 2**31 else np.int64
+    index = np.int32 if max(n, 3 * len(faces)) < 2**31 else np.int64
     return Topology(*(x.astype(index, copy=False) for x in (edges, face_edges, count, edge_faces, neighbour)))
+
+
+#: buckets longer than this are sorted by a merge sort, not by insertion
+_INSERTION_MAX = 32
+
+
+@numba.njit(cache=True, nogil=True)
+def _edge_table(faces, n):
+    m = len(faces)
+    h = 3 * m
+    lo = np.empty(h, dtype=np.int64)
+    hi = np.empty(h, dtype=np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
+    for f in range(m):
+        for k in range(3):
+            a, b = faces[f, (k + 1) % 3], faces[f, (k + 2) % 3]
+            if a > b:
+                a, b = b, a
+            lo[3 * f + k] = a
+            hi[3 * f + k] = b
+            start[a + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    fill = start[:-1].copy()
+    order = np.empty(h, dtype=np.int64)
+    for i in range(h):
+        order[fill[lo[i]]] = i
+        fill[lo[i]] += 1
+    for v in range(n):
+        a, b = start[v], start[v + 1]
+        if b - a > _INSERTION_MAX:
+            run = order[a:b].copy()
+            order[a:b] = run[np.argsort(hi[run], kind="mergesort")]
+            continue
+        for i in range(a + 1, b):
+            x = order[i]
+            key = hi[x]
+            j = i - 1
+            while j >= a and hi[order[j]] > key:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = x
+    # runs of equal (lo, hi): the edges, numbered in sorted order
+    inverse = np.empty(h, dtype=np.int64)
+    first = np.empty(h, dtype=np.int64)
+    e = -1
+    for i in range(h):
+        x = order[i]
+        if i == 0 or hi[x] != hi[order[i - 1]] or lo[x] != lo[order[i - 1]]:
+            e += 1
+            first[e] = i
+        inverse[x] = e
+    ne = e + 1
+    edges = np.empty((ne, 2), dtype=np.int64)
+    count = np.empty(ne, dtype=np.int64)
+    edge_faces = np.full((ne, 2), -1, dtype=np.int64)
+    for e in range(ne):
+        i = first[e]
+        end = first[e + 1] if e + 1 < ne else h
+        x = order[i]
+        edges[e, 0] = lo[x]
+        edges[e, 1] = hi[x]
+        count[e] = end - i
+        if end - i == 2:
+            edge_faces[e, 0] = x // 3
+            edge_faces[e, 1] = order[i + 1] // 3
+    face_edges = inverse.reshape(m, 3)
+    neighbour = np.full((m, 3), -1, dtype=np.int64)
+    for f in range(m):
+        for k in range(3):
+            e = face_edges[f, k]
+            if count[e] == 2:
+                a = edge_faces[e, 0]
+                neighbour[f, k] = edge_faces[e, 1] if a == f else a
+    return edges, face_edges, count, edge_faces, neighbour
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -90,18 +139,44 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def face_centres(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Centroids (m, 3) of the faces (the same floats as ``vertices[faces].mean(axis=1)``,
-    without its (m, 3, 3) temporary)."""
-    return (vertices[faces[:, 0]] + vertices[faces[:, 1]] + vertices[faces[:, 2]]) / 3.0
+    """Centroids (m, 3) of the faces (the same floats as ``vertices[faces].mean(axis=1)``)."""
+    return _face_centres(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
 
 
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit normals (m, 3) and areas (m,) of the faces."""
-    v0, v1, v2 = vertices[faces[:, 0]], vertices[faces[:, 1]], vertices[faces[:, 2]]
-    cross = cross3(v1 - v0, v2 - v0)
-    norm = np.linalg.norm(cross, axis=1)
-    normals = cross / np.maximum(norm, 1e-300)[:, None]
-    return normals, 0.5 * norm
+    return _face_normals(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _face_centres(vertices, faces):
+    out = np.empty((len(faces), 3))
+    for f in numba.prange(len(faces)):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        for d in range(3):
+            out[f, d] = (vertices[a, d] + vertices[b, d] + vertices[c, d]) / 3.0
+    return out
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _face_normals(vertices, faces):
+    m = len(faces)
+    normals = np.empty((m, 3))
+    areas = np.empty(m)
+    for f in numba.prange(m):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+        wx, wy, wz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+        x = uy * wz - uz * wy
+        y = uz * wx - ux * wz
+        z = ux * wy - uy * wx
+        norm = np.sqrt(x * x + y * y + z * z)
+        d = max(norm, 1e-300)
+        normals[f, 0] = x / d
+        normals[f, 1] = y / d
+        normals[f, 2] = z / d
+        areas[f] = 0.5 * norm
+    return normals, areas
 
 
 def vertex_face_matrix(faces: np.ndarray, n_vertices: int, weights: np.ndarray | None = None) -> sp.csr_matrix:
@@ -128,17 +203,30 @@ def dihedral_angles(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     (n0 x n1) points along the edge as face 0 traverses it — so it stays
     right on noisy geometry with filtered normals.
     """
-    beta = np.zeros(len(topo.edges))
-    man = np.flatnonzero(topo.manifold)
-    f0, f1 = topo.edge_faces[man, 0], topo.edge_faces[man, 1]
-    n0, n1 = normals[f0], normals[f1]
-    cos = np.clip(np.einsum("ij,ij->i", n0, n1), -1.0, 1.0)
-    angle = np.arccos(cos)
-    slot = np.argmax(topo.face_edges[f0] == man[:, None], axis=1)
-    start = faces[f0, (slot + 1) % 3]
-    end = faces[f0, (slot + 2) % 3]
-    d = np.einsum("ij,ij->i", cross3(n0, n1), vertices[end] - vertices[start])
-    beta[man] = np.where(d >= 0, angle, -angle)
+    return _dihedral(np.ascontiguousarray(normals, dtype=np.float64), np.ascontiguousarray(vertices, dtype=np.float64),
+                     np.ascontiguousarray(faces, dtype=np.int64), topo.edge_count, topo.edge_faces, topo.face_edges)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _dihedral(normals, vertices, faces, count, edge_faces, face_edges):
+    beta = np.zeros(len(count))
+    for e in numba.prange(len(count)):
+        if count[e] != 2:
+            continue
+        f0, f1 = edge_faces[e, 0], edge_faces[e, 1]
+        ax, ay, az = normals[f0, 0], normals[f0, 1], normals[f0, 2]
+        bx, by, bz = normals[f1, 0], normals[f1, 1], normals[f1, 2]
+        # the dot products add x and z first, then y: the order of np.einsum's, whose
+        # angles these were
+        angle = np.arccos(min(max((ax * bx + az * bz) + ay * by, -1.0), 1.0))
+        slot = 0
+        while face_edges[f0, slot] != e:
+            slot += 1
+        start, end = faces[f0, (slot + 1) % 3], faces[f0, (slot + 2) % 3]
+        d = (((ay * bz - az * by) * (vertices[end, 0] - vertices[start, 0])
+              + (ax * by - ay * bx) * (vertices[end, 2] - vertices[start, 2]))
+             + (az * bx - ax * bz) * (vertices[end, 1] - vertices[start, 1]))
+        beta[e] = angle if d >= 0 else -angle
     return beta
 
 

@@ -80,7 +80,7 @@ def plane_normals(vertices: np.ndarray, faces: np.ndarray, label: np.ndarray) ->
         return {}
     ids, inv = np.unique(label[on], return_inverse=True)
     _, area = face_normals(vertices, faces[on])
-    mom = Moments.of_faces(vertices[faces[on]], area).reduce(inv, len(ids))
+    mom = Moments.of_faces(vertices, faces[on], area).reduce(inv, len(ids))
     normal, _, _ = plane_fit(mom.area, mom.first, mom.second)
     return {int(i): n for i, n in zip(ids, normal)}
 

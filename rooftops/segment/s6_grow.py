@@ -11,22 +11,18 @@ taken flattest first (lowest curvature of their vertices), ties in face order,
 so regions start inside planes rather than on creases; triangles left unlabelled join the neighbouring region whose
 normal agrees best.
 
-The growth of one region is a breadth-first search whose frontier is
-expanded with array operations, so the cost per region is a few numpy calls
-per BFS level, not per triangle.
+The growth is one compiled pass (numba): a breadth-first search from each seed
+in turn over the faces it may take.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from rooftops.config import GrowConfig
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import Topology
-
-
-#: seeds are scanned in blocks of this many, the ones a region already took dropped at once
-SEED_BLOCK = 4096
 
 
 def seed_values(faces: np.ndarray, cluster: np.ndarray) -> np.ndarray:
@@ -48,13 +44,20 @@ def seed_values(faces: np.ndarray, cluster: np.ndarray) -> np.ndarray:
 
 def opposite_vertices(faces: np.ndarray, topo: Topology) -> np.ndarray:
     """(m, 3) vertex of the neighbour across slot k opposite the shared edge (-1 if none)."""
-    nb = topo.neighbour
+    return _opposite(np.ascontiguousarray(faces, dtype=np.int64), topo.neighbour, topo.face_edges)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _opposite(faces, nb, face_edges):
     out = np.full(nb.shape, -1, dtype=np.int64)
-    f, k = np.nonzero(nb >= 0)
-    g = nb[f, k]
-    edge = topo.face_edges[f, k]
-    slot = np.argmax(topo.face_edges[g] == edge[:, None], axis=1)
-    out[f, k] = faces[g, slot]
+    for f in numba.prange(len(faces)):
+        for k in range(3):
+            g = nb[f, k]
+            if g >= 0:
+                slot = 0
+                while slot < 2 and face_edges[g, slot] != face_edges[f, k]:
+                    slot += 1
+                out[f, k] = faces[g, slot]
     return out
 
 
@@ -88,46 +91,59 @@ def grow_regions(
     if cluster.shape != (len(mesh.vertices),) or sharp_edge.shape != (len(topo.edges),):
         raise ValueError(f"grow_regions: classes (n,) and sharp_edges (e,), got {cluster.shape}, {sharp_edge.shape}")
     max_leftover_iterations = leftover_max_iterations
-    m = len(faces)
     nb = topo.neighbour
     opp = opposite_vertices(faces, topo)
     passable = (nb >= 0) & ~sharp_edge[topo.face_edges]
     opp_cluster = np.where(opp >= 0, cluster[np.maximum(opp, 0)], -2)
-    opp_sharp = opp_cluster == -1
     seeds = seed_values(faces, cluster)
-    label = np.full(m, -1, dtype=np.int64)
-    values = []
     min_cos = np.cos(np.radians(max_normal_angle_deg)) if max_normal_angle_deg > 0 else -2.0
     order = np.flatnonzero(seeds >= 0)
     if seed_score is not None:
         order = order[np.argsort(seed_score[order], kind="stable")]
-    slot = np.zeros(m, dtype=np.int64)  # scratch: drops the repeats of a frontier without a sort
-    for lo in range(0, len(order), SEED_BLOCK):
-        block = order[lo : lo + SEED_BLOCK]
-        for s in block[label[block] < 0]:  # the seeds a region of this block has not taken yet
-            if label[s] >= 0:
-                continue
-            c = seeds[s]
-            r = len(values)
-            values.append(c)
-            label[s] = r
-            frontier = np.array([s])
-            while len(frontier):
-                cand = nb[frontier]
-                ok = passable[frontier] & (opp_sharp[frontier] | (opp_cluster[frontier] == c))
-                cand = cand[ok]
-                cand = cand[label[cand] < 0]
-                if min_cos > -2.0:
-                    cand = cand[normals[cand] @ normals[s] >= min_cos]
-                if len(cand) == 0:
-                    break
-                at = np.arange(len(cand))
-                slot[cand] = at
-                cand = cand[slot[cand] == at]  # each face once (its last occurrence)
-                label[cand] = r
-                frontier = cand
+    label, values = _grow(nb, passable, opp_cluster, seeds, order, np.ascontiguousarray(normals, dtype=np.float64),
+                          min_cos)
+    values = list(values)
     label, values = _assign_leftovers(label, values, nb, passable, normals, max_leftover_iterations)
     return label, np.asarray(values, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _grow(nb, passable, opp_cluster, seeds, order, normals, min_cos):
+    """Regions grown from the seeds in ``order``: each a breadth-first search over the
+    unlabelled faces across passable edges whose opposite vertex is sharp (-1) or of the
+    seed's cluster (and, with ``min_cos`` > -2, whose normal is within the angle of the
+    seed's).  The set a region takes does not depend on the search order."""
+    m = len(nb)
+    label = np.full(m, -1, dtype=np.int64)
+    values = np.empty(len(order), dtype=np.int64)
+    queue = np.empty(m, dtype=np.int64)
+    r = 0
+    for s in order:
+        if label[s] >= 0:
+            continue
+        c = seeds[s]
+        values[r] = c
+        label[s] = r
+        head, tail = 0, 1
+        queue[0] = s
+        while head < tail:
+            f = queue[head]
+            head += 1
+            for k in range(3):
+                g = nb[f, k]
+                if g < 0 or not passable[f, k] or label[g] >= 0:
+                    continue
+                oc = opp_cluster[f, k]
+                if oc != -1 and oc != c:
+                    continue
+                if min_cos > -2.0 and (normals[g, 0] * normals[s, 0] + normals[g, 1] * normals[s, 1]
+                                       + normals[g, 2] * normals[s, 2]) < min_cos:
+                    continue
+                label[g] = r
+                queue[tail] = g
+                tail += 1
+        r += 1
+    return label, values[:r]
 
 
 def _assign_leftovers(label, values, nb, passable, normals, max_iterations):
