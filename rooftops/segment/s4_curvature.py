@@ -17,13 +17,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
 from rooftops.core.geodesic import GeodesicBalls
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import cross3, dihedral_angles, vertex_adjacency, vertex_face_matrix
+from rooftops.core.topology import dihedral_angles, vertex_adjacency
 
 
 @dataclass(frozen=True)
@@ -106,15 +107,6 @@ def _rings(mesh: Mesh, starts, steps):
     return reached
 
 
-#: the (i, j) of the packed symmetric 3 x 3 entries (xx, xy, xz, yy, yz, zz)
-_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
-
-
-def _full(t6: np.ndarray) -> np.ndarray:
-    xx, xy, xz, yy, yz, zz = t6.T
-    return np.stack([xx, xy, xz, xy, yy, yz, xz, yz, zz], axis=1).reshape(-1, 3, 3)
-
-
 def curvature_tensor(
     mesh: Mesh,
     *,
@@ -141,34 +133,15 @@ def curvature_tensor(
         raise ValueError(f"curvature_tensor: sharp_edges must be ({len(topo.edges)},) bool, got {sharp_edge.shape}")
     if normals.shape != faces.shape:
         raise ValueError(f"curvature_tensor: normals must be ({len(faces)}, 3), got {normals.shape}")
-    areas = mesh.face_areas
-    n = len(vertices)
     radius = ball_radius(mesh, config.radius_factor * mesh.median_edge_length) if config.neighbourhood == "geodesic" else np.inf
-    # the incidence matrix and the edge vectors are built here, not cached on the mesh: the
-    # later stages do not use them, and the neighbourhood sums need the memory
-    vf = vertex_face_matrix(faces, n)
-    vnormal = vf @ (normals * areas[:, None])
-    vnormal /= np.maximum(np.linalg.norm(vnormal, axis=1), 1e-300)[:, None]
-    vertex_area = (vf @ areas) / 3.0
-    del vf
-
     beta = dihedral_angles(normals, vertices, faces, topo)
-    length = mesh.edge_lengths
-    unit = (vertices[topo.edges[:, 1]] - vertices[topo.edges[:, 0]]) / np.maximum(length, 1e-300)[:, None]
-    smooth = np.where(sharp_edge, 0.0, beta) * length
-    e = len(topo.edges)
-    half = sp.csr_matrix(
-        (np.full(2 * e, 0.5), (topo.edges.reshape(-1), np.repeat(np.arange(e), 2))), shape=(n, e)
-    )
     # per vertex (n, 13): half of each incident edge's smooth and sharp tensor (6 + 6), and
-    # a third of each incident face's area; one (e,) component at a time (no (e, 12) tensors)
-    per_vertex = np.empty((n, 13))
-    sharp_part = beta * length - smooth
+    # a third of each incident face's area; and the area-weighted vertex normals
+    vnormal, per_vertex = _vertex_terms(np.ascontiguousarray(vertices, dtype=np.float64),
+                                        np.ascontiguousarray(faces, dtype=np.int64), topo.edges,
+                                        np.ascontiguousarray(normals, dtype=np.float64), mesh.face_areas,
+                                        beta, mesh.edge_lengths, sharp_edge)
     del beta
-    for col, (weight, (i, j)) in enumerate((w, ij) for w in (smooth, sharp_part) for ij in _UPPER):
-        per_vertex[:, col] = half @ (weight * (unit[:, i] * unit[:, j]))
-    per_vertex[:, 12] = vertex_area
-    del unit, smooth, sharp_part, half
     # one pass over the neighbourhoods: the 12 tensor sums and area(B)
     summed = neighbourhood_sums(mesh, radius, vnormal, per_vertex, neighbourhood=config.neighbourhood,
                                 rings=config.rings)
@@ -177,26 +150,58 @@ def curvature_tensor(
     t_smooth = summed[:, :6] / area[:, None]
     t_full = t_smooth + summed[:, 6:12] / area[:, None]
 
-    tensor = _full(t_full) if config.include_sharp_edges else _full(t_smooth)
-    k_min, k_max, d_min, d_max = principal(tensor, vnormal)
+    k_min, k_max, d_min, d_max = principal(t_full if config.include_sharp_edges else t_smooth, vnormal)
     if config.include_sharp_edges:
         boundary = np.stack([np.abs(k_min), np.abs(k_max)], axis=1)
     else:
-        bmin, bmax, _, _ = principal(_full(t_full), vnormal)
+        bmin, bmax, _, _ = principal(t_full, vnormal)
         boundary = np.stack([np.abs(bmin), np.abs(bmax)], axis=1)
     return Curvature(k_min, k_max, d_min, d_max, vnormal, boundary, float(radius))
 
 
-def tangent_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors (n, 3) spanning the plane normal to each ``normal``."""
-    helper = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    e1 = cross3(normal, helper)
-    e1 /= np.linalg.norm(e1, axis=1)[:, None]
-    return e1, cross3(normal, e1)
+@numba.njit(cache=True, nogil=True)
+def _vertex_terms(vertices, faces, edges, normals, areas, beta, length, sharp):
+    """Area-weighted unit vertex normals (n, 3) and the per-vertex terms (n, 13) of
+    :func:`curvature_tensor`, each vertex's sums taken in face and in edge order."""
+    n = len(vertices)
+    vnormal = np.zeros((n, 3))
+    out = np.zeros((n, 13))
+    for f in range(len(faces)):
+        for k in range(3):
+            v = faces[f, k]
+            for d in range(3):
+                vnormal[v, d] += normals[f, d] * areas[f]
+            out[v, 12] += areas[f]
+    for v in range(n):
+        norm = max(np.sqrt(vnormal[v, 0] * vnormal[v, 0] + vnormal[v, 1] * vnormal[v, 1]
+                           + vnormal[v, 2] * vnormal[v, 2]), 1e-300)
+        for d in range(3):
+            vnormal[v, d] /= norm
+        out[v, 12] /= 3.0
+    unit = np.empty(3)
+    for e in range(len(edges)):
+        a, b = edges[e, 0], edges[e, 1]
+        scale = max(length[e], 1e-300)
+        for d in range(3):
+            unit[d] = (vertices[b, d] - vertices[a, d]) / scale
+        smooth = 0.0 if sharp[e] else beta[e] * length[e]
+        sharp_part = beta[e] * length[e] - smooth
+        col = 0
+        for i in range(3):
+            for j in range(i, 3):
+                t = 0.5 * (smooth * (unit[i] * unit[j]))
+                out[a, col] += t
+                out[b, col] += t
+                t = 0.5 * (sharp_part * (unit[i] * unit[j]))
+                out[a, col + 6] += t
+                out[b, col + 6] += t
+                col += 1
+    return vnormal, out
 
 
 def principal(tensor: np.ndarray, vnormal: np.ndarray):
-    """Principal curvatures and directions from (n, 3, 3) tensors.
+    """Principal curvatures and directions from symmetric tensors packed (n, 6) as
+    xx, xy, xz, yy, yz, zz.
 
     The tensor is restricted to the tangent plane of the vertex normal and
     the 2 x 2 problem solved in closed form.  (Picking "the eigenvector most
@@ -209,19 +214,56 @@ def principal(tensor: np.ndarray, vnormal: np.ndarray):
 
     Returns k_min, k_max (n,) with |k_min| <= |k_max|, d_min, d_max (n, 3).
     """
-    e1, e2 = tangent_basis(vnormal)
-    a = np.einsum("ni,nij,nj->n", e1, tensor, e1)
-    b = np.einsum("ni,nij,nj->n", e1, tensor, e2)
-    c = np.einsum("ni,nij,nj->n", e2, tensor, e2)
-    mean, half = 0.5 * (a + c), np.sqrt(0.25 * (a - c) ** 2 + b * b)
-    l1, l2 = mean + half, mean - half
-    # eigenvector of l1 at angle phi in the (e1, e2) basis
-    phi = 0.5 * np.arctan2(2.0 * b, a - c)
-    v1 = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
-    v2 = cross3(vnormal, v1)
-    big1 = np.abs(l1) >= np.abs(l2)
-    k_max = np.where(big1, l1, l2)
-    k_min = np.where(big1, l2, l1)
-    d_min = np.where(big1[:, None], v1, v2)  # eigenvector of the larger |eigenvalue|
-    d_max = np.where(big1[:, None], v2, v1)
+    return _principal(np.ascontiguousarray(tensor, dtype=np.float64), np.ascontiguousarray(vnormal, dtype=np.float64))
+
+
+@numba.njit(cache=True, nogil=True)
+def _cross(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def _form(x, t, y):
+    """xᵀ T y, summed row by row (the order of np.einsum("ni,nij,nj->n"))."""
+    s = 0.0
+    for i in range(3):
+        for j in range(3):
+            s += (x[i] * t[i, j]) * y[j]
+    return s
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _principal(t6, vnormal):
+    n = len(t6)
+    k_min, k_max = np.empty(n), np.empty(n)
+    d_min, d_max = np.empty((n, 3)), np.empty((n, 3))
+    for v in numba.prange(n):
+        normal = vnormal[v]
+        t = np.empty((3, 3))
+        t[0, 0], t[0, 1], t[0, 2], t[1, 1], t[1, 2], t[2, 2] = t6[v, 0], t6[v, 1], t6[v, 2], t6[v, 3], t6[v, 4], t6[v, 5]
+        t[1, 0], t[2, 0], t[2, 1] = t[0, 1], t[0, 2], t[1, 2]
+        # a tangent basis e1, e2 of the plane normal to the vertex normal
+        helper = np.zeros(3)
+        helper[0 if abs(normal[0]) < 0.9 else 1] = 1.0
+        e1, e2 = np.empty(3), np.empty(3)
+        _cross(normal, helper, e1)
+        norm = np.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
+        for d in range(3):
+            e1[d] /= norm
+        _cross(normal, e1, e2)
+        a, b, c = _form(e1, t, e1), _form(e1, t, e2), _form(e2, t, e2)
+        mean, half = 0.5 * (a + c), np.sqrt(0.25 * (a - c) ** 2 + b * b)
+        l1, l2 = mean + half, mean - half
+        # eigenvector of l1 at angle phi in the (e1, e2) basis
+        phi = 0.5 * np.arctan2(2.0 * b, a - c)
+        v1, v2 = np.empty(3), np.empty(3)
+        for d in range(3):
+            v1[d] = np.cos(phi) * e1[d] + np.sin(phi) * e2[d]
+        _cross(normal, v1, v2)
+        big1 = abs(l1) >= abs(l2)
+        k_max[v], k_min[v] = (l1, l2) if big1 else (l2, l1)
+        for d in range(3):  # d_min: the eigenvector of the larger |eigenvalue|
+            d_min[v, d], d_max[v, d] = (v1[d], v2[d]) if big1 else (v2[d], v1[d])
     return k_min, k_max, d_min, d_max
