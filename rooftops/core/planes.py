@@ -252,6 +252,29 @@ def _shifted_sums(label, n, weight, normals, est, cos_min):
     return out
 
 
+def label_dot(x: np.ndarray, normal: np.ndarray, label: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
+    """(m,) x[i] · normal[label[i]] (minus ``offset[label[i]]`` when given), for x (m, 3),
+    normal (r, 3) and label (m,): the distance of points to their region's plane.  The same
+    floats as ``np.einsum("ij,ij->i", x, normal[label]) - offset[label]`` (x and z added
+    first, then y: einsum's order), without the (m, 3) gather."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    normal = np.ascontiguousarray(normal, dtype=np.float64)
+    label = np.asarray(label, dtype=np.int64)
+    if offset is None:
+        return _label_dot(x, normal, label, np.zeros(0), False)
+    return _label_dot(x, normal, label, np.ascontiguousarray(offset, dtype=np.float64), True)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _label_dot(x, normal, label, offset, subtract):
+    out = np.empty(len(label))
+    for i in numba.prange(len(label)):
+        lab = label[i]
+        d = (x[i, 0] * normal[lab, 0] + x[i, 2] * normal[lab, 2]) + x[i, 1] * normal[lab, 1]
+        out[i] = d - offset[lab] if subtract else d
+    return out
+
+
 def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_deg: float, sigma: float | None = None,
                   iterations: int = 3, floor: float = 0.0, start: str = "mean"):
     """Plane models of regions that a minority of foreign faces does not tilt.
@@ -290,7 +313,7 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     for angle in (30.0, 20.0, max_angle_deg):
         new = mean_normal(est, angle)
         est = np.where((np.linalg.norm(new, axis=1) > 0.5)[:, None], new, est)
-    cos_own = np.einsum("ij,ij->i", normals, est.take(label, axis=0))
+    cos_own = label_dot(normals, est, label)
     agree = cos_own >= np.cos(np.radians(max_angle_deg))
 
     packed = face_moments.packed()
@@ -307,7 +330,7 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     # faces along it: of two parallel levels in one region (a step) the fit then settles
     # on the larger one (a least-squares start would tilt through both)
     normal = est
-    along = np.einsum("ij,ij->i", centres, normal.take(label, axis=0))
+    along = label_dot(centres, normal, label)
     offset = weighted_median(np.where(agree, along, np.inf), area * agree, label, n)
     rms, in_area = np.zeros(n), np.bincount(label, weights=area * agree, minlength=n)
     if sigma is None:
@@ -320,7 +343,7 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     band = 3.0 * np.hypot(sigma, floor)
     inlier = agree
     for _ in range(iterations):
-        dist = np.einsum("ij,ij->i", centres, normal.take(label, axis=0)) - offset[label]
+        dist = label_dot(centres, normal, label, offset)
         inlier = agree & (np.abs(dist) <= band)
         normal, offset, rms, in_area = fit(inlier)
     return normal, offset, rms, inlier, in_area / total, sigma

@@ -58,7 +58,8 @@ from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import Moments, normal_error_deg, plane_fit, robust_planes, weighted_median, well_determined
+from rooftops.core.planes import (Moments, label_dot, normal_error_deg, plane_fit, robust_planes, weighted_median,
+                                   well_determined)
 from rooftops.core.topology import face_components, region_boundaries
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
@@ -108,7 +109,7 @@ def _fit_planes(label, face_moments: Moments, normals, areas) -> SegmentPlanes:
     normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
     facing = np.stack([np.bincount(label, weights=normals[:, d] * areas, minlength=k) for d in range(3)], axis=1)
     normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
-    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals, normal[label]), -1.0, 1.0)))
+    angle = np.degrees(np.arccos(np.clip(label_dot(normals, normal, label), -1.0, 1.0)))
     spread = weighted_median(angle, areas, label, k)
     return SegmentPlanes(mom.area, normal, centre, np.einsum("ij,ij->i", normal, centre), rms, spread, mom,
                          np.bincount(label, minlength=k))
@@ -360,8 +361,8 @@ def release_off_plane(mesh: Mesh, labels: np.ndarray, normals: np.ndarray | None
                                             sigma=sigma, floor=floor, start="mode")
         better = s2 > share[retry]
         normal[retry[better]], offset[retry[better]], share[retry[better]] = n2[better], o2[better], s2[better]
-    dist = np.einsum("ij,ij->i", centre, normal[label]) - offset[label]
-    facing = np.einsum("ij,ij->i", normals, normal[label])
+    dist = label_dot(centre, normal, label, offset)
+    facing = label_dot(normals, normal, label)
     away = facing < np.cos(np.radians(angle_deg))
     far = np.zeros(len(label), dtype=bool)
     if planarity is not None:

@@ -35,11 +35,12 @@ import heapq
 import math
 from dataclasses import dataclass, fields
 
+import numba
 import numpy as np
 
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import MIN_PLANE_FACES, Moments, plane_fit, robust_planes, well_determined
+from rooftops.core.planes import MIN_PLANE_FACES, Moments, label_dot, plane_fit, robust_planes, well_determined
 from rooftops.core.topology import face_centres, face_components, region_boundaries
 
 
@@ -353,34 +354,65 @@ def rectify(label, centre, topo, normals, face_moments: Moments, scale, config: 
             planar = (share >= config.planar_fraction) & enough
             noise = float(np.median(rms[planar])) if planar.any() else 0.0
             sigma = np.sqrt((config.rectify_sigma_factor * scale) ** 2 + noise**2)
-        nbl = np.where(nb >= 0, label[np.maximum(nb, 0)], -1)
-        border = np.flatnonzero(((nbl != label[:, None]) & (nbl >= 0)).any(axis=1))
-        if len(border) == 0:
-            break
-        cands = np.concatenate([label[border, None], nbl[border]], axis=1)  # (b, 4): own, then neighbours
-        c = np.maximum(cands, 0)
-        normal_c = normal.take(c, axis=0)  # (b, 4, 3)
-        dist = np.einsum("bj,bcj->bc", centre.take(border, axis=0), normal_c) - offset[c]
-        facing = np.abs(np.einsum("bj,bcj->bc", normals.take(border, axis=0), normal_c))
-        data = (dist / sigma) ** 2 + config.rectify_normal_weight * (1.0 - facing) / (1.0 - max_cos)
-        data = np.where(planar[c], data, config.outlier_cost)
-        same = (nbl[border][:, None, :] == cands[:, :, None]).sum(axis=2)
-        cost = data + config.smoothness * (3 - same)
-        cost = np.where(cands >= 0, cost, np.inf)
-        best = np.argmin(cost, axis=1)
-        move = best > 0
-        move &= cost[np.arange(len(border)), best] < cost[:, 0]
-        if not move.any():
+        new, moved = _icm_pass(label, nb, centre, normals, normal, offset, planar, sigma,
+                               config.rectify_normal_weight, 1.0 - max_cos, config.outlier_cost, config.smoothness)
+        if moved == 0:
             break
         # a few faces on a tie between two planes flip back and forth with every pass
         # (each pass moves all border faces at once): when a pass returns to the labels of
         # two passes back, further passes only repeat the two
-        previous = label.copy()
-        label[border[move]] = cands[np.arange(len(border)), best][move]
+        previous, label = label, new
         if before is not None and np.array_equal(label, before):
             break
         before = previous
     return label
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _icm_pass(label, nb, centre, normals, normal, offset, planar, sigma, normal_weight, one_minus_cos, outlier_cost,
+              smoothness):
+    """One pass of :func:`rectify`: the labels (m,) after every border face took its
+    cheapest label of its own and its neighbours' (all faces judged on the labels before
+    the pass), and how many faces moved."""
+    out = label.copy()
+    moved = 0
+    for f in numba.prange(len(label)):
+        own = label[f]
+        cand = np.full(4, -1, dtype=np.int64)
+        cand[0] = own
+        border = False
+        for k in range(3):
+            if nb[f, k] >= 0:
+                cand[k + 1] = label[nb[f, k]]
+                border |= cand[k + 1] != own
+        if not border:
+            continue
+        best, best_cost, own_cost = 0, np.inf, np.inf
+        for i in range(4):
+            c = cand[i]
+            if c < 0:
+                continue
+            if planar[c]:
+                # dot products in np.einsum's order (x and z, then y)
+                dist = ((centre[f, 0] * normal[c, 0] + centre[f, 2] * normal[c, 2]) + centre[f, 1] * normal[c, 1]
+                        - offset[c])
+                facing = abs((normals[f, 0] * normal[c, 0] + normals[f, 2] * normal[c, 2])
+                             + normals[f, 1] * normal[c, 1])
+                data = (dist / sigma) ** 2 + normal_weight * (1.0 - facing) / one_minus_cos
+            else:
+                data = outlier_cost
+            same = 0
+            for k in range(1, 4):
+                same += cand[k] == c
+            cost = data + smoothness * (3 - same)
+            if i == 0:
+                own_cost = cost
+            if cost < best_cost:
+                best, best_cost = i, cost
+        if best > 0 and best_cost < own_cost:
+            out[f] = cand[best]
+            moved += 1
+    return out, moved
 
 
 def split_outliers(label, value, centre, topo, normals, face_moments: Moments, lengths, scale, config: MergeConfig):
@@ -406,7 +438,7 @@ def split_outliers(label, value, centre, topo, normals, face_moments: Moments, l
     # a host has a dominant plane (two levels of a step: the larger holds half or so)
     host_ok = (share >= config.split_host_share) & (count >= config.guard_min_faces)
     sigma = float(np.hypot(floor, noise))
-    dist = np.einsum("ij,ij->i", centre, normal.take(label, axis=0)) - offset[label]
+    dist = label_dot(centre, normal, label, offset)
     out = host_ok[label] & (np.abs(dist) > config.split_sigmas * sigma)
     if not out.any():
         return label, value
