@@ -172,10 +172,20 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
 
 
 @numba.njit(cache=True, nogil=True)
-def _weighted_median(values, weights, label, k):
+def _weighted_median(values, weights, label, k, by_value):
     m = len(values)
-    # the faces by label (a stable counting sort), then by value within each label (a
-    # stable merge sort): the order of np.lexsort((values, label))
+    # by_value: an (unstable) order of the values; its runs of equal values put in face
+    # order make it the stable one, and a stable counting sort by label then gives the
+    # order of np.lexsort((values, label))
+    i = 0
+    while i < m:
+        j = i + 1
+        x = values[by_value[i]]
+        while j < m and (values[by_value[j]] == x or (np.isnan(x) and np.isnan(values[by_value[j]]))):
+            j += 1
+        if j - i > 1:
+            by_value[i:j] = np.sort(by_value[i:j])
+        i = j
     end = np.zeros(k + 1, dtype=np.int64)
     for f in range(m):
         end[label[f] + 1] += 1
@@ -184,14 +194,10 @@ def _weighted_median(values, weights, label, k):
     start = end[:-1].copy()
     fill = start.copy()
     order = np.empty(m, dtype=np.int64)
-    for f in range(m):
+    for i in range(m):
+        f = by_value[i]
         order[fill[label[f]]] = f
         fill[label[f]] += 1
-    for i in range(k):
-        a, b = start[i], end[i + 1]
-        if b - a > 1:
-            run = order[a:b].copy()
-            order[a:b] = run[np.argsort(values[run], kind="mergesort")]
     # the running sum of the weights in that order, and each label's first position
     # where it reaches half its label's weight
     cum = np.empty(m)
@@ -216,7 +222,10 @@ def weighted_median(values, weights, label, k: int) -> np.ndarray:
     label = np.asarray(label, dtype=np.int64)
     if len(label) and (label.min() < 0 or label.max() >= k):
         raise ValueError(f"weighted_median: labels must lie in 0..{k - 1}")
-    return _weighted_median(np.asarray(values, dtype=np.float64), np.asarray(weights, dtype=np.float64), label, int(k))
+    values = np.asarray(values, dtype=np.float64)
+    # numpy's vectorised sort orders the values several times faster than a compiled merge sort
+    return _weighted_median(values, np.asarray(weights, dtype=np.float64), label, int(k),
+                            np.argsort(values, kind="quicksort"))
 
 
 def _mode_normals(label, n, normals, area):
