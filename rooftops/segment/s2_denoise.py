@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-import scipy.sparse as sp
 
 from rooftops.config import DenoiseConfig
 from rooftops.core.geodesic import GeodesicBalls
@@ -151,19 +150,68 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
 MAX_VALENCE = 64
 
 
-def _face_neighbours(mesh: Mesh) -> sp.csr_matrix:
-    """(m, m) CSR pattern of the faces that share a vertex with each face (itself included),
-    through vertices of at most :data:`MAX_VALENCE` faces, and the faces across its edges."""
-    vf = mesh.vertex_face_matrix
-    valence = np.diff(vf.indptr)
-    low = sp.diags((valence <= MAX_VALENCE).astype(np.float64)) @ vf
-    nb = mesh.topology.neighbour
-    m = len(mesh.faces)
-    ok = nb >= 0
-    across = sp.csr_matrix((np.ones(int(ok.sum())), (np.repeat(np.arange(m), 3)[ok.reshape(-1)], nb[ok])), shape=(m, m))
-    ff = (low.T @ low + across + sp.identity(m, format="csr")).tocsr()
-    ff.sum_duplicates()
-    return ff
+def _face_neighbours(mesh: Mesh, areas: np.ndarray, sigma_spatial: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The faces that share a vertex with each face (itself included), through vertices
+    of at most :data:`MAX_VALENCE` faces, and the faces across its edges: a CSR pattern
+    (indptr (m + 1,), sorted indices (nnz,)) and the spatial weights (nnz,) of the
+    bilateral filter, areas_j exp(-|c_i - c_j|² / 2 sigma_spatial²) for face centres c."""
+    faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    n = len(mesh.vertices)
+    # the faces of each vertex (a counting sort of the corners)
+    vstart = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(faces.reshape(-1), minlength=n), out=vstart[1:])
+    vfaces = np.argsort(faces.reshape(-1), kind="stable") // 3
+    counts = _pattern(faces, vstart, vfaces, mesh.topology.neighbour, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    indptr = np.zeros(len(faces) + 1, dtype=np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    _pattern(faces, vstart, vfaces, mesh.topology.neighbour, indptr, indices)
+    ws = _spatial_weights(indptr, indices, np.ascontiguousarray(mesh.face_centres), np.asarray(areas, dtype=np.float64),
+                          2.0 * sigma_spatial**2)
+    return indptr, indices, ws
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _pattern(faces, vstart, vfaces, nb, indptr, indices):
+    """Per face, its distinct neighbours of :func:`_face_neighbours` in ascending order:
+    their counts (m,) when ``indptr`` is empty, else written to ``indices`` at ``indptr``."""
+    m = len(faces)
+    counts = np.zeros(m, dtype=np.int64)
+    for f in numba.prange(m):
+        buf = np.empty(3 * MAX_VALENCE + 4, dtype=np.int64)
+        k = 0
+        buf[k] = f
+        k += 1
+        for c in range(3):
+            if nb[f, c] >= 0:
+                buf[k] = nb[f, c]
+                k += 1
+            v = faces[f, c]
+            if vstart[v + 1] - vstart[v] <= MAX_VALENCE:
+                for p in range(vstart[v], vstart[v + 1]):
+                    buf[k] = vfaces[p]
+                    k += 1
+        row = np.sort(buf[:k])
+        u = 0
+        for i in range(k):
+            if i == 0 or row[i] != row[i - 1]:
+                if len(indptr):
+                    indices[indptr[f] + u] = row[i]
+                u += 1
+        counts[f] = u
+    return counts
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _spatial_weights(indptr, indices, centre, areas, two_sigma2):
+    ws = np.empty(len(indices))
+    for i in numba.prange(len(indptr) - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            d0, d1, d2 = centre[i, 0] - centre[j, 0], centre[i, 1] - centre[j, 1], centre[i, 2] - centre[j, 2]
+            # x and z added first, then y: the order of np.einsum's, whose weights these were
+            ws[p] = areas[j] * np.exp(-((d0 * d0 + d2 * d2) + d1 * d1) / two_sigma2)
+    return ws
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -245,15 +293,10 @@ def filter_normals(
     info.update(patch_radius=radius, vertex_noise=sigma)
     normals, projected = patch_normals(mesh, radius, sigma, config.patch_spacing_factor)
     denoised = mesh.with_vertices(projected)
-    ff = _face_neighbours(denoised)
-    counts = np.diff(ff.indptr)
-    centre = denoised.face_centres
-    apart = np.repeat(centre, counts, axis=0) - centre.take(ff.indices, axis=0)  # centre[i] - centre[j]
-    ws = areas.take(ff.indices) * np.exp(-np.einsum("ij,ij->i", apart, apart) / (2.0 * (config.sigma_spatial * scale) ** 2))
-    del apart
+    indptr, indices, ws = _face_neighbours(denoised, areas, config.sigma_spatial * scale)
     # the bilateral iterations (compiled: one pass over the pattern each, the range kernel
     # exp(-|n_i - n_j|² / 2 sigma_normal²) computed as it goes, nothing (nnz,) kept)
-    normals = _bilateral(ff.indptr.astype(np.int64), ff.indices.astype(np.int64), ws, np.ascontiguousarray(normals),
-                         int(config.normal_iterations), 1.0 / (2.0 * config.sigma_normal**2))
+    normals = _bilateral(indptr, indices, ws, np.ascontiguousarray(normals), int(config.normal_iterations),
+                         1.0 / (2.0 * config.sigma_normal**2))
     info["filtered_median_dihedral_deg"] = _median_dihedral(denoised, normals)
     return denoised, normals, info
