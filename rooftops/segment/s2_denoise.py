@@ -177,28 +177,35 @@ def _pattern(faces, vstart, vfaces, nb, indptr, indices):
     their counts (m,) when ``indptr`` is empty, else written to ``indices`` at ``indptr``."""
     m = len(faces)
     counts = np.zeros(m, dtype=np.int64)
-    for f in numba.prange(m):
+    chunks = min(m, 64)
+    for chunk in numba.prange(chunks):
         buf = np.empty(3 * MAX_VALENCE + 4, dtype=np.int64)
-        k = 0
-        buf[k] = f
-        k += 1
-        for c in range(3):
-            if nb[f, c] >= 0:
-                buf[k] = nb[f, c]
-                k += 1
-            v = faces[f, c]
-            if vstart[v + 1] - vstart[v] <= MAX_VALENCE:
-                for p in range(vstart[v], vstart[v + 1]):
-                    buf[k] = vfaces[p]
+        for f in range(chunk * m // chunks, (chunk + 1) * m // chunks):
+            buf[0] = f
+            k = 1
+            for c in range(3):
+                if nb[f, c] >= 0:
+                    buf[k] = nb[f, c]
                     k += 1
-        row = np.sort(buf[:k])
-        u = 0
-        for i in range(k):
-            if i == 0 or row[i] != row[i - 1]:
-                if len(indptr):
-                    indices[indptr[f] + u] = row[i]
-                u += 1
-        counts[f] = u
+                v = faces[f, c]
+                if vstart[v + 1] - vstart[v] <= MAX_VALENCE:
+                    for p in range(vstart[v], vstart[v + 1]):
+                        buf[k] = vfaces[p]
+                        k += 1
+            for i in range(1, k):  # insertion sort: a few dozen faces
+                x = buf[i]
+                j = i - 1
+                while j >= 0 and buf[j] > x:
+                    buf[j + 1] = buf[j]
+                    j -= 1
+                buf[j + 1] = x
+            u = 0
+            for i in range(k):
+                if i == 0 or buf[i] != buf[i - 1]:
+                    if len(indptr):
+                        indices[indptr[f] + u] = buf[i]
+                    u += 1
+            counts[f] = u
     return counts
 
 
