@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from rooftops.config import SharpConfig
@@ -35,13 +36,27 @@ def sharp_features(mesh: Mesh, *, normals: np.ndarray | None = None, angle_deg: 
     normals = mesh.face_normals if normals is None else np.asarray(normals, float)
     if normals.shape != mesh.faces.shape:
         raise ValueError(f"sharp_features: normals must be ({len(mesh.faces)}, 3), got {normals.shape}")
-    edge = ~topo.manifold
-    man = np.flatnonzero(topo.manifold)
-    cos = np.einsum("ij,ij->i", normals[topo.edge_faces[man, 0]], normals[topo.edge_faces[man, 1]])
-    edge[man] = cos < np.cos(np.radians(config.angle_deg))
-    vertex = np.zeros(len(mesh.vertices), dtype=bool)
-    vertex[topo.edges[edge].reshape(-1)] = True
+    edge, vertex = _sharp(np.ascontiguousarray(normals, dtype=np.float64), topo.edges, topo.edge_count,
+                          topo.edge_faces, np.cos(np.radians(config.angle_deg)), len(mesh.vertices))
     return Sharp(edge, vertex)
+
+
+@numba.njit(cache=True, nogil=True)
+def _sharp(normals, edges, count, edge_faces, cos_max, n):
+    edge = np.empty(len(edges), dtype=np.bool_)
+    vertex = np.zeros(n, dtype=np.bool_)
+    for e in range(len(edges)):
+        if count[e] != 2:
+            edge[e] = True
+        else:
+            a, b = edge_faces[e, 0], edge_faces[e, 1]
+            # x and z added first, then y: the order of np.einsum's, whose cosines these were
+            cos = (normals[a, 0] * normals[b, 0] + normals[a, 2] * normals[b, 2]) + normals[a, 1] * normals[b, 1]
+            edge[e] = cos < cos_max
+        if edge[e]:
+            vertex[edges[e, 0]] = True
+            vertex[edges[e, 1]] = True
+    return edge, vertex
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,21 +118,54 @@ _enrich = enrich
 
 
 def undo_enrichment(labels: np.ndarray, areas: np.ndarray, parent: np.ndarray, n_faces: int) -> np.ndarray:
-    """Label of each original face: the label carrying most of its sub-triangles' area.
+    """Label of each original face: the label carrying most of its sub-triangles' area
+    (ties: the lowest label).
 
-    labels, areas, parent : (m',) per enriched face
+    labels, areas, parent : (m',) per enriched face; the first ``n_faces`` are the
+    original faces (or their first sub-triangle), parent[i] = i there.
     """
     if len(parent) == n_faces:
         return labels[:n_faces].copy()
-    key = parent.astype(np.int64) * (int(labels.max()) + 1) + labels
-    uniq, inv = np.unique(key, return_inverse=True)
-    weight = np.bincount(inv, weights=areas)
-    face, label = uniq // (int(labels.max()) + 1), uniq % (int(labels.max()) + 1)
-    order = np.lexsort((-weight, face))  # per face, heaviest label first
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = face[order][1:] != face[order][:-1]
-    out = np.empty(n_faces, dtype=labels.dtype)
-    out[face[order][first]] = label[order][first]
+    return _undo(np.asarray(labels, dtype=np.int64), np.asarray(areas, dtype=np.float64),
+                 np.asarray(parent, dtype=np.int64), n_faces).astype(labels.dtype, copy=False)
+
+
+@numba.njit(cache=True, nogil=True)
+def _undo(labels, areas, parent, n_faces):
+    out = labels[:n_faces].copy()
+    # the split faces, each with its sub-triangles' labels and summed areas (in face order)
+    slot = np.full(n_faces, -1, dtype=np.int64)
+    k = 0
+    for i in range(n_faces, len(parent)):
+        if slot[parent[i]] < 0:
+            slot[parent[i]] = k
+            k += 1
+    lab = np.full((k, 3), -1, dtype=np.int64)
+    weight = np.zeros((k, 3))
+    used = np.zeros(k, dtype=np.int64)
+    for i in range(len(parent)):
+        p = parent[i]
+        s = slot[p]
+        if s < 0:
+            continue
+        j = 0
+        while j < used[s] and lab[s, j] != labels[i]:
+            j += 1
+        if j == used[s]:
+            if j == 3:
+                raise ValueError("undo_enrichment: more than three sub-triangles of one face")
+            lab[s, j] = labels[i]
+            used[s] += 1
+        weight[s, j] += areas[i]
+    for p in range(n_faces):
+        s = slot[p]
+        if s < 0:
+            continue
+        best = 0
+        for j in range(1, used[s]):
+            if weight[s, j] > weight[s, best] or (weight[s, j] == weight[s, best] and lab[s, j] < lab[s, best]):
+                best = j
+        out[p] = lab[s, best]
     return out
 
 
