@@ -172,19 +172,61 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
 
 
 @numba.njit(cache=True, nogil=True)
+def _radix_ids(ids, lo, hi):
+    """Sort distinct ids in lo..hi in place (an LSD radix sort by 16-bit digits of id - lo)."""
+    tmp = np.empty_like(ids)
+    count = np.empty(65537, dtype=np.int64)
+    shift = 0
+    while (hi - lo) >> shift:
+        count[:] = 0
+        for x in ids:
+            count[((x - lo) >> shift & 65535) + 1] += 1
+        for d in range(65536):
+            count[d + 1] += count[d]
+        for x in ids:
+            d = (x - lo) >> shift & 65535
+            tmp[count[d]] = x
+            count[d] += 1
+        ids[:] = tmp
+        shift += 16
+
+
+@numba.njit(cache=True, nogil=True)
 def _weighted_median(values, weights, label, k, by_value):
     m = len(values)
     # by_value: an (unstable) order of the values; its runs of equal values put in face
     # order make it the stable one, and a stable counting sort by label then gives the
     # order of np.lexsort((values, label))
+    seen = np.zeros(m, dtype=np.bool_)
     i = 0
     while i < m:
         j = i + 1
         x = values[by_value[i]]
         while j < m and (values[by_value[j]] == x or (np.isnan(x) and np.isnan(values[by_value[j]]))):
             j += 1
-        if j - i > 1:
-            by_value[i:j] = np.sort(by_value[i:j])
+        if 1 < j - i <= 32:  # a short run: an insertion sort
+            for p in range(i + 1, j):
+                f = by_value[p]
+                q = p - 1
+                while q >= i and by_value[q] > f:
+                    by_value[q + 1] = by_value[q]
+                    q -= 1
+                by_value[q + 1] = f
+        elif j - i > 32:
+            lo, hi = by_value[i:j].min(), by_value[i:j].max()
+            if hi - lo <= 8 * (j - i):  # a dense run (a plane of equal angles): read back in order
+                for p in range(i, j):
+                    seen[by_value[p]] = True
+                p = i
+                for f in range(lo, hi + 1):
+                    if seen[f]:
+                        by_value[p] = f
+                        p += 1
+                        seen[f] = False
+            elif j - i <= 4096:
+                by_value[i:j] = np.sort(by_value[i:j])
+            else:
+                _radix_ids(by_value[i:j], lo, hi)
         i = j
     end = np.zeros(k + 1, dtype=np.int64)
     for f in range(m):

@@ -117,10 +117,10 @@ def _segment_intake(taken: Intake, config: SegmentConfig, progress: Progress) ->
     roof_plane = roof_of_segment[segment]
     # per-segment curvature: area-weighted region values carried through merging
     kept_areas = denoised.face_areas
-    merged_value = np.zeros((len(order), 2))
-    w = np.zeros(len(order))
-    np.add.at(merged_value, kept_label, face_value * kept_areas[:, None])
-    np.add.at(w, kept_label, kept_areas)
+    weighted = face_value * kept_areas[:, None]
+    merged_value = np.stack([np.bincount(kept_label, weights=weighted[:, d], minlength=len(order)) for d in range(2)],
+                            axis=1)
+    w = np.bincount(kept_label, weights=kept_areas, minlength=len(order))
     merged_value /= np.maximum(w, 1e-300)[:, None]
     counts = np.bincount(segment, minlength=len(order))
     progress.done(f"({len(roofs.planes)} roof planes, {roofs.building['roof_type']}, {len(roofs.objects)} roof objects)")
