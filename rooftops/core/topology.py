@@ -42,15 +42,26 @@ def slot_edges(faces: np.ndarray) -> np.ndarray:
 
 def topology(faces: np.ndarray) -> Topology:
     """The edge topology of faces (m, 3): the edges in order of their (low, high) vertex
-    pair, each face's edges, and the faces on each edge.  One compiled pass: the
+    pair, each face's edges, and the faces on each edge.  Compiled passes: the
     half-edges bucketed by their low vertex (a counting sort), each bucket sorted by the
     high vertex (a stable insertion sort: the order of a stable sort of the pair keys),
     the runs of equal pairs numbered as edges."""
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    n = int(faces.max()) + 1 if len(faces) else 0
-    edges, face_edges, count, edge_faces, neighbour = _edge_table(faces, n)
+    m = len(faces)
+    n = int(faces.max()) + 1 if m else 0
+    lo, hi = _half_edges(faces)
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(lo, minlength=n), out=start[1:])
+    order = _bucket(lo, hi, start)
+    new = _run_starts(order, lo, hi)
+    first = np.flatnonzero(new)
+    inverse = np.empty(3 * m, dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    edges, count, edge_faces = _edge_arrays(order, first, lo, hi)
+    face_edges = inverse.reshape(m, 3)
+    neighbour = _neighbours(face_edges, count, edge_faces)
     # int32 where every index fits (half the memory: the topology is kept while a mesh lives)
-    index = np.int32 if max(n, 3 * len(faces)) < 2**31 else np.int64
+    index = np.int32 if max(n, 3 * m) < 2**31 else np.int64
     return Topology(*(x.astype(index, copy=False) for x in (edges, face_edges, count, edge_faces, neighbour)))
 
 
@@ -58,29 +69,29 @@ def topology(faces: np.ndarray) -> Topology:
 _INSERTION_MAX = 32
 
 
-@numba.njit(cache=True, nogil=True)
-def _edge_table(faces, n):
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _half_edges(faces):
+    """(3m,) low and high vertex of half-edge h = 3 face + slot."""
     m = len(faces)
-    h = 3 * m
-    lo = np.empty(h, dtype=np.int64)
-    hi = np.empty(h, dtype=np.int64)
-    start = np.zeros(n + 1, dtype=np.int64)
-    for f in range(m):
+    lo = np.empty(3 * m, dtype=np.int64)
+    hi = np.empty(3 * m, dtype=np.int64)
+    for f in numba.prange(m):
         for k in range(3):
             a, b = faces[f, (k + 1) % 3], faces[f, (k + 2) % 3]
-            if a > b:
-                a, b = b, a
-            lo[3 * f + k] = a
-            hi[3 * f + k] = b
-            start[a + 1] += 1
-    for v in range(n):
-        start[v + 1] += start[v]
+            lo[3 * f + k] = min(a, b)
+            hi[3 * f + k] = max(a, b)
+    return lo, hi
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _bucket(lo, hi, start):
+    """The half-edges in the order of a stable sort of their (lo, hi) pairs."""
     fill = start[:-1].copy()
-    order = np.empty(h, dtype=np.int64)
-    for i in range(h):
+    order = np.empty(len(lo), dtype=np.int64)
+    for i in range(len(lo)):
         order[fill[lo[i]]] = i
         fill[lo[i]] += 1
-    for v in range(n):
+    for v in numba.prange(len(start) - 1):
         a, b = start[v], start[v + 1]
         if b - a > _INSERTION_MAX:
             run = order[a:b].copy()
@@ -94,21 +105,24 @@ def _edge_table(faces, n):
                 order[j + 1] = order[j]
                 j -= 1
             order[j + 1] = x
-    # runs of equal (lo, hi): the edges, numbered in sorted order
-    inverse = np.empty(h, dtype=np.int64)
-    first = np.empty(h, dtype=np.int64)
-    e = -1
-    for i in range(h):
-        x = order[i]
-        if i == 0 or hi[x] != hi[order[i - 1]] or lo[x] != lo[order[i - 1]]:
-            e += 1
-            first[e] = i
-        inverse[x] = e
-    ne = e + 1
+    return order
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _run_starts(order, lo, hi):
+    new = np.empty(len(order), dtype=np.bool_)
+    for i in numba.prange(len(order)):
+        new[i] = i == 0 or hi[order[i]] != hi[order[i - 1]] or lo[order[i]] != lo[order[i - 1]]
+    return new
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _edge_arrays(order, first, lo, hi):
+    ne, h = len(first), len(order)
     edges = np.empty((ne, 2), dtype=np.int64)
     count = np.empty(ne, dtype=np.int64)
     edge_faces = np.full((ne, 2), -1, dtype=np.int64)
-    for e in range(ne):
+    for e in numba.prange(ne):
         i = first[e]
         end = first[e + 1] if e + 1 < ne else h
         x = order[i]
@@ -118,15 +132,19 @@ def _edge_table(faces, n):
         if end - i == 2:
             edge_faces[e, 0] = x // 3
             edge_faces[e, 1] = order[i + 1] // 3
-    face_edges = inverse.reshape(m, 3)
-    neighbour = np.full((m, 3), -1, dtype=np.int64)
-    for f in range(m):
+    return edges, count, edge_faces
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _neighbours(face_edges, count, edge_faces):
+    neighbour = np.full(face_edges.shape, -1, dtype=np.int64)
+    for f in numba.prange(len(face_edges)):
         for k in range(3):
             e = face_edges[f, k]
             if count[e] == 2:
                 a = edge_faces[e, 0]
                 neighbour[f, k] = edge_faces[e, 1] if a == f else a
-    return edges, face_edges, count, edge_faces, neighbour
+    return neighbour
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
