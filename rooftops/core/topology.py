@@ -255,26 +255,38 @@ def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarra
     over ``perimeter_lengths`` (e,) (default ``lengths``: a footprint's perimeter
     sums horizontal edge lengths).
     """
+    label = np.asarray(label, dtype=np.int64)
     r = int(label.max()) + 1
-    ef = topo.edge_faces
-    man = topo.manifold
-    li = np.where(man, label[np.maximum(ef[:, 0], 0)], -1)
-    lj = np.where(man, label[np.maximum(ef[:, 1], 0)], -1)
-    cross = man & (li != lj)
-    perimeter = np.zeros(r)
     # border edges: mesh boundary, non-manifold, and edges between regions
-    m_faces = np.repeat(np.arange(len(topo.face_edges)), 3)
-    edge_ids = topo.face_edges.reshape(-1)
-    border = ~man[edge_ids] | cross[edge_ids]
-    np.add.at(perimeter, label[m_faces[border]], (lengths if perimeter_lengths is None else perimeter_lengths)[edge_ids[border]])
-    a, b = np.minimum(li[cross], lj[cross]), np.maximum(li[cross], lj[cross])
-    key = a * r + b
-    uniq, inv = np.unique(key, return_inverse=True)
+    key, perimeter = _borders(label, r, topo.edge_count, topo.edge_faces, topo.face_edges,
+                              np.asarray(lengths if perimeter_lengths is None else perimeter_lengths, dtype=np.float64))
+    cross = np.flatnonzero(key >= 0)
+    uniq, inv = np.unique(key[cross], return_inverse=True)
     length = np.bincount(inv, weights=lengths[cross])
     ends = topo.edges[cross]
     vsum = np.stack([np.bincount(inv, weights=vertex_value[ends, d].sum(axis=1)) for d in range(vertex_value.shape[1])], axis=1)
     vcount = np.bincount(inv) * 2.0
     return uniq // r, uniq % r, length, vsum, vcount, perimeter
+
+
+@numba.njit(cache=True, nogil=True)
+def _borders(label, r, count, edge_faces, face_edges, plen):
+    """(e,) key i r + j (i < j) of the edges between regions i and j (-1 elsewhere), and
+    the regions' perimeters (r,): their faces' border edges (boundary, non-manifold,
+    between regions), summed in half-edge order."""
+    key = np.full(len(count), -1, dtype=np.int64)
+    for e in range(len(count)):
+        if count[e] == 2:
+            li, lj = label[edge_faces[e, 0]], label[edge_faces[e, 1]]
+            if li != lj:
+                key[e] = min(li, lj) * r + max(li, lj)
+    perimeter = np.zeros(r)
+    for f in range(len(face_edges)):
+        for k in range(3):
+            e = face_edges[f, k]
+            if count[e] != 2 or key[e] >= 0:
+                perimeter[label[f]] += plen[e]
+    return key, perimeter
 
 
 def face_components(neighbour: np.ndarray, group: np.ndarray, joins: np.ndarray | None = None) -> np.ndarray:
