@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from rooftops.core.order import stable_argsort
+
 
 #: a plane fit of fewer faces than this is no plane model, however well it fits
 MIN_PLANE_FACES = 6
@@ -172,62 +174,10 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
 
 
 @numba.njit(cache=True, nogil=True)
-def _radix_ids(ids, lo, hi):
-    """Sort distinct ids in lo..hi in place (an LSD radix sort by 16-bit digits of id - lo)."""
-    tmp = np.empty_like(ids)
-    count = np.empty(65537, dtype=np.int64)
-    shift = 0
-    while (hi - lo) >> shift:
-        count[:] = 0
-        for x in ids:
-            count[((x - lo) >> shift & 65535) + 1] += 1
-        for d in range(65536):
-            count[d + 1] += count[d]
-        for x in ids:
-            d = (x - lo) >> shift & 65535
-            tmp[count[d]] = x
-            count[d] += 1
-        ids[:] = tmp
-        shift += 16
-
-
-@numba.njit(cache=True, nogil=True)
 def _weighted_median(values, weights, label, k, by_value):
     m = len(values)
-    # by_value: an (unstable) order of the values; its runs of equal values put in face
-    # order make it the stable one, and a stable counting sort by label then gives the
-    # order of np.lexsort((values, label))
-    seen = np.zeros(m, dtype=np.bool_)
-    i = 0
-    while i < m:
-        j = i + 1
-        x = values[by_value[i]]
-        while j < m and (values[by_value[j]] == x or (np.isnan(x) and np.isnan(values[by_value[j]]))):
-            j += 1
-        if 1 < j - i <= 32:  # a short run: an insertion sort
-            for p in range(i + 1, j):
-                f = by_value[p]
-                q = p - 1
-                while q >= i and by_value[q] > f:
-                    by_value[q + 1] = by_value[q]
-                    q -= 1
-                by_value[q + 1] = f
-        elif j - i > 32:
-            lo, hi = by_value[i:j].min(), by_value[i:j].max()
-            if hi - lo <= 8 * (j - i):  # a dense run (a plane of equal angles): read back in order
-                for p in range(i, j):
-                    seen[by_value[p]] = True
-                p = i
-                for f in range(lo, hi + 1):
-                    if seen[f]:
-                        by_value[p] = f
-                        p += 1
-                        seen[f] = False
-            elif j - i <= 4096:
-                by_value[i:j] = np.sort(by_value[i:j])
-            else:
-                _radix_ids(by_value[i:j], lo, hi)
-        i = j
+    # by_value: the stable order of the values; a stable counting sort by label then
+    # gives the order of np.lexsort((values, label))
     end = np.zeros(k + 1, dtype=np.int64)
     for f in range(m):
         end[label[f] + 1] += 1
@@ -265,9 +215,7 @@ def weighted_median(values, weights, label, k: int) -> np.ndarray:
     if len(label) and (label.min() < 0 or label.max() >= k):
         raise ValueError(f"weighted_median: labels must lie in 0..{k - 1}")
     values = np.asarray(values, dtype=np.float64)
-    # numpy's vectorised sort orders the values several times faster than a compiled merge sort
-    return _weighted_median(values, np.asarray(weights, dtype=np.float64), label, int(k),
-                            np.argsort(values, kind="quicksort"))
+    return _weighted_median(values, np.asarray(weights, dtype=np.float64), label, int(k), stable_argsort(values))
 
 
 def _mode_normals(label, n, normals, area):

@@ -22,6 +22,7 @@ import numpy as np
 
 from rooftops.config import GrowConfig
 from rooftops.core.mesh import Mesh
+from rooftops.core.order import stable_argsort
 from rooftops.core.topology import Topology
 
 
@@ -99,7 +100,7 @@ def grow_regions(
     min_cos = np.cos(np.radians(max_normal_angle_deg)) if max_normal_angle_deg > 0 else -2.0
     order = np.flatnonzero(seeds >= 0)
     if seed_score is not None:
-        order = order[np.argsort(seed_score[order], kind="stable")]
+        order = order[stable_argsort(seed_score[order])]
     label, values = _grow(nb, passable, opp_cluster, seeds, order, np.ascontiguousarray(normals, dtype=np.float64),
                           min_cos)
     values = list(values)
