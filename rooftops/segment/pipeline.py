@@ -221,7 +221,8 @@ def _regions(mesh, denoised, normals, denoised_applied: bool, config: SegmentCon
 def _region_values(enr, grown, values, centres, features):
     """(r, 2) value of each grown region: its seed's cluster centre; leftover
     components (value -1) take the mean feature of their faces' vertices."""
-    face_feature = features[enr.faces].mean(axis=1)
+    f = enr.faces  # the mean of the three corners' features (m, 2), by row gathers
+    face_feature = (features.take(f[:, 0], axis=0) + features.take(f[:, 1], axis=0) + features.take(f[:, 2], axis=0)) / 3.0
     n_faces = np.maximum(np.bincount(grown, minlength=len(values)), 1)
     mean_feature = np.stack([np.bincount(grown, weights=face_feature[:, d], minlength=len(values)) for d in range(2)], axis=1)
     mean_feature /= n_faces[:, None]

@@ -27,19 +27,26 @@ from rooftops.core.topology import Topology
 
 
 def seed_values(faces: np.ndarray, cluster: np.ndarray) -> np.ndarray:
-    """(m,) cluster value of each seed triangle, -1 for non-seeds."""
-    c = cluster[faces]
-    sharp = c < 0
-    ns = sharp.sum(axis=1)
+    """(m,) cluster value of each seed triangle, -1 for non-seeds (cluster (n,) < 0: sharp)."""
+    return _seed_values(np.ascontiguousarray(faces, dtype=np.int64), np.asarray(cluster, dtype=np.int64))
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _seed_values(faces, cluster):
     value = np.full(len(faces), -1, dtype=np.int64)
-    a = (ns == 0) & (c[:, 0] == c[:, 1]) & (c[:, 1] == c[:, 2])
-    value[a] = c[a, 0]
-    b = ns == 2
-    value[b] = c[b].max(axis=1)  # the one non-sharp value
-    one = ns == 1
-    srt = np.sort(c, axis=1)  # the -1 comes first
-    cc = one & (srt[:, 1] == srt[:, 2])
-    value[cc] = srt[cc, 1]
+    for f in numba.prange(len(faces)):
+        a, b, c = cluster[faces[f, 0]], cluster[faces[f, 1]], cluster[faces[f, 2]]
+        ns = (a < 0) + (b < 0) + (c < 0)
+        if ns == 0:
+            if a == b and b == c:
+                value[f] = a
+        elif ns == 2:
+            value[f] = max(a, max(b, c))  # the one non-sharp value
+        elif ns == 1:
+            # the two non-sharp values agree
+            x, y = (b, c) if a < 0 else ((a, c) if b < 0 else (a, b))
+            if x == y:
+                value[f] = x
     return value
 
 
