@@ -33,7 +33,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from rooftops.core.topology import vertex_adjacency
+from rooftops.core.topology import vertex_neighbours
 
 #: a walk takes at most this many edges from its start (a ball of a few median edges
 #: is crossed in a handful; the limit only bounds walks along slivers)
@@ -188,7 +188,7 @@ class GeodesicBalls:
         self.label = np.lexsort(cell.T[::-1]) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)
-        graph = vertex_adjacency(self.rank[np.asarray(edges, dtype=np.int64)].reshape(-1, 2), n)
+        indptr, indices = vertex_neighbours(self.rank[np.asarray(edges, dtype=np.int64)].reshape(-1, 2), n)
         cell = cell[self.label]
         dims = cell.max(axis=0) + 1 if n else np.ones(3, dtype=np.int64)
         key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
@@ -196,7 +196,7 @@ class GeodesicBalls:
         sheet32 = np.zeros((0, 3), dtype=np.float32) if sheet is None else \
             np.ascontiguousarray(np.asarray(sheet)[self.label], dtype=np.float32)
         self.n = n
-        self.g = (graph.indptr.astype(np.int64), graph.indices.astype(np.int64), np.ascontiguousarray(v[self.label]),
+        self.g = (indptr, indices, np.ascontiguousarray(v[self.label]),
                   float(radius) ** 2, int(steps), bool(ring), sheet32, np.ascontiguousarray(key[first]),
                   np.r_[first, n].astype(np.int64), np.ascontiguousarray(cell), dims.astype(np.int64))
 

@@ -204,13 +204,56 @@ def vertex_face_matrix(faces: np.ndarray, n_vertices: int, weights: np.ndarray |
     return sp.csr_matrix((data, (faces.reshape(-1), np.repeat(np.arange(m), 3))), shape=(n_vertices, m))
 
 
+def vertex_neighbours(edges: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """The neighbours of each vertex along (e, 2) edges as CSR arrays, indptr (n + 1,)
+    and indices (nnz,) int64, each row's columns sorted, no duplicates (one compiled
+    counting sort: the pattern of :func:`vertex_adjacency`)."""
+    return _adjacency(np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2), int(n_vertices))
+
+
 def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> sp.csr_matrix:
-    """Symmetric boolean (n, n) vertex adjacency from (e, 2) edges."""
-    e = len(edges)
-    data = np.ones(2 * e, dtype=bool)
-    rows = np.concatenate([edges[:, 0], edges[:, 1]])
-    cols = np.concatenate([edges[:, 1], edges[:, 0]])
-    return sp.csr_matrix((data, (rows, cols)), shape=(n_vertices, n_vertices))
+    """Symmetric boolean (n, n) vertex adjacency from (e, 2) edges (canonical CSR)."""
+    indptr, indices = vertex_neighbours(edges, n_vertices)
+    return sp.csr_matrix((np.ones(len(indices), dtype=bool), indices, indptr), shape=(n_vertices, n_vertices))
+
+
+@numba.njit(cache=True, nogil=True)
+def _adjacency(edges, n):
+    start = np.zeros(n + 1, dtype=np.int64)
+    for e in range(len(edges)):
+        start[edges[e, 0] + 1] += 1
+        start[edges[e, 1] + 1] += 1
+    for v in range(n):
+        start[v + 1] += start[v]
+    fill = start[:-1].copy()
+    cols = np.empty(start[n], dtype=np.int64)
+    for e in range(len(edges)):
+        a, b = edges[e, 0], edges[e, 1]
+        cols[fill[a]] = b
+        fill[a] += 1
+        cols[fill[b]] = a
+        fill[b] += 1
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    out = 0
+    for v in range(n):
+        a, b = start[v], start[v + 1]
+        row = cols[a:b]
+        if b - a > 32:
+            row[:] = np.sort(row)
+        else:
+            for i in range(1, b - a):
+                x = row[i]
+                j = i - 1
+                while j >= 0 and row[j] > x:
+                    row[j + 1] = row[j]
+                    j -= 1
+                row[j + 1] = x
+        for i in range(b - a):
+            if i == 0 or row[i] != row[i - 1]:
+                cols[out] = row[i]
+                out += 1
+        indptr[v + 1] = out
+    return indptr, cols[:out].copy()
 
 
 def dihedral_angles(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray, topo: Topology) -> np.ndarray:
