@@ -592,8 +592,11 @@ def plan(args) -> tuple[list[dict], list[dict], dict]:
 
 def run_all(tasks: list[dict], jobs: int, done=None) -> list[dict]:
     """Records of the tasks, in their order; ``done(records so far)`` after each one finishes."""
+    from rooftops.core.heap import keep_freed_memory
+
     out = [None] * len(tasks)
     if jobs <= 1:
+        keep_freed_memory()  # as ``rooftops segment`` does; every method's runs share the setting
         for i, t in enumerate(tasks):
             out[i] = run_mesh(t)
             if done:
@@ -601,7 +604,7 @@ def run_all(tasks: list[dict], jobs: int, done=None) -> list[dict]:
         return out
     # biggest first, so that the last task is not the longest
     order = sorted(range(len(tasks)), key=lambda i: -tasks[i]["cost"])
-    with ProcessPoolExecutor(jobs, mp_context=get_context("spawn")) as pool:
+    with ProcessPoolExecutor(jobs, mp_context=get_context("spawn"), initializer=keep_freed_memory) as pool:
         futures = {pool.submit(run_mesh, tasks[i]): i for i in order}
         for fut in as_completed(futures):
             out[futures[fut]] = fut.result()

@@ -61,8 +61,11 @@ def segment_file(path: str) -> dict:
     """Segment the mesh of an ``.npz`` (vertices, faces) with the defaults: seconds, peak RSS."""
     import numpy as np
 
+    from rooftops.core.heap import keep_freed_memory
     from rooftops.core.progress import Progress
     from rooftops.segment.pipeline import segment_mesh
+
+    keep_freed_memory()  # as ``rooftops segment`` does
 
     with np.load(path) as data:
         vertices, faces = data["vertices"], data["faces"]

@@ -473,8 +473,11 @@ def main(argv=None) -> int:
     from rooftops.synth.citymodel import CityModelError
     from rooftops.tiles.split import TileError
 
+    from rooftops.core.heap import keep_freed_memory
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    keep_freed_memory()
     # SIGTERM (timeout, SLURM) unwinds like Ctrl-C: the temporary outputs are removed on the way out
     previous = signal.getsignal(signal.SIGTERM)
     _arm()

@@ -74,7 +74,7 @@ def test_boundaries_and_perimeters():
 def test_plane_fit_from_moments_is_exact():
     v, f, label = strips(bend_deg=30)
     normals, areas = face_normals(v, f)
-    m = Moments.of_faces(v[f], areas).reduce(label, label.max() + 1)
+    m = Moments.of_faces(v, f, areas).reduce(label, label.max() + 1)
     n, mu, rms = plane_fit(m.area, m.first, m.second)
     assert np.allclose(rms[:2], 0, atol=1e-7)
     assert np.allclose(np.abs(n[-1]), np.abs(normals[label == 5][0]), atol=1e-9)
@@ -104,11 +104,11 @@ def test_normal_error_of_a_plane_fit():
 
     v, f, _ = grid(11)  # a 10 x 10 m square of 200 faces
     _, areas = face_normals(v, f)
-    m = Moments.of_faces(v[f], areas).reduce(np.zeros(len(f), dtype=int), 1)
+    m = Moments.of_faces(v, f, areas).reduce(np.zeros(len(f), dtype=int), 1)
     error = normal_error_deg(m.area, m.first, m.second, len(f), 0.1)
     assert np.isclose(error[0], np.degrees(np.arctan(0.1 / np.sqrt(200 * 100 / 12))), rtol=0.02)
     strip = np.flatnonzero(v[f].mean(axis=1)[:, 1] < 1)  # the 1 m wide strip along one side: 20 faces
-    ms = Moments.of_faces(v[f[strip]], areas[strip]).reduce(np.zeros(len(strip), dtype=int), 1)
+    ms = Moments.of_faces(v, f[strip], areas[strip]).reduce(np.zeros(len(strip), dtype=int), 1)
     assert normal_error_deg(ms.area, ms.first, ms.second, len(strip), 0.1)[0] > 3 * error[0]
     assert normal_error_deg(m.area, m.first, m.second, len(f), 0.3)[0] > 2.9 * error[0]
 

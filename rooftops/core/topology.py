@@ -1,4 +1,4 @@
-"""Edge topology of a triangle mesh as flat arrays (trimesh-style, vectorised).
+"""Edge topology and per-face geometry of a triangle mesh as flat arrays, by compiled passes (numba).
 
 Edge slot k of face f is the edge opposite corner k, i.e. the edge between
 corners (k+1) % 3 and (k+2) % 3.
