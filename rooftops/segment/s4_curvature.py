@@ -217,20 +217,19 @@ def principal(tensor: np.ndarray, vnormal: np.ndarray):
     return _principal(np.ascontiguousarray(tensor, dtype=np.float64), np.ascontiguousarray(vnormal, dtype=np.float64))
 
 
-@numba.njit(cache=True, nogil=True)
-def _cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-
-
-@numba.njit(cache=True, nogil=True)
-def _form(x, t, y):
-    """xᵀ T y, summed row by row (the order of np.einsum("ni,nij,nj->n"))."""
+@numba.njit(cache=True, nogil=True, inline="always")
+def _form(x0, x1, x2, t00, t01, t02, t11, t12, t22, y0, y1, y2):
+    """xᵀ T y for a symmetric T, summed row by row (the order of np.einsum("ni,nij,nj->n"))."""
     s = 0.0
-    for i in range(3):
-        for j in range(3):
-            s += (x[i] * t[i, j]) * y[j]
+    s += (x0 * t00) * y0
+    s += (x0 * t01) * y1
+    s += (x0 * t02) * y2
+    s += (x1 * t01) * y0
+    s += (x1 * t11) * y1
+    s += (x1 * t12) * y2
+    s += (x2 * t02) * y0
+    s += (x2 * t12) * y1
+    s += (x2 * t22) * y2
     return s
 
 
@@ -240,30 +239,36 @@ def _principal(t6, vnormal):
     k_min, k_max = np.empty(n), np.empty(n)
     d_min, d_max = np.empty((n, 3)), np.empty((n, 3))
     for v in numba.prange(n):
-        normal = vnormal[v]
-        t = np.empty((3, 3))
-        t[0, 0], t[0, 1], t[0, 2], t[1, 1], t[1, 2], t[2, 2] = t6[v, 0], t6[v, 1], t6[v, 2], t6[v, 3], t6[v, 4], t6[v, 5]
-        t[1, 0], t[2, 0], t[2, 1] = t[0, 1], t[0, 2], t[1, 2]
-        # a tangent basis e1, e2 of the plane normal to the vertex normal
-        helper = np.zeros(3)
-        helper[0 if abs(normal[0]) < 0.9 else 1] = 1.0
-        e1, e2 = np.empty(3), np.empty(3)
-        _cross(normal, helper, e1)
-        norm = np.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
-        for d in range(3):
-            e1[d] /= norm
-        _cross(normal, e1, e2)
-        a, b, c = _form(e1, t, e1), _form(e1, t, e2), _form(e2, t, e2)
+        n0, n1, n2 = vnormal[v, 0], vnormal[v, 1], vnormal[v, 2]
+        t00, t01, t02, t11, t12, t22 = t6[v, 0], t6[v, 1], t6[v, 2], t6[v, 3], t6[v, 4], t6[v, 5]
+        # a tangent basis e1, e2 of the plane normal to the vertex normal: e1 = n x helper
+        h0, h1 = (1.0, 0.0) if abs(n0) < 0.9 else (0.0, 1.0)
+        a0 = n1 * 0.0 - n2 * h1
+        a1 = n2 * h0 - n0 * 0.0
+        a2 = n0 * h1 - n1 * h0
+        norm = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        a0, a1, a2 = a0 / norm, a1 / norm, a2 / norm
+        b0 = n1 * a2 - n2 * a1
+        b1 = n2 * a0 - n0 * a2
+        b2 = n0 * a1 - n1 * a0
+        a = _form(a0, a1, a2, t00, t01, t02, t11, t12, t22, a0, a1, a2)
+        b = _form(a0, a1, a2, t00, t01, t02, t11, t12, t22, b0, b1, b2)
+        c = _form(b0, b1, b2, t00, t01, t02, t11, t12, t22, b0, b1, b2)
         mean, half = 0.5 * (a + c), np.sqrt(0.25 * (a - c) ** 2 + b * b)
         l1, l2 = mean + half, mean - half
         # eigenvector of l1 at angle phi in the (e1, e2) basis
         phi = 0.5 * np.arctan2(2.0 * b, a - c)
-        v1, v2 = np.empty(3), np.empty(3)
-        for d in range(3):
-            v1[d] = np.cos(phi) * e1[d] + np.sin(phi) * e2[d]
-        _cross(normal, v1, v2)
-        big1 = abs(l1) >= abs(l2)
-        k_max[v], k_min[v] = (l1, l2) if big1 else (l2, l1)
-        for d in range(3):  # d_min: the eigenvector of the larger |eigenvalue|
-            d_min[v, d], d_max[v, d] = (v1[d], v2[d]) if big1 else (v2[d], v1[d])
+        cp, sp_ = np.cos(phi), np.sin(phi)
+        v0, v1, v2 = cp * a0 + sp_ * b0, cp * a1 + sp_ * b1, cp * a2 + sp_ * b2
+        w0 = n1 * v2 - n2 * v1
+        w1 = n2 * v0 - n0 * v2
+        w2 = n0 * v1 - n1 * v0
+        if abs(l1) >= abs(l2):  # d_min: the eigenvector of the larger |eigenvalue|
+            k_max[v], k_min[v] = l1, l2
+            d_min[v, 0], d_min[v, 1], d_min[v, 2] = v0, v1, v2
+            d_max[v, 0], d_max[v, 1], d_max[v, 2] = w0, w1, w2
+        else:
+            k_max[v], k_min[v] = l2, l1
+            d_min[v, 0], d_min[v, 1], d_min[v, 2] = w0, w1, w2
+            d_max[v, 0], d_max[v, 1], d_max[v, 2] = v0, v1, v2
     return k_min, k_max, d_min, d_max
