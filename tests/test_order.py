@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rooftops.core.order import stable_argsort
+from rooftops.core.order import lexsort_rows, stable_argsort
 
 
 def _cases():
@@ -33,3 +33,27 @@ def test_same_order_as_numpys_stable_sort(name, values):
 def test_refuses_arrays_of_more_than_one_axis():
     with pytest.raises(ValueError, match=r"\(m,\)"):
         stable_argsort(np.zeros((3, 2)))
+
+
+def _rows():
+    rng = np.random.default_rng(2)
+    yield "wide signed", rng.integers(-10**12, 10**12, (20_000, 3))
+    yield "extreme", rng.integers(-2**62, 2**62, (2_000, 3))
+    yield "few values", rng.integers(0, 5, (20_000, 3))
+    yield "dense first column, short buckets", np.sort(rng.integers(0, 8_000, (20_000, 3)), axis=1)
+    yield "dense first column, long buckets", np.c_[rng.integers(0, 10, (20_000, 1)), rng.integers(-5, 5, (20_000, 2))]
+    yield "one column", rng.integers(0, 1000, (5_000, 1))
+    yield "all equal", np.zeros((50, 3), dtype=np.int64)
+    yield "empty", np.zeros((0, 3), dtype=np.int64)
+
+
+@pytest.mark.parametrize("name,rows", list(_rows()), ids=[c[0] for c in _rows()])
+def test_lexsort_rows_matches_numpys_lexsort(name, rows):
+    order = lexsort_rows(rows)
+    assert order.dtype == np.int64
+    assert np.array_equal(order, np.lexsort(rows.T[::-1]))
+
+
+def test_lexsort_rows_refuses_floats():
+    with pytest.raises(ValueError, match="integer"):
+        lexsort_rows(np.zeros((3, 2)))

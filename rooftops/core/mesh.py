@@ -26,6 +26,7 @@ from rooftops.core.errors import (  # MeshError: defined there, imported from he
     check_input_file,
     rounding_step,
 )
+from rooftops.core.order import lexsort_rows
 from rooftops.core.topology import Topology, face_centres, face_normals, topology, vertex_face_matrix
 
 
@@ -311,7 +312,7 @@ def read_georeferenced_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray, o
 def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """First index of each distinct row of (n, k) ``a`` (in sorted row order)
     and the inverse map (n,) — ``np.unique(axis=0)`` by lexsort, much faster."""
-    order = np.lexsort(a.T[::-1])
+    order = lexsort_rows(a) if np.issubdtype(a.dtype, np.integer) else np.lexsort(a.T[::-1])
     s = a[order]
     new = np.ones(len(a), dtype=bool)
     new[1:] = np.any(s[1:] != s[:-1], axis=1)

@@ -1,8 +1,10 @@
 """Stable orderings of large arrays.
 
-numpy's stable sort of float64 is a merge sort, several times slower than its
-vectorised quicksort; :func:`stable_argsort` gives the stable order from the
-quicksort's, its runs of equal values put in index order by one compiled pass.
+numpy's stable sorts are merge sorts (``np.lexsort``: one per column), several
+times slower than its vectorised quicksort.  :func:`stable_argsort` gives the
+stable order of values from the quicksort's, its runs of equal values put in
+index order by one compiled pass; :func:`lexsort_rows` sorts integer rows by
+counting and radix passes, linear in their number.
 """
 
 from __future__ import annotations
@@ -80,3 +82,98 @@ def _radix_ids(ids, lo, hi):
             count[d] += 1
         ids[:] = tmp
         shift += 16
+
+
+def lexsort_rows(a: np.ndarray) -> np.ndarray:
+    """(n,) int64, the order of ``np.lexsort(a.T[::-1])`` for integer rows a (n, k): by the
+    first column, ties by the next, the rest in row order.  An LSD radix sort (16-bit
+    digits of each column's offset from its minimum), linear in n."""
+    a = np.asarray(a)
+    if a.ndim != 2 or not np.issubdtype(a.dtype, np.integer):
+        raise ValueError(f"lexsort_rows: rows must be an (n, k) integer array, got {a.dtype} {a.shape}")
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    if len(a) == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo = a.min(axis=0)
+    span = (a.max(axis=0) - lo).astype(np.uint64)  # int64 differences fit uint64
+    if a.shape[1] > 1 and span[0] < 4 * len(a):  # a dense first column (vertex ids): bucket by it
+        return _bucket_rows(a, lo[0], int(span[0]))
+    return _lexsort_rows(a, lo, span)
+
+
+@numba.njit(cache=True, nogil=True)
+def _bucket_rows(a, lo0, span0):
+    """A counting sort by the first column, then each bucket by the others: insertion
+    (short buckets) or :func:`_lexsort_rows` (long ones), both stable."""
+    n, k = a.shape
+    start = np.zeros(span0 + 2, dtype=np.int64)
+    for i in range(n):
+        start[a[i, 0] - lo0 + 1] += 1
+    for b in range(span0 + 1):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        b = a[i, 0] - lo0
+        order[fill[b]] = i
+        fill[b] += 1
+    for b in range(span0 + 1):
+        s, e = start[b], start[b + 1]
+        if e - s > 64:
+            rest = np.empty((e - s, k - 1), dtype=np.int64)
+            for i in range(e - s):
+                rest[i] = a[order[s + i], 1:]
+            rlo = np.empty(k - 1, dtype=np.int64)
+            rspan = np.empty(k - 1, dtype=np.uint64)
+            for c in range(k - 1):
+                rlo[c] = rest[:, c].min()
+                rspan[c] = np.uint64(rest[:, c].max() - rlo[c])
+            sub = _lexsort_rows(rest, rlo, rspan)
+            order[s:e] = order[s:e][sub]
+            continue
+        for i in range(s + 1, e):
+            x = order[i]
+            j = i - 1
+            while j >= s:
+                y = order[j]
+                greater = False
+                for c in range(1, k):  # row y after row x in the other columns?
+                    if a[y, c] != a[x, c]:
+                        greater = a[y, c] > a[x, c]
+                        break
+                if not greater:
+                    break
+                order[j + 1] = y
+                j -= 1
+            order[j + 1] = x
+    return order
+
+
+@numba.njit(cache=True, nogil=True)
+def _lexsort_rows(a, lo, span):
+    n, k = a.shape
+    order = np.arange(n)
+    keys = np.empty(n, dtype=np.uint64)
+    tmp_order = np.empty(n, dtype=np.int64)
+    tmp_keys = np.empty(n, dtype=np.uint64)
+    count = np.empty(65537, dtype=np.int64)
+    for c in range(k - 1, -1, -1):  # least significant column first
+        for i in range(n):
+            keys[i] = np.uint64(a[order[i], c] - lo[c])
+        shift = np.uint64(0)
+        while shift < 64 and (span[c] >> shift) > 0:
+            count[:] = 0
+            for i in range(n):
+                count[((keys[i] >> shift) & np.uint64(65535)) + 1] += 1
+            if count.max() < n:  # a digit every row shares sorts nothing
+                for d in range(65536):
+                    count[d + 1] += count[d]
+                for i in range(n):
+                    d = (keys[i] >> shift) & np.uint64(65535)
+                    tmp_order[count[d]] = order[i]
+                    tmp_keys[count[d]] = keys[i]
+                    count[d] += 1
+                order, tmp_order = tmp_order, order
+                keys, tmp_keys = tmp_keys, keys
+            shift += np.uint64(16)
+    return order

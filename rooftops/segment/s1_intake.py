@@ -14,6 +14,7 @@ import numpy as np
 from rooftops.config import IntakeConfig
 from rooftops.core.georef import Georeference
 from rooftops.core.mesh import Mesh, MeshError, face_areas, median_edge_length, unique_rows
+from rooftops.core.order import lexsort_rows
 
 
 @dataclass(frozen=True)
@@ -104,12 +105,7 @@ def intake(
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
     degenerate = repeated | (face_areas(new_vertices, f) <= config.min_face_area * scale**2)
     sorted_f = np.sort(f, axis=1)
-    nv = len(new_vertices)
-    pair = sorted_f[:, 0] * nv + sorted_f[:, 1]
-    if nv < 2_000_000:  # one int64 key per vertex triple
-        order = np.argsort(pair * nv + sorted_f[:, 2], kind="stable")
-    else:
-        order = np.lexsort((sorted_f[:, 2], pair))
+    order = lexsort_rows(sorted_f)  # the faces by vertex triple, ties in face order
     s = sorted_f[order]
     new_group = np.ones(len(f), dtype=bool)
     new_group[1:] = np.any(s[1:] != s[:-1], axis=1)
