@@ -28,6 +28,18 @@ def stable_argsort(values: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def insertion_sort(a, lo, hi):
+    """Sort a[lo:hi] in place, ascending (stable): for the few dozen items of a bucket."""
+    for i in range(lo + 1, hi):
+        x = a[i]
+        j = i - 1
+        while j >= lo and a[j] > x:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = x
+
+
+@numba.njit(cache=True, nogil=True)
 def _ties_in_order(values, by_value):
     """Put each run of equal values of the order ``by_value`` (m,) in index order, in place."""
     m = len(values)
@@ -38,14 +50,8 @@ def _ties_in_order(values, by_value):
         x = values[by_value[i]]
         while j < m and (values[by_value[j]] == x or (np.isnan(x) and np.isnan(values[by_value[j]]))):
             j += 1
-        if 1 < j - i <= 32:  # a short run: an insertion sort
-            for p in range(i + 1, j):
-                f = by_value[p]
-                q = p - 1
-                while q >= i and by_value[q] > f:
-                    by_value[q + 1] = by_value[q]
-                    q -= 1
-                by_value[q + 1] = f
+        if 1 < j - i <= 32:  # a short run
+            insertion_sort(by_value, i, j)
         elif j - i > 32:
             lo, hi = by_value[i:j].min(), by_value[i:j].max()
             if hi - lo <= 8 * (j - i):  # a dense run (a plane of equal angles): read back in order

@@ -12,6 +12,8 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from rooftops.core.order import insertion_sort
+
 
 @dataclass(frozen=True)
 class Topology:
@@ -241,13 +243,7 @@ def _adjacency(edges, n):
         if b - a > 32:
             row[:] = np.sort(row)
         else:
-            for i in range(1, b - a):
-                x = row[i]
-                j = i - 1
-                while j >= 0 and row[j] > x:
-                    row[j + 1] = row[j]
-                    j -= 1
-                row[j + 1] = x
+            insertion_sort(row, 0, b - a)
         for i in range(b - a):
             if i == 0 or row[i] != row[i - 1]:
                 cols[out] = row[i]

@@ -21,6 +21,7 @@ import numpy as np
 from rooftops.config import DenoiseConfig
 from rooftops.core.geodesic import GeodesicBalls
 from rooftops.core.mesh import Mesh
+from rooftops.core.order import insertion_sort
 from rooftops.core.topology import dihedral_angles, face_centres
 
 
@@ -192,13 +193,7 @@ def _pattern(faces, vstart, vfaces, nb, indptr, indices):
                     for p in range(vstart[v], vstart[v + 1]):
                         buf[k] = vfaces[p]
                         k += 1
-            for i in range(1, k):  # insertion sort: a few dozen faces
-                x = buf[i]
-                j = i - 1
-                while j >= 0 and buf[j] > x:
-                    buf[j + 1] = buf[j]
-                    j -= 1
-                buf[j + 1] = x
+            insertion_sort(buf, 0, k)  # a few dozen faces
             u = 0
             for i in range(k):
                 if i == 0 or buf[i] != buf[i - 1]:
