@@ -1,6 +1,6 @@
 import numpy as np
 
-from rooftops.core.topology import cross3, dihedral_angles, face_normals, topology
+from rooftops.core.topology import dihedral_angles, face_normals, topology
 
 
 def roof():
@@ -45,10 +45,14 @@ def test_dihedral_sign_convex_ridge_and_concave_valley():
     assert np.allclose(beta[t.manifold & (np.abs(beta) < 1)], 0, atol=1e-6)
 
 
-def test_cross3_matches_numpy():
+def test_face_normals_are_numpys_cross_products():
     rng = np.random.default_rng(0)
-    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
-    assert np.allclose(cross3(a, b), np.cross(a, b))
+    v = rng.normal(size=(60, 3))
+    f = rng.permutation(60).reshape(20, 3)
+    normals, areas = face_normals(v, f)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    assert np.allclose(normals * (2 * areas)[:, None], cross)
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
 
 
 def test_index_arrays_are_int32_and_index_like_int64():

@@ -149,15 +149,6 @@ def _neighbours(face_edges, count, edge_faces):
     return neighbour
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (k, 3) arrays (several times faster than np.cross)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
 def face_centres(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Centroids (m, 3) of the faces (the same floats as ``vertices[faces].mean(axis=1)``)."""
     return _face_centres(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
