@@ -1,5 +1,7 @@
 import numpy as np
+import pytest
 
+from rooftops.core.mesh import Mesh
 from rooftops.core.topology import dihedral_angles, face_normals, topology
 
 
@@ -64,3 +66,21 @@ def test_index_arrays_are_int32_and_index_like_int64():
     # gathers through them give the faces and edges the geometry expects
     assert np.array_equal(f[t.edge_faces[t.edge_count == 2]].shape, (3, 2, 3))
     assert set(map(tuple, t.edges[t.face_edges[0]].tolist())) == {(0, 1), (1, 2), (0, 2)}
+
+
+@pytest.mark.parametrize("share", [0.0, 0.3, 1.0])
+def test_split_topology_is_the_topology_of_the_split_faces(share):
+    from rooftops.core.topology import split_topology
+    from rooftops.segment.s3_sharp import enrich
+    from rooftops.synth.buildings import building_mesh
+
+    b = building_mesh("dormer", target_faces=6000, seed=0)
+    mesh = Mesh(b.vertices, b.faces)
+    sharp = np.random.default_rng(1).random(len(mesh.vertices)) < share ** (1 / 3)
+    split = np.flatnonzero(sharp[mesh.faces].all(axis=1))
+    faces = enrich(mesh, sharp).faces
+    want = topology(faces)
+    got = split_topology(mesh.topology, mesh.faces, split, len(mesh.vertices))
+    for name in ("edges", "face_edges", "edge_count", "edge_faces", "neighbour"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
+        assert getattr(got, name).dtype == getattr(want, name).dtype, name

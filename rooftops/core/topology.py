@@ -149,6 +149,97 @@ def _neighbours(face_edges, count, edge_faces):
     return neighbour
 
 
+def split_topology(topo: Topology, faces: np.ndarray, split: np.ndarray, n_vertices: int) -> Topology:
+    """The topology of faces (m, 3) after the faces ``split`` (s,) are split at new centre
+    vertices n_vertices + j (1 -> 3: face split[j] = (a, b, c) becomes (a, b, C), and
+    (b, c, C), (c, a, C) are appended at m + j and m + s + j), from the topology of the
+    faces before: the same arrays as :func:`topology` of the split faces, without its
+    sort (the new edges (v, C) sort after v's old ones, the old edges keep their order)."""
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    split = np.asarray(split, dtype=np.int64)
+    edges, face_edges, count, edge_faces = _split_edges(
+        faces, split, int(n_vertices), topo.edges.astype(np.int64), topo.face_edges.astype(np.int64),
+        topo.edge_count.astype(np.int64), topo.edge_faces.astype(np.int64))
+    neighbour = _neighbours(face_edges, count, edge_faces)
+    n = int(n_vertices) + len(split)
+    index = np.int32 if max(n, 3 * len(face_edges)) < 2**31 else np.int64
+    return Topology(*(x.astype(index, copy=False) for x in (edges, face_edges, count, edge_faces, neighbour)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _split_edges(faces, split, n, edges, face_edges, count, edge_faces):
+    m, s, e = len(faces), len(split), len(edges)
+    # new edges per vertex (one per split face on it), and where each bucket's edges start
+    new = np.zeros(n + 1, dtype=np.int64)
+    for j in range(s):
+        for k in range(3):
+            new[faces[split[j], k] + 1] += 1
+    for v in range(n):
+        new[v + 1] += new[v]
+    # old edge i -> i + (new edges in the buckets before its low vertex's); bucket v's new
+    # edges follow its old ones: they start after the old edges up to v and the new before v
+    old = np.empty(e, dtype=np.int64)
+    upto = np.zeros(n + 1, dtype=np.int64)  # old edges in the buckets up to v
+    for i in range(e):
+        old[i] = i + new[edges[i, 0]]
+        upto[edges[i, 0] + 1] += 1
+    for v in range(n):
+        upto[v + 1] += upto[v]
+    fill = upto[1:] + new[:-1]
+    total = e + 3 * s
+    out_edges = np.empty((total, 2), dtype=np.int64)
+    out_count = np.empty(total, dtype=np.int64)
+    out_faces = np.full((total, 2), -1, dtype=np.int64)
+    for i in range(e):
+        out_edges[old[i]] = edges[i]
+        out_count[old[i]] = count[i]
+    # the sub-face that takes over each slot of a split face (slot 2 keeps the face)
+    host = np.full(m, -1, dtype=np.int64)
+    for j in range(s):
+        host[split[j]] = j
+    m2 = m + 2 * s
+    out_fe = np.empty((m2, 3), dtype=np.int64)
+    # new edges (v, C_j), j ascending within each bucket
+    vc = np.empty((s, 3), dtype=np.int64)  # edge of (corner k of split face j, C_j)
+    for j in range(s):
+        for k in range(3):
+            v = faces[split[j], k]
+            vc[j, k] = fill[v]
+            out_edges[fill[v], 0] = v
+            out_edges[fill[v], 1] = n + j
+            out_count[fill[v]] = 2
+            fill[v] += 1
+    for j in range(s):
+        f, g, h = split[j], m + j, m + s + j
+        a, b, c = vc[j, 0], vc[j, 1], vc[j, 2]
+        out_faces[a, 0], out_faces[a, 1] = f, h  # (a, C): faces (a, b, C) and (c, a, C)
+        out_faces[b, 0], out_faces[b, 1] = f, g  # (b, C): (a, b, C) and (b, c, C)
+        out_faces[c, 0], out_faces[c, 1] = g, h  # (c, C): (b, c, C) and (c, a, C)
+        out_fe[f, 0], out_fe[f, 1], out_fe[f, 2] = b, a, old[face_edges[f, 2]]
+        out_fe[g, 0], out_fe[g, 1], out_fe[g, 2] = c, b, old[face_edges[f, 0]]
+        out_fe[h, 0], out_fe[h, 1], out_fe[h, 2] = a, c, old[face_edges[f, 1]]
+    for f in range(m):
+        if host[f] < 0:
+            for k in range(3):
+                out_fe[f, k] = old[face_edges[f, k]]
+    # the two faces of the old manifold edges, each replaced by its sub-face, in face order
+    for i in range(e):
+        if count[i] != 2:
+            continue
+        pair = np.empty(2, dtype=np.int64)
+        for t in range(2):
+            f = edge_faces[i, t]
+            j = host[f]
+            if j >= 0:
+                k = 0
+                while face_edges[f, k] != i:
+                    k += 1
+                f = f if k == 2 else (m + j if k == 0 else m + s + j)
+            pair[t] = f
+        out_faces[old[i], 0], out_faces[old[i], 1] = min(pair[0], pair[1]), max(pair[0], pair[1])
+    return out_edges, out_fe, out_count, out_faces
+
+
 def face_centres(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Centroids (m, 3) of the faces (the same floats as ``vertices[faces].mean(axis=1)``)."""
     return _face_centres(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))

@@ -16,7 +16,7 @@ import numpy as np
 
 from rooftops.config import SharpConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import face_centres
+from rooftops.core.topology import face_centres, split_topology
 
 
 @dataclass(frozen=True)
@@ -110,8 +110,10 @@ def enrich(mesh: Mesh, sharp_vertices: np.ndarray) -> EnrichedMesh:
     new_faces[idx] = np.stack([a, b, centre], axis=1)
     extra = np.concatenate([np.stack([b, c, centre], axis=1), np.stack([c, a, centre], axis=1)])
     parent = np.concatenate([np.arange(m), idx, idx])
-    return EnrichedMesh(new_vertices, np.concatenate([new_faces, extra]), mesh.origin, mesh.rotation,
-                        scale=mesh.median_edge_length, parent=parent, n_added=len(idx))
+    out = EnrichedMesh(new_vertices, np.concatenate([new_faces, extra]), mesh.origin, mesh.rotation,
+                       scale=mesh.median_edge_length, parent=parent, n_added=len(idx))
+    out.__dict__["topology"] = split_topology(mesh.topology, faces, idx, n)  # the same arrays, without a sort
+    return out
 
 
 _enrich = enrich
