@@ -84,3 +84,16 @@ def test_split_topology_is_the_topology_of_the_split_faces(share):
     for name in ("edges", "face_edges", "edge_count", "edge_faces", "neighbour"):
         assert np.array_equal(getattr(got, name), getattr(want, name)), name
         assert getattr(got, name).dtype == getattr(want, name).dtype, name
+
+
+def test_edge_cosines_are_those_of_the_two_face_normals():
+    from rooftops.core.topology import edge_cosines
+    from rooftops.synth.buildings import building_mesh
+
+    b = building_mesh("gable", target_faces=3000, seed=0)
+    mesh = Mesh(b.vertices, b.faces)
+    topo, normals = mesh.topology, mesh.face_normals
+    cos = edge_cosines(normals, topo)
+    ef = topo.edge_faces[topo.manifold]
+    assert np.array_equal(cos[topo.manifold], np.einsum("ij,ij->i", normals[ef[:, 0]], normals[ef[:, 1]]))
+    assert np.isnan(cos[~topo.manifold]).all()

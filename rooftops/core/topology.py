@@ -334,6 +334,23 @@ def _adjacency(edges, n):
     return indptr, cols[:out].copy()
 
 
+def edge_cosines(normals: np.ndarray, topo: Topology) -> np.ndarray:
+    """(e,) cosine of the angle between the two face normals (m, 3) of each manifold edge
+    (x and z added first, then y: the order of ``np.einsum("ij,ij->i")``); NaN on boundary
+    and non-manifold edges."""
+    return _edge_cosines(np.ascontiguousarray(normals, dtype=np.float64), topo.edge_count, topo.edge_faces)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _edge_cosines(normals, count, edge_faces):
+    cos = np.full(len(count), np.nan)
+    for e in numba.prange(len(count)):
+        if count[e] == 2:
+            a, b = edge_faces[e, 0], edge_faces[e, 1]
+            cos[e] = (normals[a, 0] * normals[b, 0] + normals[a, 2] * normals[b, 2]) + normals[a, 1] * normals[b, 1]
+    return cos
+
+
 def dihedral_angles(normals: np.ndarray, vertices: np.ndarray, faces: np.ndarray, topo: Topology) -> np.ndarray:
     """Signed dihedral angle (e,) between face normals at manifold edges.
 

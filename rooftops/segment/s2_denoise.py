@@ -22,7 +22,7 @@ from rooftops.config import DenoiseConfig
 from rooftops.core.geodesic import GeodesicBalls
 from rooftops.core.mesh import Mesh
 from rooftops.core.order import insertion_sort
-from rooftops.core.topology import dihedral_angles, face_centres
+from rooftops.core.topology import dihedral_angles, edge_cosines, face_centres
 
 
 def _median_dihedral(mesh: Mesh, normals) -> float:
@@ -157,11 +157,8 @@ def _face_neighbours(mesh: Mesh, areas: np.ndarray, sigma_spatial: float) -> tup
     (indptr (m + 1,), sorted indices (nnz,)) and the spatial weights (nnz,) of the
     bilateral filter, areas_j exp(-|c_i - c_j|² / 2 sigma_spatial²) for face centres c."""
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
-    n = len(mesh.vertices)
-    # the faces of each vertex (a counting sort of the corners)
-    vstart = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(faces.reshape(-1), minlength=n), out=vstart[1:])
-    vfaces = np.argsort(faces.reshape(-1), kind="stable") // 3
+    vf = mesh.vertex_face_matrix  # the faces of each vertex (the patch normals built it)
+    vstart, vfaces = vf.indptr.astype(np.int64), vf.indices.astype(np.int64)
     counts = _pattern(faces, vstart, vfaces, mesh.topology.neighbour, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     indptr = np.zeros(len(faces) + 1, dtype=np.int64)
     np.cumsum(counts, out=indptr[1:])
@@ -281,8 +278,7 @@ def filter_normals(
                            patch_spacing_factor=patch_spacing_factor, normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal)
     scale = mesh.median_edge_length
     normals, topo = mesh.face_normals, mesh.topology
-    ef = topo.edge_faces[topo.manifold]
-    cos = np.einsum("ij,ij->i", normals.take(ef[:, 0], axis=0), normals.take(ef[:, 1], axis=0))
+    cos = edge_cosines(normals, topo)[topo.manifold]
     # median angle > threshold  <=>  more than half the edges bend more than it
     noisy = np.mean(cos < np.cos(np.radians(config.auto_threshold_deg))) > 0.5 if len(cos) else False
     med = float(np.degrees(np.arccos(np.clip(np.median(cos[:: max(1, len(cos) // 100_000)]), -1, 1)))) if len(cos) else 0.0

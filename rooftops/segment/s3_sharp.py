@@ -16,7 +16,7 @@ import numpy as np
 
 from rooftops.config import SharpConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import face_centres, split_topology
+from rooftops.core.topology import edge_cosines, face_centres, split_topology
 
 
 @dataclass(frozen=True)
@@ -36,27 +36,11 @@ def sharp_features(mesh: Mesh, *, normals: np.ndarray | None = None, angle_deg: 
     normals = mesh.face_normals if normals is None else np.asarray(normals, float)
     if normals.shape != mesh.faces.shape:
         raise ValueError(f"sharp_features: normals must be ({len(mesh.faces)}, 3), got {normals.shape}")
-    edge, vertex = _sharp(np.ascontiguousarray(normals, dtype=np.float64), topo.edges, topo.edge_count,
-                          topo.edge_faces, np.cos(np.radians(config.angle_deg)), len(mesh.vertices))
+    # boundary and non-manifold edges are sharp (their cosine is NaN)
+    edge = ~topo.manifold | (edge_cosines(normals, topo) < np.cos(np.radians(config.angle_deg)))
+    vertex = np.zeros(len(mesh.vertices), dtype=bool)
+    vertex[topo.edges[edge].reshape(-1)] = True
     return Sharp(edge, vertex)
-
-
-@numba.njit(cache=True, nogil=True)
-def _sharp(normals, edges, count, edge_faces, cos_max, n):
-    edge = np.empty(len(edges), dtype=np.bool_)
-    vertex = np.zeros(n, dtype=np.bool_)
-    for e in range(len(edges)):
-        if count[e] != 2:
-            edge[e] = True
-        else:
-            a, b = edge_faces[e, 0], edge_faces[e, 1]
-            # x and z added first, then y: the order of np.einsum's, whose cosines these were
-            cos = (normals[a, 0] * normals[b, 0] + normals[a, 2] * normals[b, 2]) + normals[a, 1] * normals[b, 1]
-            edge[e] = cos < cos_max
-        if edge[e]:
-            vertex[edges[e, 0]] = True
-            vertex[edges[e, 1]] = True
-    return edge, vertex
 
 
 @dataclass(frozen=True, eq=False)
