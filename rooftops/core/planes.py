@@ -90,19 +90,23 @@ def _face_packed(vertices, faces, areas):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
         area = areas[f]
         w = area / 12.0
-        centre = np.empty(3)
-        for d in range(3):
-            centre[d] = (vertices[a, d] + vertices[b, d] + vertices[c, d]) / 3.0
-            out[1 + d, f] = area * centre[d]
-        out[0, f] = area
-        row = 4
-        for i in range(3):
-            for j in range(i, 3):
-                out[row, f] = w * (9.0 * (centre[i] * centre[j])
-                                   + (vertices[a, i] * vertices[a, j] + vertices[b, i] * vertices[b, j]
-                                      + vertices[c, i] * vertices[c, j]))
-                row += 1
+        x = (vertices[a, 0] + vertices[b, 0] + vertices[c, 0]) / 3.0
+        y = (vertices[a, 1] + vertices[b, 1] + vertices[c, 1]) / 3.0
+        z = (vertices[a, 2] + vertices[b, 2] + vertices[c, 2]) / 3.0
+        out[0, f], out[1, f], out[2, f], out[3, f] = area, area * x, area * y, area * z
+        out[4, f] = w * (9.0 * (x * x) + _corner_products(vertices, a, b, c, 0, 0))
+        out[5, f] = w * (9.0 * (x * y) + _corner_products(vertices, a, b, c, 0, 1))
+        out[6, f] = w * (9.0 * (x * z) + _corner_products(vertices, a, b, c, 0, 2))
+        out[7, f] = w * (9.0 * (y * y) + _corner_products(vertices, a, b, c, 1, 1))
+        out[8, f] = w * (9.0 * (y * z) + _corner_products(vertices, a, b, c, 1, 2))
+        out[9, f] = w * (9.0 * (z * z) + _corner_products(vertices, a, b, c, 2, 2))
     return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _corner_products(vertices, a, b, c, i, j):
+    """a_i a_j + b_i b_j + c_i c_j for the corners a, b, c."""
+    return vertices[a, i] * vertices[a, j] + vertices[b, i] * vertices[b, j] + vertices[c, i] * vertices[c, j]
 
 
 @numba.njit(cache=True, nogil=True)
