@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from rooftops.core.order import stable_argsort
 
 
 #: a plane fit of fewer faces than this is no plane model, however well it fits
@@ -178,48 +177,117 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
 
 
 @numba.njit(cache=True, nogil=True)
-def _weighted_median(values, weights, label, k, by_value):
+def _weighted_median(values, weights, label, k):
     m = len(values)
-    # by_value: the stable order of the values; a stable counting sort by label then
-    # gives the order of np.lexsort((values, label))
+    # the faces of each label together (a counting sort by label), then a weighted
+    # quickselect in each label's own scratch
     end = np.zeros(k + 1, dtype=np.int64)
     for f in range(m):
         end[label[f] + 1] += 1
     for i in range(k):
         end[i + 1] += end[i]
-    start = end[:-1].copy()
-    fill = start.copy()
-    order = np.empty(m, dtype=np.int64)
-    for i in range(m):
-        f = by_value[i]
-        order[fill[label[f]]] = f
+    fill = end[:-1].copy()
+    val = np.empty(m)
+    wgt = np.empty(m)
+    for f in range(m):
+        p = fill[label[f]]
+        val[p] = values[f]
+        wgt[p] = weights[f]
         fill[label[f]] += 1
-    # the running sum of the weights in that order, and each label's first position
-    # where it reaches half its label's weight
-    cum = np.empty(m)
-    total = 0.0
-    for i in range(m):
-        total += weights[order[i]]
-        cum[i] = total
     out = np.zeros(k)
     for i in range(k):
-        a, b = start[i], end[i + 1]
-        if b > a:
-            base = cum[a - 1] if a > 0 else 0.0
-            at = min(np.searchsorted(cum, base + 0.5 * (cum[b - 1] - base)), b - 1)
-            out[i] = values[order[at]]
+        if end[i + 1] > end[i]:
+            out[i] = _select_half(val, wgt, end[i], end[i + 1])
     return out
 
 
+@numba.njit(cache=True, nogil=True)
+def _select_half(val, wgt, lo, hi):
+    """The smallest value v of val[lo:hi] whose values <= v hold at least half the weight
+    of wgt[lo:hi] (values finite or +inf), in expected linear time with no sort: a
+    histogram of the values over their range (n / 4 bins, at most 2048) finds the bin where the
+    running weight reaches half, that bin's values move to the front of the slice, and
+    the search goes on among them (the slices are reordered in place)."""
+    need = 0.0
+    for i in range(lo, hi):
+        need += wgt[i]
+    need *= 0.5  # the weight still to reach within val[lo:hi]
+    while True:
+        n = hi - lo
+        if n <= 32:
+            _insertion_sort_pairs(val, wgt, lo, hi)
+            run = 0.0
+            for i in range(lo, hi):
+                run += wgt[i]
+                if run >= need:
+                    return val[i]
+            return val[hi - 1]
+        vmin, vmax = np.inf, -np.inf
+        for i in range(lo, hi):
+            x = val[i]
+            if x < np.inf:
+                vmin = min(vmin, x)
+                vmax = max(vmax, x)
+        if not vmax > vmin:  # one finite value (and infinities), or none
+            finite = 0.0
+            for i in range(lo, hi):
+                if val[i] < np.inf:
+                    finite += wgt[i]
+            return vmin if vmax == vmin and finite >= need else np.inf
+        bins = min(n // 4, 2048)  # a histogram that stays in the cache
+        scale = bins / (vmax - vmin)
+        mass = np.zeros(bins + 1)  # the last bin: the infinities
+        count = np.zeros(bins + 1, dtype=np.int64)
+        for i in range(lo, hi):
+            b = _bin(val[i], vmin, scale, bins)
+            mass[b] += wgt[i]
+            count[b] += 1
+        run = 0.0
+        c = 0
+        for c in range(bins + 1):
+            if count[c] and run + mass[c] >= need:
+                break
+            run += mass[c]
+        if c == bins:
+            return np.inf
+        need -= run
+        k = lo
+        for i in range(lo, hi):
+            if _bin(val[i], vmin, scale, bins) == c:
+                val[i], val[k] = val[k], val[i]
+                wgt[i], wgt[k] = wgt[k], wgt[i]
+                k += 1
+        hi = k
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _bin(x, vmin, scale, bins):
+    return min(int((x - vmin) * scale), bins - 1) if x < np.inf else bins
+
+
+@numba.njit(cache=True, nogil=True)
+def _insertion_sort_pairs(val, wgt, lo, hi):
+    """Sort val[lo:hi] ascending in place, carrying wgt along."""
+    for i in range(lo + 1, hi):
+        x, w = val[i], wgt[i]
+        j = i - 1
+        while j >= lo and val[j] > x:
+            val[j + 1], wgt[j + 1] = val[j], wgt[j]
+            j -= 1
+        val[j + 1], wgt[j + 1] = x, w
+
+
 def weighted_median(values, weights, label, k: int) -> np.ndarray:
-    """(k,) weighted median of ``values`` (m,) per label 0..k-1 (0 for empty labels): of
-    each label's values in ascending order (ties: in face order), the first where the
-    running weight reaches half the label's weight."""
+    """(k,) weighted median of ``values`` (m,) per label 0..k-1 (0 for empty labels): the
+    smallest of each label's values whose values at or below it hold at least half the
+    label's weight (expected linear time: a weighted quickselect per label, no sort)."""
     label = np.asarray(label, dtype=np.int64)
     if len(label) and (label.min() < 0 or label.max() >= k):
         raise ValueError(f"weighted_median: labels must lie in 0..{k - 1}")
     values = np.asarray(values, dtype=np.float64)
-    return _weighted_median(values, np.asarray(weights, dtype=np.float64), label, int(k), stable_argsort(values))
+    if np.isnan(values).any():
+        raise ValueError("weighted_median: values must not be NaN")
+    return _weighted_median(values, np.asarray(weights, dtype=np.float64), label, int(k))
 
 
 def _mode_normals(label, n, normals, area):

@@ -1,0 +1,55 @@
+"""Plane models of face regions (rooftops.core.planes)."""
+
+import numpy as np
+import pytest
+
+from rooftops.core.planes import weighted_median
+
+
+def _by_sorting(values, weights, label, k):
+    """The weighted median by its definition: each label's values in ascending order,
+    the first where the running weight reaches half the label's weight."""
+    out = np.zeros(k)
+    for i in range(k):
+        v, w = values[label == i], weights[label == i]
+        if len(v):
+            o = np.argsort(v, kind="stable")
+            run = np.cumsum(w[o])
+            out[i] = v[o][min(np.searchsorted(run, 0.5 * run[-1]), len(v) - 1)]
+    return out
+
+
+CASES = {
+    "normal values": lambda rng, m: rng.normal(size=m),
+    "few distinct values (ties)": lambda rng, m: rng.integers(0, 5, size=m).astype(float),
+    "a heavy tail": lambda rng, m: rng.standard_cauchy(size=m) ** 2,
+    "one level and outliers": lambda rng, m: np.where(rng.random(m) < 0.95, 3.25, rng.normal(size=m) * 1e6),
+    "infinities (excluded faces)": lambda rng, m: np.where(rng.random(m) < 0.3, np.inf, rng.normal(size=m)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+@pytest.mark.parametrize("m", [1, 7, 40, 3000, 60000])
+def test_weighted_median_is_the_sorted_definition(name, m):
+    rng = np.random.default_rng(m)
+    values = CASES[name](rng, m)
+    weights = rng.random(m) * (rng.random(m) < 0.8)  # a fifth weigh nothing
+    label = rng.integers(0, 6, size=m)
+    np.testing.assert_array_equal(weighted_median(values, weights, label, 7),
+                                  _by_sorting(values, weights, label, 7))
+
+
+def test_weighted_median_of_weightless_and_empty_labels():
+    values = np.array([4.0, 2.0, 9.0, 1.0])
+    label = np.array([0, 0, 0, 2])
+    # no weight: the smallest value; no faces: 0
+    np.testing.assert_array_equal(weighted_median(values, np.zeros(4), label, 3), [2.0, 0.0, 1.0])
+    # the weight decides, not the count: 9 holds more than half
+    np.testing.assert_array_equal(weighted_median(values, np.array([1.0, 1.0, 3.0, 1.0]), label, 3), [9.0, 0.0, 1.0])
+
+
+def test_weighted_median_refuses_bad_labels_and_nans():
+    with pytest.raises(ValueError, match="labels must lie in 0..1"):
+        weighted_median(np.ones(3), np.ones(3), np.array([0, 1, 2]), 2)
+    with pytest.raises(ValueError, match="NaN"):
+        weighted_median(np.array([1.0, np.nan]), np.ones(2), np.zeros(2, int), 1)
