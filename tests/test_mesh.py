@@ -80,3 +80,17 @@ def test_forget_drops_cached_data_and_recomputes_it():
     assert (mesh.vertex_face_matrix != first).nnz == 0
     with pytest.raises(AttributeError, match="not cached derived data"):
         mesh.forget("vertices")
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 10, 11, 1000, 1001])
+def test_median_is_numpys(n):
+    from rooftops.core.mesh import median
+
+    rng = np.random.default_rng(n)
+    for x in (rng.normal(size=n) ** 2, rng.integers(0, 4, size=n) * 0.1):
+        zero = n - np.count_nonzero(x)
+        if zero < n:
+            assert median(x, skip=zero) == np.median(x[x > 0])
+        assert median(x) == np.median(x)
+    with pytest.raises(ValueError, match="no values left"):
+        median(np.zeros(3), skip=3)

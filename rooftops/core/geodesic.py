@@ -33,6 +33,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
+from rooftops.core.order import lexsort_rows
 from rooftops.core.topology import vertex_neighbours
 
 #: a walk takes at most this many edges from its start (a ball of a few median edges
@@ -185,7 +186,7 @@ class GeodesicBalls:
             raise ValueError(f"geodesic balls: sheet normals must be ({n}, 3), got {np.shape(sheet)}")
         cell = np.floor((v - v.min(axis=0)) / (radius if radius > 0 else 1.0)).astype(np.int64) if n else \
             np.zeros((0, 3), dtype=np.int64)
-        self.label = np.lexsort(cell.T[::-1]) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
+        self.label = lexsort_rows(cell) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)
         indptr, indices = vertex_neighbours(self.rank[np.asarray(edges, dtype=np.int64)].reshape(-1, 2), n)

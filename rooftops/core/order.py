@@ -100,11 +100,27 @@ def lexsort_rows(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=np.int64)
     if len(a) == 0:
         return np.zeros(0, dtype=np.int64)
-    lo = a.min(axis=0)
-    span = (a.max(axis=0) - lo).astype(np.uint64)  # int64 differences fit uint64
+    lo, hi = _column_range(a)
+    span = (hi - lo).astype(np.uint64)  # int64 differences fit uint64
     if a.shape[1] > 1 and span[0] < 4 * len(a):  # a dense first column (vertex ids): bucket by it
         return _bucket_rows(a, lo[0], int(span[0]))
     return _lexsort_rows(a, lo, span)
+
+
+@numba.njit(cache=True, nogil=True)
+def _column_range(a):
+    """(k,), (k,): the least and greatest value of each column of a (n, k), n > 0, in one
+    pass over the rows (numpy's reductions along the long axis of thin rows are slow)."""
+    lo = a[0].copy()
+    hi = a[0].copy()
+    for i in range(1, len(a)):
+        for c in range(a.shape[1]):
+            x = a[i, c]
+            if x < lo[c]:
+                lo[c] = x
+            elif x > hi[c]:
+                hi[c] = x
+    return lo, hi
 
 
 @numba.njit(cache=True, nogil=True)

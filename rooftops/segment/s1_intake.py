@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from rooftops.config import IntakeConfig
@@ -74,17 +75,15 @@ def intake(
         raise MeshError(f"{name}: vertices must be an (n, 3) array, got shape {vertices.shape}")
     if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
         raise MeshError(f"{name}: the mesh has no triangle faces")
-    faces = faces.astype(np.int64)
-    if faces.min() < 0 or faces.max() >= len(vertices):
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    if len(vertices) == 0 or not _indices_valid(faces, len(vertices)):
         raise MeshError(f"{name}: face indices refer to vertices that do not exist")
     bad = ~np.isfinite(vertices).all(axis=1)
     if bad.any():
         raise MeshError(f"{name}: {int(bad.sum())} vertices have NaN or infinite coordinates (first: #{int(np.argmax(bad))})")
 
     rotation = _UP_ROTATIONS[up]
-    used = np.zeros(len(vertices), dtype=bool)
-    used[faces.reshape(-1)] = True
-    origin = vertices[used].min(axis=0)
+    origin = _used_min(np.ascontiguousarray(vertices), faces)  # of the vertices a face uses
     local = vertices - origin
     if up != "z":
         local = local @ rotation.T
@@ -99,23 +98,12 @@ def intake(
     keys = np.round(local / tol).astype(np.int64) if tol > 0 else local
     first, vmap = unique_rows(keys)
     new_vertices = local[first]
-    f = vmap[faces]
+    f, sorted_f, repeated = _remap(faces, vmap)
 
     # drop degenerate faces (repeated vertex or zero area) and duplicates
-    repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])
     degenerate = repeated | (face_areas(new_vertices, f) <= config.min_face_area * scale**2)
-    sorted_f = np.sort(f, axis=1)
     order = lexsort_rows(sorted_f)  # the faces by vertex triple, ties in face order
-    s = sorted_f[order]
-    new_group = np.ones(len(f), dtype=bool)
-    new_group[1:] = np.any(s[1:] != s[:-1], axis=1)
-    group = np.cumsum(new_group) - 1
-    # representative of each distinct vertex triple: its first face that is not
-    # degenerate, else its first face
-    rank = degenerate[order] * np.int64(len(f)) + order
-    group_first = np.minimum.reduceat(rank, np.flatnonzero(new_group)) % len(f)
-    twin = np.empty(len(f), dtype=np.int64)
-    twin[order] = group_first[group]
+    twin = _twins(sorted_f, order, degenerate)
     keep = (~degenerate) & (twin == np.arange(len(f)))
     if not keep.any():
         raise MeshError(f"{name}: all faces are degenerate (zero area)")
@@ -159,3 +147,75 @@ def intake(
         "median_edge_length": scale,
     }
     return Intake(mesh, np.flatnonzero(keep), input_to_kept, vertices, faces, stats, georeference)
+
+
+@numba.njit(cache=True, nogil=True)
+def _indices_valid(faces, n):
+    """Whether every vertex index of faces (m, 3) lies in 0..n-1."""
+    for i in range(faces.shape[0]):
+        for j in range(3):
+            if faces[i, j] < 0 or faces[i, j] >= n:
+                return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _used_min(vertices, faces):
+    """(3,) the least coordinates of the vertices (n, 3) that faces (m, 3), m > 0, use."""
+    used = np.zeros(len(vertices), dtype=np.bool_)
+    for i in range(faces.shape[0]):
+        for j in range(3):
+            used[faces[i, j]] = True
+    lo = np.full(3, np.inf)
+    for u in range(len(vertices)):
+        if used[u]:
+            for c in range(3):
+                lo[c] = min(lo[c], vertices[u, c])
+    return lo
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _remap(faces, vmap):
+    """The faces (m, 3) on the merged vertices ``vmap[faces]``, each face's vertex triple
+    in ascending order, and whether a face repeats a vertex (m,)."""
+    m = len(faces)
+    f = np.empty((m, 3), dtype=np.int64)
+    s = np.empty((m, 3), dtype=np.int64)
+    repeated = np.empty(m, dtype=np.bool_)
+    for i in numba.prange(m):
+        a, b, c = vmap[faces[i, 0]], vmap[faces[i, 1]], vmap[faces[i, 2]]
+        f[i, 0], f[i, 1], f[i, 2] = a, b, c
+        repeated[i] = a == b or b == c or c == a
+        if a > b:
+            a, b = b, a
+        if b > c:
+            b, c = c, b
+        if a > b:
+            a, b = b, a
+        s[i, 0], s[i, 1], s[i, 2] = a, b, c
+    return f, s, repeated
+
+
+@numba.njit(cache=True, nogil=True)
+def _twins(triple, order, degenerate):
+    """(m,) the face that stands for each face of the faces with its vertex triple
+    (triples (m, 3), ``order`` the faces by triple, ties in face order): the first of
+    them that is not degenerate, else the first."""
+    m = len(order)
+    twin = np.empty(m, dtype=np.int64)
+    i = 0
+    while i < m:
+        a = order[i]
+        j = i + 1
+        while j < m and triple[order[j], 0] == triple[a, 0] and triple[order[j], 1] == triple[a, 1] \
+                and triple[order[j], 2] == triple[a, 2]:
+            j += 1
+        best = a
+        for p in range(i, j):
+            if not degenerate[order[p]]:
+                best = order[p]
+                break
+        for p in range(i, j):
+            twin[order[p]] = best
+        i = j
+    return twin
