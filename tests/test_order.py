@@ -57,3 +57,15 @@ def test_lexsort_rows_matches_numpys_lexsort(name, rows):
 def test_lexsort_rows_refuses_floats():
     with pytest.raises(ValueError, match="integer"):
         lexsort_rows(np.zeros((3, 2)))
+
+
+@pytest.mark.parametrize("a", [np.array([5, 3, 5, 9, 3]), np.array([-4, 2, -4, 0]), np.array([7]),
+                               np.array([0, 10**12, 3]), np.arange(6, dtype=np.int32)[::-1], np.zeros(0, dtype=np.int64)])
+def test_unique_inverse_is_numpys_unique(a):
+    from rooftops.core.order import unique_inverse
+
+    uniq, inverse = unique_inverse(a)
+    want, want_inverse = np.unique(a, return_inverse=True)
+    np.testing.assert_array_equal(uniq, want)
+    assert uniq.dtype == want.dtype
+    np.testing.assert_array_equal(inverse, want_inverse.reshape(-1))

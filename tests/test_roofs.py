@@ -298,9 +298,9 @@ def test_a_spike_below_the_ground_does_not_lift_it():
     assert seg.roofs.segment_class[apron] == GROUND
     assert len(seg.roofs.planes) == 2
     # the function itself: the large segments' lowest point, else the mesh's
-    lowest, area = np.array([0.0, -1.3, 3.0]), np.array([100.0, 0.2, 20.0])
-    assert surface_z_range(v, b.faces, lowest, area, 1.0)[0] == 0.0
-    assert surface_z_range(v, b.faces, lowest, area, 500.0)[0] == pytest.approx(-1.3)
+    lowest, highest, area = np.array([0.0, -1.3, 3.0]), np.array([0.5, -1.0, 8.0]), np.array([100.0, 0.2, 20.0])
+    assert surface_z_range(lowest, highest, area, 1.0) == (0.0, 8.0)
+    assert surface_z_range(lowest, highest, area, 500.0) == (-1.3, 8.0)
 
 
 def test_a_coarse_small_plane_passes_the_area_rule_when_well_determined():

@@ -199,3 +199,43 @@ def _lexsort_rows(a, lo, span):
                 keys, tmp_keys = tmp_keys, keys
             shift += np.uint64(16)
     return order
+
+
+def unique_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, return_inverse=True)`` for an integer array a (m,): the distinct
+    values ascending (k,) and each item's index among them (m,) int64.  Labels span
+    little more than their count, so a table over the span replaces numpy's sort."""
+    a = np.asarray(a)
+    if a.ndim != 1 or not np.issubdtype(a.dtype, np.integer):
+        raise ValueError(f"unique_inverse: a must be an (m,) integer array, got {a.dtype} {a.shape}")
+    if len(a) == 0:
+        return a[:0].copy(), np.zeros(0, dtype=np.int64)
+    lo, hi = _column_range(a.reshape(-1, 1))
+    span = int(hi[0]) - int(lo[0])
+    if span > 4 * len(a) + 4096:  # sparse values: numpy's sort
+        uniq, inverse = np.unique(a, return_inverse=True)
+        return uniq, inverse.reshape(-1).astype(np.int64, copy=False)
+    index, inverse = _table_inverse(np.ascontiguousarray(a, dtype=np.int64), int(lo[0]), span)
+    return (index + lo[0]).astype(a.dtype), inverse
+
+
+@numba.njit(cache=True, nogil=True)
+def _table_inverse(a, lo, span):
+    present = np.zeros(span + 1, dtype=np.int64)
+    for x in a:
+        present[x - lo] = 1
+    k = 0
+    for v in range(span + 1):
+        if present[v]:
+            present[v] = k
+            k += 1
+        else:
+            present[v] = -1
+    values = np.empty(k, dtype=np.int64)
+    inverse = np.empty(len(a), dtype=np.int64)
+    for v in range(span + 1):
+        if present[v] >= 0:
+            values[present[v]] = v
+    for i in range(len(a)):
+        inverse[i] = present[a[i] - lo]
+    return values, inverse

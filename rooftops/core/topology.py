@@ -12,7 +12,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from rooftops.core.order import insertion_sort
+from rooftops.core.order import insertion_sort, unique_inverse
 
 
 @dataclass(frozen=True)
@@ -386,6 +386,30 @@ def _dihedral(normals, vertices, faces, count, edge_faces, face_edges):
     return beta
 
 
+def region_z_range(vertices: np.ndarray, faces: np.ndarray, label: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(k,), (k,): the least and greatest height (z) of the vertices of each region's faces
+    (vertices (n, 3), faces (m, 3), label (m,) 0..k-1, -1: none); +inf / -inf for empty regions."""
+    label = np.asarray(label, dtype=np.int64)
+    if len(label) != len(faces) or (len(label) and label.max() >= k):
+        raise ValueError(f"region_z_range: labels must be ({len(faces)},) in -1..{k - 1}")
+    return _z_range(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64),
+                    label, int(k))
+
+
+@numba.njit(cache=True, nogil=True)
+def _z_range(vertices, faces, label, k):
+    lo = np.full(k, np.inf)
+    hi = np.full(k, -np.inf)
+    for f in range(len(faces)):
+        r = label[f]
+        if r >= 0:
+            for j in range(3):
+                z = vertices[faces[f, j], 2]
+                lo[r] = min(lo[r], z)
+                hi[r] = max(hi[r], z)
+    return lo, hi
+
+
 def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarray, lengths: np.ndarray,
                       perimeter_lengths: np.ndarray | None = None):
     """Per adjacent region pair (i < j): common border length, and the sum and
@@ -399,7 +423,7 @@ def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarra
     key, perimeter = _borders(label, r, topo.edge_count, topo.edge_faces, topo.face_edges,
                               np.asarray(lengths if perimeter_lengths is None else perimeter_lengths, dtype=np.float64))
     cross = np.flatnonzero(key >= 0)
-    uniq, inv = np.unique(key[cross], return_inverse=True)
+    uniq, inv = unique_inverse(key[cross])
     length = np.bincount(inv, weights=lengths[cross])
     ends = topo.edges[cross]
     vsum = np.stack([np.bincount(inv, weights=vertex_value[ends, d].sum(axis=1)) for d in range(vertex_value.shape[1])], axis=1)
@@ -445,5 +469,5 @@ def face_components(neighbour: np.ndarray, group: np.ndarray, joins: np.ndarray 
     _, comp = connected_components(graph, directed=False)
     inside = group >= 0
     out = np.full(m, -1, dtype=np.int64)
-    out[inside] = np.unique(comp[inside], return_inverse=True)[1]
+    out[inside] = unique_inverse(comp[inside])[1]
     return out

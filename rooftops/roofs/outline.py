@@ -8,6 +8,7 @@ closed loops, projected into the plane, combined into polygons with holes
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
@@ -23,14 +24,35 @@ def boundary_half_edges(faces: np.ndarray, face_label: np.ndarray, topo: Topolog
     face whose neighbour across is missing or carries another label, in the
     face's winding order.
     """
-    nb = topo.neighbour
-    own = face_label[:, None]
-    across = np.where(nb >= 0, face_label[np.maximum(nb, 0)], -2)  # -2: no face across
-    is_boundary = (across != own) & (own >= 0)
-    f, k = np.nonzero(is_boundary)
-    start = faces[f, (k + 1) % 3]
-    end = faces[f, (k + 2) % 3]
-    return face_label[f], start, end
+    return _boundary_half_edges(np.ascontiguousarray(faces, dtype=np.int64),
+                                np.ascontiguousarray(face_label, dtype=np.int64), topo.neighbour)
+
+
+@numba.njit(cache=True, nogil=True)
+def _boundary_half_edges(faces, face_label, neighbour):
+    """The half-edges of :func:`boundary_half_edges`, face by face, slot by slot."""
+    m = len(faces)
+    count = 0
+    for f in range(m):
+        if face_label[f] >= 0:
+            for k in range(3):
+                g = neighbour[f, k]
+                if g < 0 or face_label[g] != face_label[f]:
+                    count += 1
+    label = np.empty(count, dtype=np.int64)
+    start = np.empty(count, dtype=np.int64)
+    end = np.empty(count, dtype=np.int64)
+    i = 0
+    for f in range(m):
+        if face_label[f] >= 0:
+            for k in range(3):
+                g = neighbour[f, k]
+                if g < 0 or face_label[g] != face_label[f]:
+                    label[i] = face_label[f]
+                    start[i] = faces[f, (k + 1) % 3]
+                    end[i] = faces[f, (k + 2) % 3]
+                    i += 1
+    return label, start, end
 
 
 def boundary_loops(faces: np.ndarray, face_label: np.ndarray, topo: Topology) -> dict[int, list[np.ndarray]]:

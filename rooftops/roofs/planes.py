@@ -49,9 +49,11 @@ adjacency (:func:`roof_type`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 from functools import partial
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
@@ -60,7 +62,7 @@ from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
 from rooftops.core.planes import (Moments, label_dot, normal_error_deg, plane_fit, robust_planes, weighted_median,
                                    well_determined)
-from rooftops.core.topology import face_components, region_boundaries
+from rooftops.core.topology import face_components, region_boundaries, region_z_range
 from rooftops.roofs.outline import boundary_loops, plane_outline
 from rooftops.roofs.rooftype import ROOF_TYPES, aspect_deg, roof_type
 
@@ -142,26 +144,44 @@ def segment_adjacency(mesh: Mesh, labels: np.ndarray) -> Adjacency:
     k = int(label.max()) + 1
     topo = mesh.topology
     e = topo.edges
-    plan = np.hypot(*(mesh.vertices[e[:, 1], :2] - mesh.vertices[e[:, 0], :2]).T)  # horizontal edge lengths
+    plan = _plan_lengths(mesh.vertices, e)  # horizontal edge lengths
     i, j, length, zsum, zcount, perimeter = region_boundaries(label, topo, mesh.vertices[:, 2:3], mesh.edge_lengths,
                                                               perimeter_lengths=plan)
-    border_faces = np.flatnonzero((topo.edge_count[topo.face_edges] == 1).any(axis=1))
-    border = np.zeros(k, dtype=bool)
-    border[label[border_faces]] = True
+    border = _on_border(label, k, topo.edge_count, topo.face_edges)
     return Adjacency(i, j, length, zsum[:, 0] / np.maximum(zcount, 1), border, perimeter)
 
 
-def surface_z_range(vertices, faces, lowest, area, min_area: float) -> tuple[float, float]:
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _plan_lengths(vertices, edges):
+    """(e,) the horizontal lengths of edges (e, 2) of vertices (n, 3)."""
+    out = np.empty(len(edges))
+    for i in numba.prange(len(edges)):
+        a, b = edges[i, 0], edges[i, 1]
+        out[i] = math.hypot(vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _on_border(label, k, edge_count, face_edges):
+    """(k,) bool: whether a segment has a face on the mesh boundary (an edge of one face)."""
+    border = np.zeros(k, dtype=np.bool_)
+    for f in range(len(label)):
+        if edge_count[face_edges[f, 0]] == 1 or edge_count[face_edges[f, 1]] == 1 or edge_count[face_edges[f, 2]] == 1:
+            border[label[f]] = True
+    return border
+
+
+def surface_z_range(lowest, highest, area, min_area: float) -> tuple[float, float]:
     """(lowest, highest) height of the surface that the ground rule measures from: the lowest
-    point of the segments of at least ``min_area`` (``lowest``, ``area`` (k,) per segment), so
+    point of the segments of at least ``min_area`` (``lowest``, ``highest``, ``area`` (k,) per
+    segment, of a segmentation of every face), so
     that a spike of a few faces a metre below the ground (a reconstruction outlier) does not
     lift the real ground out of the ``ground_max_height`` band (the demo's dormer tile: a
     spike at -1.33 m left the ground unclassed and a car roof 1.4 m up passed the height
     rule); the mesh's lowest point where no segment is that large."""
-    z = vertices[faces.reshape(-1), 2]
     large = area >= min_area
-    zmin = float(lowest[large].min()) if large.any() else float(z.min())
-    return zmin, float(z.max())
+    zmin = float(lowest[large].min()) if large.any() else float(lowest.min())
+    return zmin, float(highest.max())
 
 
 def classify_segments(planes: SegmentPlanes, adj: Adjacency, z_range, scale: float, config: RoofConfig, lowest=None,
@@ -616,9 +636,8 @@ def find_roof_planes(
     k = int(label.max()) + 1
     seg = segment_planes(mesh, label, normals=normals)
     adj = segment_adjacency(mesh, label)
-    lowest = np.full(k, np.inf)
-    np.minimum.at(lowest, label, vertices[faces, 2].min(axis=1))
-    z_range = surface_z_range(vertices, faces, lowest, seg.area, config.min_area)
+    lowest, highest = region_z_range(vertices, faces, label, k)
+    z_range = surface_z_range(lowest, highest, seg.area, config.min_area)
     noise, dominant = noise_level(mesh, label, normals, config.max_normal_spread_deg)
     classify = partial(classify_segments, seg, adj, z_range, scale, config, lowest, noise, dominant)
     cls, rules = classify()
@@ -717,11 +736,7 @@ def plane_records(mesh: Mesh, face_plane, p, normals, tolerance, min_part, confi
     fit = _fit_planes(fp, Moments.of_packed(mesh.face_moments.packed()[:, on]), normals[on], areas[on])
     normal, centre, rms, mesh_area = fit.normal, fit.centre, fit.rms, fit.area
     count = np.bincount(fp, minlength=p)
-    zf = vertices[faces[on], 2]
-    zlo = np.full(p, np.inf)
-    zhi = np.full(p, -np.inf)
-    np.minimum.at(zlo, fp, zf.min(axis=1))
-    np.maximum.at(zhi, fp, zf.max(axis=1))
+    zlo, zhi = region_z_range(vertices, faces, face_plane, p)
     slope = np.degrees(np.arccos(np.clip(normal[:, 2], -1.0, 1.0)))
     aspect = aspect_deg(normal, config.north_deg)
     world_centre = centre + offset

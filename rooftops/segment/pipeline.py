@@ -13,6 +13,7 @@ import numpy as np
 
 from rooftops import config as cfgmod
 from rooftops.config import SegmentConfig
+from rooftops.core.order import unique_inverse
 from rooftops.core.progress import Progress
 from rooftops.core.topology import face_centres
 from rooftops.roofs.planes import CLASSES, RoofPlanes, find_roof_planes, release_off_plane, segment_planes
@@ -203,7 +204,7 @@ def _regions(mesh, denoised, normals, denoised_applied: bool, config: SegmentCon
         measured_vertices=_measured(mesh, enr) if denoised_applied else None, **asdict(config.merge),
     )
     kept_label = enr.undo(merged.label)
-    _, kept_label = np.unique(kept_label, return_inverse=True)
+    _, kept_label = unique_inverse(kept_label)
     progress.done(f"({int(kept_label.max()) + 1} segments, {merged.refused_by_guard} merges refused by the guard)")
     # value of the merged region each kept face came from (first sub-triangle)
     face_value = merged.value[merged.label[: len(mesh.faces)]]

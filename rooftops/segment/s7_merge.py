@@ -40,6 +40,7 @@ import numpy as np
 
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
+from rooftops.core.order import unique_inverse
 from rooftops.core.planes import MIN_PLANE_FACES, Moments, label_dot, plane_fit, robust_planes, well_determined
 from rooftops.core.topology import face_centres, face_components, region_boundaries
 
@@ -135,8 +136,8 @@ def merge_regions(
 
 def _compact(label, value):
     """Renumber labels to 0..k-1 (keeping their values)."""
-    uniq, label = np.unique(label, return_inverse=True)
-    return label.reshape(-1), value[uniq]
+    uniq, label = unique_inverse(label)
+    return label, value[uniq]
 
 
 def _small_plane(count, area, first, second, rms, floor, config: MergeConfig):
