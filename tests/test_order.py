@@ -69,3 +69,18 @@ def test_unique_inverse_is_numpys_unique(a):
     np.testing.assert_array_equal(uniq, want)
     assert uniq.dtype == want.dtype
     np.testing.assert_array_equal(inverse, want_inverse.reshape(-1))
+
+
+@pytest.mark.parametrize("shape,dtype", [((200000, 3), np.float64), ((200000,), np.float64), ((200000, 2), np.int32),
+                                         ((200000, 3), np.float32), ((100000,), np.bool_), ((10, 3), np.float64)])
+def test_take_is_numpys_fancy_indexing(shape, dtype):
+    from rooftops.core.order import take
+
+    rng = np.random.default_rng(len(shape))
+    a = (rng.random(shape) * 100).astype(dtype)
+    index = rng.integers(-len(a), len(a), size=150000)
+    got = take(a, index)
+    np.testing.assert_array_equal(got, a[index])
+    assert got.dtype == a.dtype and got.flags.c_contiguous
+    with pytest.raises(IndexError, match="out of range"):
+        take(a, np.array([len(a)]))

@@ -33,7 +33,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from rooftops.core.order import lexsort_rows
+from rooftops.core.order import lexsort_rows, take
 from rooftops.core.topology import vertex_neighbours
 
 #: a walk takes at most this many edges from its start (a ball of a few median edges
@@ -189,26 +189,30 @@ class GeodesicBalls:
         self.label = lexsort_rows(cell) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)
-        indptr, indices = vertex_neighbours(self.rank[np.asarray(edges, dtype=np.int64)].reshape(-1, 2), n)
-        cell = cell[self.label]
+        edges = np.asarray(edges, dtype=np.int64)
+        indptr, indices = vertex_neighbours(take(self.rank, edges.reshape(-1)).reshape(-1, 2), n)
+        cell = take(cell, self.label)
         dims = cell.max(axis=0) + 1 if n else np.ones(3, dtype=np.int64)
         key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
         first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if n else np.zeros(0, dtype=np.int64)
         sheet32 = np.zeros((0, 3), dtype=np.float32) if sheet is None else \
-            np.ascontiguousarray(np.asarray(sheet)[self.label], dtype=np.float32)
+            take(np.asarray(sheet, dtype=np.float32), self.label)
         self.n = n
-        self.g = (indptr, indices, np.ascontiguousarray(v[self.label]),
+        self.g = (indptr, indices, take(v, self.label),
                   float(radius) ** 2, int(steps), bool(ring), sheet32, np.ascontiguousarray(key[first]),
                   np.r_[first, n].astype(np.int64), np.ascontiguousarray(cell), dims.astype(np.int64))
 
     def _starts(self, starts):
         """The starts in the new labels, sorted (ball i is the caller's start order[i]), and order."""
-        starts = self.rank[np.asarray(starts, dtype=np.int64)]
+        starts = np.asarray(starts, dtype=np.int64)
+        if len(starts) == self.n and np.array_equal(starts, np.arange(self.n)):  # every vertex
+            return np.arange(self.n), self.label
+        starts = take(self.rank, starts)
         order = np.argsort(starts, kind="stable")
         return starts[order], order
 
     def _sums(self, starts, values, rowptr=np.zeros(0, dtype=np.int64)):
-        vals = np.ascontiguousarray(np.asarray(values, dtype=np.float64)[self.label])
+        vals = take(np.asarray(values, dtype=np.float64), self.label)
         return _ball_sums(self.g, starts, vals, rowptr, _chunks(len(starts)))
 
     def sums(self, starts: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -219,9 +223,9 @@ class GeodesicBalls:
             raise ValueError(f"geodesic balls: values must be ({self.n}, c), got {values.shape}")
         walk, order = self._starts(starts)
         sums, count, _ = self._sums(walk, values)
-        out_sums, out_count = np.empty_like(sums), np.empty_like(count)
-        out_sums[order], out_count[order] = sums, count
-        return out_sums, out_count
+        back = np.empty_like(order)  # ball of each caller's start
+        back[order] = np.arange(len(order))
+        return take(sums, back), take(count, back)
 
     def members(self, starts: np.ndarray) -> sp.csr_matrix:
         """(k, n) CSR of ones (float32, indices sorted): row i the ball of ``starts[i]``.  For

@@ -1,4 +1,4 @@
-"""Stable orderings of large arrays.
+"""Stable orderings of large arrays, and gathers by them.
 
 numpy's stable sorts are merge sorts (``np.lexsort``: one per column), several
 times slower than its vectorised quicksort.  :func:`stable_argsort` gives the
@@ -239,3 +239,30 @@ def _table_inverse(a, lo, span):
     for i in range(len(a)):
         inverse[i] = present[a[i] - lo]
     return values, inverse
+
+
+def take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``a[index]`` for a (n,) or (n, c) and int index (k,): the rows gathered by a
+    parallel compiled loop (numpy's fancy indexing of large arrays runs on one core, and
+    several times slower on random rows); the same values, contiguous."""
+    a = np.asarray(a)
+    index = np.asarray(index, dtype=np.int64)
+    if a.ndim not in (1, 2) or index.ndim != 1:
+        raise ValueError(f"take: a must be (n,) or (n, c) and index (k,), got {a.shape} and {index.shape}")
+    if len(index) and (index.min() < -len(a) or index.max() >= len(a)):
+        raise IndexError(f"take: index out of range for {len(a)} rows")
+    index = np.where(index < 0, index + len(a), index) if len(index) and index.min() < 0 else index
+    if len(index) < 65536 or not a.dtype.isnative or a.dtype.kind not in "biuf":
+        return np.ascontiguousarray(a[index])
+    a = np.ascontiguousarray(a)
+    return _take(a.reshape(len(a), -1), index).reshape((len(index),) + a.shape[1:])
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _take(a, index):
+    out = np.empty((len(index), a.shape[1]), dtype=a.dtype)
+    for i in numba.prange(len(index)):
+        r = index[i]
+        for j in range(a.shape[1]):
+            out[i, j] = a[r, j]
+    return out
