@@ -55,16 +55,12 @@ def topology(faces: np.ndarray) -> Topology:
     start = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(lo, minlength=n), out=start[1:])
     order = _bucket(lo, hi, start)
-    new = _run_starts(order, lo, hi)
-    first = np.flatnonzero(new)
-    inverse = np.empty(3 * m, dtype=np.int64)
-    inverse[order] = np.cumsum(new) - 1
-    edges, count, edge_faces = _edge_arrays(order, first, lo, hi)
-    face_edges = inverse.reshape(m, 3)
-    neighbour = _neighbours(face_edges, count, edge_faces)
     # int32 where every index fits (half the memory: the topology is kept while a mesh lives)
-    index = np.int32 if max(n, 3 * m) < 2**31 else np.int64
-    return Topology(*(x.astype(index, copy=False) for x in (edges, face_edges, count, edge_faces, neighbour)))
+    like = np.zeros(0, dtype=np.int32 if max(n, 3 * m) < 2**31 else np.int64)
+    first, edge = _number_edges(order, lo, hi, like)
+    edges, count, edge_faces = _edge_arrays(order, first, lo, hi, like)
+    face_edges = edge.reshape(m, 3)
+    return Topology(edges, face_edges, count, edge_faces, _neighbours(face_edges, count, edge_faces, like))
 
 
 #: buckets longer than this are sorted by a merge sort, not by insertion
@@ -110,20 +106,30 @@ def _bucket(lo, hi, start):
     return order
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _run_starts(order, lo, hi):
-    new = np.empty(len(order), dtype=np.bool_)
-    for i in numba.prange(len(order)):
-        new[i] = i == 0 or hi[order[i]] != hi[order[i - 1]] or lo[order[i]] != lo[order[i - 1]]
-    return new
+@numba.njit(cache=True, nogil=True)
+def _number_edges(order, lo, hi, like):
+    """The runs of equal (lo, hi) pairs of the sorted half-edges numbered as edges: each
+    edge's first position in ``order`` (e,) int64, and each half-edge's edge (3m,) of
+    ``like``'s dtype."""
+    h = len(order)
+    first = np.empty(h, dtype=np.int64)
+    edge = np.empty(h, dtype=like.dtype)
+    ne = 0
+    for i in range(h):
+        x = order[i]
+        if i == 0 or hi[x] != hi[order[i - 1]] or lo[x] != lo[order[i - 1]]:
+            first[ne] = i
+            ne += 1
+        edge[x] = ne - 1
+    return first[:ne].copy(), edge
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _edge_arrays(order, first, lo, hi):
+def _edge_arrays(order, first, lo, hi, like):
     ne, h = len(first), len(order)
-    edges = np.empty((ne, 2), dtype=np.int64)
-    count = np.empty(ne, dtype=np.int64)
-    edge_faces = np.full((ne, 2), -1, dtype=np.int64)
+    edges = np.empty((ne, 2), dtype=like.dtype)
+    count = np.empty(ne, dtype=like.dtype)
+    edge_faces = np.full((ne, 2), -1, dtype=like.dtype)
     for e in numba.prange(ne):
         i = first[e]
         end = first[e + 1] if e + 1 < ne else h
@@ -138,8 +144,8 @@ def _edge_arrays(order, first, lo, hi):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _neighbours(face_edges, count, edge_faces):
-    neighbour = np.full(face_edges.shape, -1, dtype=np.int64)
+def _neighbours(face_edges, count, edge_faces, like):
+    neighbour = np.full(face_edges.shape, -1, dtype=like.dtype)
     for f in numba.prange(len(face_edges)):
         for k in range(3):
             e = face_edges[f, k]
@@ -160,9 +166,9 @@ def split_topology(topo: Topology, faces: np.ndarray, split: np.ndarray, n_verti
     edges, face_edges, count, edge_faces = _split_edges(
         faces, split, int(n_vertices), topo.edges.astype(np.int64), topo.face_edges.astype(np.int64),
         topo.edge_count.astype(np.int64), topo.edge_faces.astype(np.int64))
-    neighbour = _neighbours(face_edges, count, edge_faces)
     n = int(n_vertices) + len(split)
     index = np.int32 if max(n, 3 * len(face_edges)) < 2**31 else np.int64
+    neighbour = _neighbours(face_edges, count, edge_faces, np.zeros(0, dtype=index))
     return Topology(*(x.astype(index, copy=False) for x in (edges, face_edges, count, edge_faces, neighbour)))
 
 
