@@ -3,7 +3,10 @@
 Prints seconds per stage, triangles per second and peak memory: each mesh is
 built, saved and segmented in a fresh process that loads it (so sizes share
 no caches, and the peak RSS is what ``rooftops segment`` of that mesh needs:
-the libraries, the mesh and the segmentation).  Not a test.
+the libraries, the mesh and the segmentation).  The seconds are the segmentation's;
+the process's fixed start-up before it (numba's runtime and thread pool,
+:func:`rooftops.core.warmup.warm_up`, as ``rooftops segment`` loads them) is
+printed apart.  Not a test.
 
     .venv/bin/python benchmarks/segment_speed.py [--sizes 50000 200000 ...] [--archetype mansard] [--noise 0]
         [--json out.json] [--plot out.png] [--replot out.json]
@@ -63,9 +66,11 @@ def segment_file(path: str) -> dict:
 
     from rooftops.core.heap import keep_freed_memory
     from rooftops.core.progress import Progress
+    from rooftops.core.warmup import warm_up
     from rooftops.segment.pipeline import segment_mesh
 
     keep_freed_memory()  # as ``rooftops segment`` does
+    startup = warm_up()  # as ``rooftops segment`` does: a fixed cost of the process, reported apart
 
     with np.load(path) as data:
         vertices, faces = data["vertices"], data["faces"]
@@ -78,6 +83,7 @@ def segment_file(path: str) -> dict:
     return {
         "faces": int(len(faces)),
         "total_s": round(total, 3),
+        "startup_s": round(startup, 3),
         "faces_per_s": round(len(faces) / total),
         "peak_rss_gib": round(peak / 2**20, 3),
         "rss_before_gib": round(base / 2**20, 3),
@@ -110,7 +116,7 @@ def main() -> None:
         stages = "  ".join(f"{k} {v:.2f}" for k, v in r["stages_s"].items())
         print(
             f"{r['faces']:>9,d} faces  {r['total_s']:6.2f} s  {r['faces_per_s']:>9,d} faces/s  peak {r['peak_rss_gib']:.2f} GiB"
-            f"  roof planes {r['roof_planes']}/{r['true_roof_planes']}\n           {stages}",
+            f"  roof planes {r['roof_planes']}/{r['true_roof_planes']}  (start-up {r['startup_s']:.2f} s)\n           {stages}",
             flush=True,
         )
     print(json.dumps(rows))
