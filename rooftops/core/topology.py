@@ -163,17 +163,15 @@ def split_topology(topo: Topology, faces: np.ndarray, split: np.ndarray, n_verti
     sort (the new edges (v, C) sort after v's old ones, the old edges keep their order)."""
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     split = np.asarray(split, dtype=np.int64)
-    edges, face_edges, count, edge_faces = _split_edges(
-        faces, split, int(n_vertices), topo.edges.astype(np.int64), topo.face_edges.astype(np.int64),
-        topo.edge_count.astype(np.int64), topo.edge_faces.astype(np.int64))
     n = int(n_vertices) + len(split)
-    index = np.int32 if max(n, 3 * len(face_edges)) < 2**31 else np.int64
-    neighbour = _neighbours(face_edges, count, edge_faces, np.zeros(0, dtype=index))
-    return Topology(*(x.astype(index, copy=False) for x in (edges, face_edges, count, edge_faces, neighbour)))
+    like = np.zeros(0, dtype=np.int32 if max(n, 3 * (len(faces) + 2 * len(split))) < 2**31 else np.int64)
+    edges, face_edges, count, edge_faces = _split_edges(
+        faces, split, int(n_vertices), topo.edges, topo.face_edges, topo.edge_count, topo.edge_faces, like)
+    return Topology(edges, face_edges, count, edge_faces, _neighbours(face_edges, count, edge_faces, like))
 
 
 @numba.njit(cache=True, nogil=True)
-def _split_edges(faces, split, n, edges, face_edges, count, edge_faces):
+def _split_edges(faces, split, n, edges, face_edges, count, edge_faces, like):
     m, s, e = len(faces), len(split), len(edges)
     # new edges per vertex (one per split face on it), and where each bucket's edges start
     new = np.zeros(n + 1, dtype=np.int64)
@@ -193,9 +191,9 @@ def _split_edges(faces, split, n, edges, face_edges, count, edge_faces):
         upto[v + 1] += upto[v]
     fill = upto[1:] + new[:-1]
     total = e + 3 * s
-    out_edges = np.empty((total, 2), dtype=np.int64)
-    out_count = np.empty(total, dtype=np.int64)
-    out_faces = np.full((total, 2), -1, dtype=np.int64)
+    out_edges = np.empty((total, 2), dtype=like.dtype)
+    out_count = np.empty(total, dtype=like.dtype)
+    out_faces = np.full((total, 2), -1, dtype=like.dtype)
     for i in range(e):
         out_edges[old[i]] = edges[i]
         out_count[old[i]] = count[i]
@@ -204,7 +202,7 @@ def _split_edges(faces, split, n, edges, face_edges, count, edge_faces):
     for j in range(s):
         host[split[j]] = j
     m2 = m + 2 * s
-    out_fe = np.empty((m2, 3), dtype=np.int64)
+    out_fe = np.empty((m2, 3), dtype=like.dtype)
     # new edges (v, C_j), j ascending within each bucket
     vc = np.empty((s, 3), dtype=np.int64)  # edge of (corner k of split face j, C_j)
     for j in range(s):
@@ -232,17 +230,20 @@ def _split_edges(faces, split, n, edges, face_edges, count, edge_faces):
     for i in range(e):
         if count[i] != 2:
             continue
-        pair = np.empty(2, dtype=np.int64)
+        pair0 = pair1 = -1
         for t in range(2):
-            f = edge_faces[i, t]
+            f = np.int64(edge_faces[i, t])
             j = host[f]
             if j >= 0:
                 k = 0
                 while face_edges[f, k] != i:
                     k += 1
                 f = f if k == 2 else (m + j if k == 0 else m + s + j)
-            pair[t] = f
-        out_faces[old[i], 0], out_faces[old[i], 1] = min(pair[0], pair[1]), max(pair[0], pair[1])
+            if t == 0:
+                pair0 = f
+            else:
+                pair1 = f
+        out_faces[old[i], 0], out_faces[old[i], 1] = min(pair0, pair1), max(pair0, pair1)
     return out_edges, out_fe, out_count, out_faces
 
 

@@ -379,18 +379,16 @@ def _icm_pass(label, nb, centre, normals, normal, offset, planar, sigma, normal_
     moved = 0
     for f in numba.prange(len(label)):
         own = label[f]
-        cand = np.full(4, -1, dtype=np.int64)
-        cand[0] = own
-        border = False
-        for k in range(3):
-            if nb[f, k] >= 0:
-                cand[k + 1] = label[nb[f, k]]
-                border |= cand[k + 1] != own
-        if not border:
+        # the candidates: its own label and its neighbours' (-1: no neighbour), as scalars
+        # (an array per face would be an allocation per face)
+        c1 = label[nb[f, 0]] if nb[f, 0] >= 0 else -1
+        c2 = label[nb[f, 1]] if nb[f, 1] >= 0 else -1
+        c3 = label[nb[f, 2]] if nb[f, 2] >= 0 else -1
+        if not ((c1 >= 0 and c1 != own) or (c2 >= 0 and c2 != own) or (c3 >= 0 and c3 != own)):
             continue
-        best, best_cost, own_cost = 0, np.inf, np.inf
+        best, best_label, best_cost, own_cost = 0, own, np.inf, np.inf
         for i in range(4):
-            c = cand[i]
+            c = own if i == 0 else (c1 if i == 1 else (c2 if i == 2 else c3))
             if c < 0:
                 continue
             if planar[c]:
@@ -402,16 +400,14 @@ def _icm_pass(label, nb, centre, normals, normal, offset, planar, sigma, normal_
                 data = (dist / sigma) ** 2 + normal_weight * (1.0 - facing) / one_minus_cos
             else:
                 data = outlier_cost
-            same = 0
-            for k in range(1, 4):
-                same += cand[k] == c
+            same = (c1 == c) + (c2 == c) + (c3 == c)
             cost = data + smoothness * (3 - same)
             if i == 0:
                 own_cost = cost
             if cost < best_cost:
-                best, best_cost = i, cost
+                best, best_label, best_cost = i, c, cost
         if best > 0 and best_cost < own_cost:
-            out[f] = cand[best]
+            out[f] = best_label
             moved += 1
     return out, moved
 
