@@ -84,8 +84,11 @@ def _walk(s, g, stamp, queue):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gather(s, g, stamp, queue):
-    """The ball of s into ``queue[:count]``; returns count (see the module docstring)."""
+def _gather(s, g, stamp, queue, near):
+    """The ball of s into ``queue[:count]``; returns count (see the module docstring).
+    ``near`` (19,) int64 caches the vertex ranges of the cells around the last start's
+    cell (near[0]: that cell's key, -1: none; then up to 9 (first, end) pairs, -1 ends):
+    the starts come cell by cell, so the grid is searched once per cell."""
     indptr, indices, vertices, r2, ring, sheet = g[0], g[1], g[2], g[3], g[5], g[6]
     if len(sheet) == 0:
         return _walk(s, g, stamp, queue)
@@ -93,14 +96,24 @@ def _gather(s, g, stamp, queue):
     x0, y0, z0 = vertices[s, 0], vertices[s, 1], vertices[s, 2]
     a0, a1, a2 = sheet[s, 0], sheet[s, 1], sheet[s, 2]
     cx, cy, cz = cell[s, 0], cell[s, 1], cell[s, 2]
+    own = (cx * dims[1] + cy) * dims[2] + cz
+    if near[0] != own:
+        near[0] = own
+        p = 1
+        for ix in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+            for iy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                column = (ix * dims[1] + iy) * dims[2]
+                near[p] = ptr[np.searchsorted(keys, column + max(cz - 1, 0))]
+                near[p + 1] = ptr[np.searchsorted(keys, column + min(cz + 1, dims[2] - 1), side="right")]
+                p += 2
+        if p < len(near):
+            near[p] = -1
     count = 0
     opposed = False
-    for ix in range(max(cx - 1, 0), min(cx + 2, dims[0])):
-        for iy in range(max(cy - 1, 0), min(cy + 2, dims[1])):
-            column = (ix * dims[1] + iy) * dims[2]
-            lo = np.searchsorted(keys, column + max(cz - 1, 0))
-            hi = np.searchsorted(keys, column + min(cz + 1, dims[2] - 1), side="right")
-            for u in range(ptr[lo], ptr[hi]):
+    for p in range(1, len(near), 2):
+        if near[p] < 0:
+            break
+        for u in range(near[p], near[p + 1]):
                 dx, dy, dz = vertices[u, 0] - x0, vertices[u, 1] - y0, vertices[u, 2] - z0
                 if not (dx * dx + dy * dy + dz * dz > r2):
                     queue[count] = u
@@ -134,8 +147,9 @@ def _ball_sums(g, starts, values, rowptr, chunks):
     for chunk in numba.prange(chunks):
         stamp = np.full(n, -1, dtype=np.int64)
         queue = np.empty(n, dtype=np.int64)
+        near = np.full(19, -1, dtype=np.int64)
         for i in range(chunk * size, min(k, (chunk + 1) * size)):
-            m = _gather(starts[i], g, stamp, queue)
+            m = _gather(starts[i], g, stamp, queue, near)
             for q in range(m):
                 u = queue[q]
                 for j in range(c):
@@ -157,8 +171,9 @@ def _best_plane(g, starts, x, mu, normal, residual, index):
     cost = np.full(n, np.inf)
     stamp = np.full(n, -1, dtype=np.int64)
     queue = np.empty(n, dtype=np.int64)
+    near = np.full(19, -1, dtype=np.int64)
     for i in range(len(starts)):
-        m = _gather(starts[i], g, stamp, queue)
+        m = _gather(starts[i], g, stamp, queue, near)
         for q in range(m):
             u = queue[q]
             d = ((x[u, 0] - mu[i, 0]) * normal[i, 0] + (x[u, 1] - mu[i, 1]) * normal[i, 1]
