@@ -4,9 +4,9 @@ Prints seconds per stage, triangles per second and peak memory: each mesh is
 built, saved and segmented in a fresh process that loads it (so sizes share
 no caches, and the peak RSS is what ``rooftops segment`` of that mesh needs:
 the libraries, the mesh and the segmentation).  The seconds are the segmentation's;
-the process's fixed start-up before it (numba's runtime and thread pool,
-:func:`rooftops.core.warmup.warm_up`, as ``rooftops segment`` loads them) is
-printed apart.  Not a test.
+the process's fixed start-up before it (numba's runtime, its thread pool and the
+compiled kernels, :func:`rooftops.segment.pipeline.load_kernels`, as ``rooftops
+segment`` loads them) is printed apart.  Not a test.
 
     .venv/bin/python benchmarks/segment_speed.py [--sizes 50000 200000 ...] [--archetype mansard] [--noise 0]
         [--json out.json] [--plot out.png] [--replot out.json]
@@ -66,11 +66,10 @@ def segment_file(path: str) -> dict:
 
     from rooftops.core.heap import keep_freed_memory
     from rooftops.core.progress import Progress
-    from rooftops.core.warmup import warm_up
-    from rooftops.segment.pipeline import segment_mesh
+    from rooftops.segment.pipeline import load_kernels, segment_mesh
 
     keep_freed_memory()  # as ``rooftops segment`` does
-    startup = warm_up()  # as ``rooftops segment`` does: a fixed cost of the process, reported apart
+    startup = load_kernels()  # as ``rooftops segment`` does: a fixed cost of the process, reported apart
 
     with np.load(path) as data:
         vertices, faces = data["vertices"], data["faces"]

@@ -75,13 +75,12 @@ def _segment(args) -> int:
     from rooftops.config import load_config
     from rooftops.core.mesh import read_georeferenced_mesh
     from rooftops.core.progress import Progress
-    from rooftops.core.warmup import warm_up
     from rooftops.export.segmentation import write_segmentation
-    from rooftops.segment.pipeline import segment_mesh
+    from rooftops.segment.pipeline import load_kernels, segment_mesh
 
     _check(args.output)
     config = load_config(args.config, args.set, up=args.up, seed=args.seed)
-    warm_up()  # the compiled kernels' runtime, so that the first stage's timing is its own
+    load_kernels()  # the compiled kernels, once per process: each stage's timing is then its own work
     vertices, faces, georeference = read_georeferenced_mesh(args.mesh)
     progress = Progress(quiet=args.quiet)
     try:

@@ -91,3 +91,13 @@ def test_mesh_caches_derived_data_and_shares_it_with_moved_vertices():
     moved = mesh.with_vertices(mesh.vertices * 2.0)
     assert moved.topology is mesh.topology and moved.median_edge_length == mesh.median_edge_length
     assert np.allclose(moved.face_areas, 4.0 * mesh.face_areas)
+
+
+def test_load_kernels_segments_the_small_gables():
+    """The start-up segmentation runs every stage on the built-in gable: two roof planes."""
+    from rooftops.segment.pipeline import _small_gable, load_kernels, segment_mesh
+
+    assert load_kernels() > 0
+    vertices, faces = _small_gable(0.0)
+    assert faces.shape == (1058, 3)
+    assert len(segment_mesh(vertices, faces).roofs.planes) == 2

@@ -26,6 +26,37 @@ from rooftops.segment.s6_grow import grow_regions
 from rooftops.segment.s7_merge import merge_regions
 
 
+def _small_gable(noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """A gable roof on its ground, a 12 x 8 m grid of 1,058 faces (noise: Gaussian vertex
+    noise in metres, seed 0): the smallest building that runs every stage."""
+    x, y = np.meshgrid(np.linspace(-6.0, 6.0, 24), np.linspace(-4.0, 4.0, 24))
+    z = np.where((np.abs(x) < 4.0) & (np.abs(y) < 3.0), 5.0 - 0.5 * np.abs(x), 0.0)
+    vertices = np.c_[x.ravel(), y.ravel(), z.ravel()]
+    vertices += np.random.default_rng(0).normal(scale=noise, size=vertices.shape)
+    i = np.arange(24 * 24).reshape(24, 24)
+    a, b, c, d = i[:-1, :-1].ravel(), i[:-1, 1:].ravel(), i[1:, 1:].ravel(), i[1:, :-1].ravel()
+    return vertices, np.r_[np.c_[a, b, c], np.c_[a, c, d]]
+
+
+def load_kernels() -> float:
+    """Load the compiled kernels of every stage once per process (numba's runtime and
+    thread pool, then each kernel from its cache: about half a second, whatever the
+    mesh) by segmenting a small clean and a small noisy gable; returns the seconds it
+    took.  ``rooftops segment`` and the speed benchmarks call it before they read the
+    mesh, so that each stage's timing is the stage's own work, and report it apart."""
+    import time
+
+    from rooftops.core.order import take
+    from rooftops.core.warmup import warm_up
+
+    t = time.perf_counter()
+    warm_up()
+    for noise in (0.0, 0.05):
+        segment_mesh(*_small_gable(noise), progress=Progress(quiet=True))
+    take(np.zeros((1 << 16, 1)), np.zeros(1 << 16, dtype=np.int64))  # large arrays only
+    return time.perf_counter() - t
+
+
 @dataclass
 class Segmentation:
     """Result of :func:`segment_mesh`, aligned with the *input* faces.
