@@ -53,3 +53,17 @@ def test_weighted_median_refuses_bad_labels_and_nans():
         weighted_median(np.ones(3), np.ones(3), np.array([0, 1, 2]), 2)
     with pytest.raises(ValueError, match="NaN"):
         weighted_median(np.array([1.0, np.nan]), np.ones(2), np.zeros(2, int), 1)
+
+
+def test_weighted_median_mask_is_inf_and_no_weight_off_the_mask():
+    rng = np.random.default_rng(3)
+    m = 5000
+    values, weights, label = rng.normal(size=m), rng.random(m), rng.integers(0, 9, size=m)
+    mask = rng.random(m) < 0.4
+    mask[label == 4] = False  # a label with faces, none on the mask: +inf
+    label[label == 7] = 8  # an empty label: 0
+    got = weighted_median(values, weights, label, 9, mask=mask)
+    np.testing.assert_array_equal(got, weighted_median(np.where(mask, values, np.inf), weights * mask, label, 9))
+    assert got[4] == np.inf and got[7] == 0.0
+    values[~mask] = np.nan  # values off the mask are never read
+    np.testing.assert_array_equal(weighted_median(values, weights, label, 9, mask=mask), got)

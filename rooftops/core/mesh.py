@@ -140,8 +140,7 @@ class Mesh:
     @cached_property
     def vertex_density(self) -> float:
         """Vertices used by the faces per unit of surface area (per m² on a metric mesh)."""
-        used = np.count_nonzero(np.bincount(self.faces.reshape(-1), minlength=len(self.vertices)))
-        return used / max(float(self.face_areas.sum()), 1e-300)
+        return _used_vertices(self.faces, len(self.vertices)) / max(float(self.face_areas.sum()), 1e-300)
 
     @cached_property
     def median_edge_length(self) -> float:
@@ -319,6 +318,19 @@ def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     inverse = np.empty(len(a), dtype=np.int64)
     inverse[order] = np.cumsum(new) - 1
     return order[new], inverse
+
+
+@numba.njit(cache=True, nogil=True)
+def _used_vertices(faces, n):
+    """How many of the n vertices the faces (m, 3) use."""
+    used = np.zeros(n, dtype=np.bool_)
+    count = 0
+    for f in range(len(faces)):
+        for k in range(3):
+            if not used[faces[f, k]]:
+                used[faces[f, k]] = True
+                count += 1
+    return count
 
 
 def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:

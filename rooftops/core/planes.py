@@ -176,28 +176,35 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
     return (np.asarray(count) >= MIN_PLANE_FACES) & (error <= max_error_deg)
 
 
-@numba.njit(cache=True, nogil=True)
-def _weighted_median(values, weights, label, k):
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _weighted_median(values, weights, label, k, mask):
     m = len(values)
-    # the faces of each label together (a counting sort by label), then a weighted
-    # quickselect in each label's own scratch
+    every = len(mask) == 0
+    # the faces of each label together (a counting sort by label; the faces off the mask
+    # left out), then a selection in each label's own slice, labels in parallel
     end = np.zeros(k + 1, dtype=np.int64)
+    has = np.zeros(k, dtype=np.bool_)
     for f in range(m):
-        end[label[f] + 1] += 1
+        has[label[f]] = True
+        if every or mask[f]:
+            end[label[f] + 1] += 1
     for i in range(k):
         end[i + 1] += end[i]
     fill = end[:-1].copy()
-    val = np.empty(m)
-    wgt = np.empty(m)
+    val = np.empty(end[k])
+    wgt = np.empty(end[k])
     for f in range(m):
-        p = fill[label[f]]
-        val[p] = values[f]
-        wgt[p] = weights[f]
-        fill[label[f]] += 1
+        if every or mask[f]:
+            p = fill[label[f]]
+            val[p] = values[f]
+            wgt[p] = weights[f]
+            fill[label[f]] += 1
     out = np.zeros(k)
-    for i in range(k):
+    for i in numba.prange(k):
         if end[i + 1] > end[i]:
             out[i] = _select_half(val, wgt, end[i], end[i + 1])
+        elif has[i]:  # faces, none on the mask
+            out[i] = np.inf
     return out
 
 
@@ -277,17 +284,20 @@ def _insertion_sort_pairs(val, wgt, lo, hi):
         val[j + 1], wgt[j + 1] = x, w
 
 
-def weighted_median(values, weights, label, k: int) -> np.ndarray:
+def weighted_median(values, weights, label, k: int, mask=None) -> np.ndarray:
     """(k,) weighted median of ``values`` (m,) per label 0..k-1 (0 for empty labels): the
     smallest of each label's values whose values at or below it hold at least half the
-    label's weight (expected linear time: a weighted quickselect per label, no sort)."""
+    label's weight (expected linear time: a selection per label, no sort).  ``mask``
+    (m,) bool: only its faces count, as if the others had the value +inf and no weight
+    (+inf for a label with faces but none on the mask)."""
     label = np.asarray(label, dtype=np.int64)
     if len(label) and (label.min() < 0 or label.max() >= k):
         raise ValueError(f"weighted_median: labels must lie in 0..{k - 1}")
     values = np.asarray(values, dtype=np.float64)
-    if np.isnan(values).any():
+    mask = np.zeros(0, dtype=np.bool_) if mask is None else np.asarray(mask, dtype=np.bool_)
+    if np.isnan(values[mask] if len(mask) else values).any():
         raise ValueError("weighted_median: values must not be NaN")
-    return _weighted_median(values, np.asarray(weights, dtype=np.float64), label, int(k))
+    return _weighted_median(values, np.asarray(weights, dtype=np.float64), label, int(k), mask)
 
 
 def _mode_normals(label, n, normals, area):
@@ -402,11 +412,11 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     # on the larger one (a least-squares start would tilt through both)
     normal = est
     along = label_dot(centres, normal, label)
-    offset = weighted_median(np.where(agree, along, np.inf), area * agree, label, n)
+    offset = weighted_median(along, area, label, n, mask=agree)
     rms, in_area = np.zeros(n), np.bincount(label, weights=area * agree, minlength=n)
     if sigma is None:
         dist = along - offset[label]
-        measured = np.sqrt(weighted_median(np.where(agree, dist**2, np.inf), area * agree, label, n))
+        measured = np.sqrt(weighted_median(dist**2, area, label, n, mask=agree))
         ok = (in_area >= 0.5 * total) & np.isfinite(measured)
         ok = ok if ok.any() else np.isfinite(measured)
         # median over the regions of their median absolute deviation -> standard deviation

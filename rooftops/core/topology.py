@@ -247,6 +247,25 @@ def _split_edges(faces, split, n, edges, face_edges, count, edge_faces, like):
     return out_edges, out_fe, out_count, out_faces
 
 
+def corner_sums(values: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,) or (m, c): the sums of vertex values (n,) or (n, c) over each face's three corners
+    (the same floats as ``values[faces].sum(axis=1)``: (a + b) + c)."""
+    values = np.asarray(values, dtype=np.float64)
+    out = _corner_sums(np.ascontiguousarray(values.reshape(len(values), -1)),
+                       np.ascontiguousarray(faces, dtype=np.int64))
+    return out[:, 0] if values.ndim == 1 else out
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _corner_sums(values, faces):
+    out = np.empty((len(faces), values.shape[1]))
+    for f in numba.prange(len(faces)):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        for j in range(values.shape[1]):
+            out[f, j] = (values[a, j] + values[b, j]) + values[c, j]
+    return out
+
+
 def face_centres(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Centroids (m, 3) of the faces (the same floats as ``vertices[faces].mean(axis=1)``)."""
     return _face_centres(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))

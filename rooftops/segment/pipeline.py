@@ -15,7 +15,7 @@ from rooftops import config as cfgmod
 from rooftops.config import SegmentConfig
 from rooftops.core.order import unique_inverse
 from rooftops.core.progress import Progress
-from rooftops.core.topology import face_centres
+from rooftops.core.topology import corner_sums, face_centres
 from rooftops.roofs.planes import CLASSES, RoofPlanes, find_roof_planes, release_off_plane, segment_planes
 from rooftops.segment.s1_intake import Intake, intake
 from rooftops.segment.s2_denoise import filter_normals
@@ -221,7 +221,7 @@ def _regions(mesh, denoised, normals, denoised_applied: bool, config: SegmentCon
     progress.done(f"({len(centres)} clusters)")
 
     progress.stage("region growing")
-    flatness = raw.sum(axis=1)[enr.faces].sum(axis=1)
+    flatness = corner_sums(raw.sum(axis=1), enr.faces)
     del raw
     grown, values = grow_regions(
         enr, cluster, sharp_edges=sharp.edge, normals=enr_normals, seed_score=flatness, **asdict(config.grow)
@@ -253,8 +253,7 @@ def _regions(mesh, denoised, normals, denoised_applied: bool, config: SegmentCon
 def _region_values(enr, grown, values, centres, features):
     """(r, 2) value of each grown region: its seed's cluster centre; leftover
     components (value -1) take the mean feature of their faces' vertices."""
-    f = enr.faces  # the mean of the three corners' features (m, 2), by row gathers
-    face_feature = (features.take(f[:, 0], axis=0) + features.take(f[:, 1], axis=0) + features.take(f[:, 2], axis=0)) / 3.0
+    face_feature = corner_sums(features, enr.faces) / 3.0  # the mean of the three corners' features (m, 2)
     n_faces = np.maximum(np.bincount(grown, minlength=len(values)), 1)
     mean_feature = np.stack([np.bincount(grown, weights=face_feature[:, d], minlength=len(values)) for d in range(2)], axis=1)
     mean_feature /= n_faces[:, None]

@@ -56,6 +56,19 @@ def opposite_vertices(faces: np.ndarray, topo: Topology) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
+def _crossings(nb, face_edges, sharp_edge, opp, cluster):
+    """(m, 3) whether growth may cross each slot (a neighbour, no sharp edge between), and
+    the cluster of the vertex across it (-2: no neighbour; -1: a sharp vertex)."""
+    passable = np.empty(nb.shape, dtype=np.bool_)
+    across = np.empty(nb.shape, dtype=np.int64)
+    for f in numba.prange(len(nb)):
+        for k in range(3):
+            passable[f, k] = nb[f, k] >= 0 and not sharp_edge[face_edges[f, k]]
+            across[f, k] = cluster[opp[f, k]] if opp[f, k] >= 0 else -2
+    return passable, across
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _opposite(faces, nb, face_edges):
     out = np.full(nb.shape, -1, dtype=np.int64)
     for f in numba.prange(len(faces)):
@@ -101,8 +114,7 @@ def grow_regions(
     max_leftover_iterations = leftover_max_iterations
     nb = topo.neighbour
     opp = opposite_vertices(faces, topo)
-    passable = (nb >= 0) & ~sharp_edge[topo.face_edges]
-    opp_cluster = np.where(opp >= 0, cluster[np.maximum(opp, 0)], -2)
+    passable, opp_cluster = _crossings(nb, topo.face_edges, sharp_edge, opp, np.asarray(cluster, dtype=np.int64))
     seeds = seed_values(faces, cluster)
     min_cos = np.cos(np.radians(max_normal_angle_deg)) if max_normal_angle_deg > 0 else -2.0
     order = np.flatnonzero(seeds >= 0)
