@@ -185,6 +185,20 @@ def _best_plane(g, starts, x, mu, normal, residual, index):
     return best
 
 
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _cells(v, size):
+    """(n, 3) the grid cell of each vertex of v (n, 3), n > 0: floor((v - min) / size)."""
+    lo = v[0].copy()
+    for i in range(len(v)):
+        for c in range(3):
+            lo[c] = min(lo[c], v[i, c])
+    out = np.empty((len(v), 3), dtype=np.int64)
+    for i in numba.prange(len(v)):
+        for c in range(3):
+            out[i, c] = np.int64(np.floor((v[i, c] - lo[c]) / size))
+    return out
+
+
 class GeodesicBalls:
     """The geodesic balls of radius ``radius`` of one mesh (vertices (n, 3), edges (e, 2)),
     around any starts: ``steps``, ``ring`` and ``sheet`` ((n, 3) normals for the
@@ -199,8 +213,7 @@ class GeodesicBalls:
         n = len(v)
         if sheet is not None and np.shape(sheet) != (n, 3):
             raise ValueError(f"geodesic balls: sheet normals must be ({n}, 3), got {np.shape(sheet)}")
-        cell = np.floor((v - v.min(axis=0)) / (radius if radius > 0 else 1.0)).astype(np.int64) if n else \
-            np.zeros((0, 3), dtype=np.int64)
+        cell = _cells(np.ascontiguousarray(v), radius if radius > 0 else 1.0) if n else np.zeros((0, 3), dtype=np.int64)
         self.label = lexsort_rows(cell) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)
