@@ -314,7 +314,7 @@ def _mode_normals(label, n, normals, area):
     best = np.full(n, -1)
     best[region[first]] = first
     w = area * (inverse == best[label])
-    s = np.stack([np.bincount(label, weights=w * c, minlength=n) for c in np.asarray(normals).T], axis=1)
+    s = area_normal_sums(label, n, w, normals)
     return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
 
 
@@ -331,6 +331,14 @@ def _shifted_sums(label, n, weight, normals, est, cos_min):
             out[lab, 1] += w * normals[f, 1]
             out[lab, 2] += w * normals[f, 2]
     return out
+
+
+def area_normal_sums(label, n: int, area, normals) -> np.ndarray:
+    """(n, 3) Σ area x normal over the faces of each label 0..n-1 (label (m,), area (m,),
+    normals (m, 3)): the same floats as ``np.bincount(label, weights=normals[:, d] * area)``
+    per axis, in one pass."""
+    return _shifted_sums(np.asarray(label, dtype=np.int64), int(n), np.asarray(area, dtype=np.float64),
+                         np.ascontiguousarray(normals, dtype=np.float64), np.zeros((int(n), 3)), -np.inf)
 
 
 def label_dot(x: np.ndarray, normal: np.ndarray, label: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:

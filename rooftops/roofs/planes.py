@@ -60,7 +60,7 @@ from scipy.sparse.csgraph import connected_components
 
 from rooftops.config import RoofConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.planes import (Moments, label_dot, normal_error_deg, plane_fit, robust_planes, weighted_median,
+from rooftops.core.planes import (Moments, area_normal_sums, label_dot, normal_error_deg, plane_fit, robust_planes, weighted_median,
                                    well_determined)
 from rooftops.core.topology import face_components, region_boundaries, region_z_range
 from rooftops.roofs.outline import boundary_loops, plane_outline
@@ -109,7 +109,7 @@ def _fit_planes(label, face_moments: Moments, normals, areas) -> SegmentPlanes:
     k = int(label.max()) + 1
     mom = face_moments.reduce(label, k)
     normal, centre, rms = plane_fit(mom.area, mom.first, mom.second)
-    facing = np.stack([np.bincount(label, weights=normals[:, d] * areas, minlength=k) for d in range(3)], axis=1)
+    facing = area_normal_sums(label, k, areas, normals)
     normal[np.einsum("ij,ij->i", normal, facing) < 0] *= -1
     angle = np.degrees(np.arccos(np.clip(label_dot(normals, normal, label), -1.0, 1.0)))
     spread = weighted_median(angle, areas, label, k)
