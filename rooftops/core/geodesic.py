@@ -217,8 +217,7 @@ class GeodesicBalls:
         self.label = lexsort_rows(cell) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)
-        edges = np.asarray(edges, dtype=np.int64)
-        indptr, indices = vertex_neighbours(take(self.rank, edges.reshape(-1)).reshape(-1, 2), n)
+        indptr, indices = vertex_neighbours(take(self.rank, np.asarray(edges).reshape(-1)).reshape(-1, 2), n)
         cell = take(cell, self.label)
         dims = cell.max(axis=0) + 1 if n else np.ones(3, dtype=np.int64)
         key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]

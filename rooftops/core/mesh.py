@@ -369,8 +369,9 @@ def _side_lengths(vertices, faces):
 
 def _lengths(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(k,) lengths |vertices[b] - vertices[a]| of the edges of vertex ids a, b (k,)."""
-    return _edge_lengths(np.ascontiguousarray(vertices, dtype=np.float64), np.asarray(a, dtype=np.int64),
-                         np.asarray(b, dtype=np.int64))
+    a, b = np.asarray(a), np.asarray(b)  # int32 or int64 (a topology's columns, without a copy)
+    return _edge_lengths(np.ascontiguousarray(vertices, dtype=np.float64), a if a.dtype.kind == "i" else a.astype(np.int64),
+                         b if b.dtype.kind == "i" else b.astype(np.int64))
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)

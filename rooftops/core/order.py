@@ -246,7 +246,9 @@ def take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
     parallel compiled loop (numpy's fancy indexing of large arrays runs on one core, and
     several times slower on random rows); the same values, contiguous."""
     a = np.asarray(a)
-    index = np.asarray(index, dtype=np.int64)
+    index = np.asarray(index)
+    if not np.issubdtype(index.dtype, np.integer):
+        index = index.astype(np.int64)
     if a.ndim not in (1, 2) or index.ndim != 1:
         raise ValueError(f"take: a must be (n,) or (n, c) and index (k,), got {a.shape} and {index.shape}")
     if len(index) and (index.min() < -len(a) or index.max() >= len(a)):
