@@ -14,8 +14,6 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-
-
 #: a plane fit of fewer faces than this is no plane model, however well it fits
 MIN_PLANE_FACES = 6
 
@@ -131,7 +129,32 @@ def _reduce_packed(packed, label, n, mask=None) -> Moments:
     (only over the faces of ``mask`` (m,) bool, if given)."""
     sums = _packed_sums(np.asarray(packed, dtype=np.float64), np.asarray(label, dtype=np.int64), int(n),
                         _NO_MASK if mask is None else np.asarray(mask, dtype=np.bool_))
+    return _packed_moments(sums, n)
+
+
+def _packed_moments(sums, n) -> Moments:
+    """:class:`Moments` of n regions from their summed packed rows (n, 10)."""
     return Moments(sums[:, 0], sums[:, 1:4], sums[:, [4, 5, 6, 5, 7, 8, 6, 8, 9]].reshape(n, 3, 3))
+
+
+@numba.njit(cache=True, nogil=True)
+def _band_sums(packed, label, n, centres, normal, offset, agree, band):
+    """(n, rows) sums of the packed rows (rows, m) per label (m,) over the faces of ``agree``
+    (m,) whose centre (m, 3) lies within ``band`` of its label's plane (normal (n, 3),
+    offset (n,); the distance in :func:`label_dot`'s order), and those faces (m,) bool."""
+    rows, m = packed.shape
+    out = np.zeros((n, rows))
+    inlier = np.zeros(m, dtype=np.bool_)
+    for f in range(m):
+        if agree[f]:
+            lab = label[f]
+            d = ((centres[f, 0] * normal[lab, 0] + centres[f, 2] * normal[lab, 2]) + centres[f, 1] * normal[lab, 1]
+                 - offset[lab])
+            if abs(d) <= band:
+                inlier[f] = True
+                for r in range(rows):
+                    out[lab, r] += packed[r, f]
+    return out, inlier
 
 
 def plane_fit(area, first, second):
@@ -405,14 +428,18 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     cos_own = label_dot(normals, est, label)
     agree = cos_own >= np.cos(np.radians(max_angle_deg))
 
-    packed = face_moments.packed()
+    packed = np.asarray(face_moments.packed(), dtype=np.float64)
+    centres = np.ascontiguousarray(centres, dtype=np.float64)
 
-    def fit(mask):
-        # the faces of the mask alone (the others would add zeros)
-        mom = _reduce_packed(packed, label, n, mask)
+    def fit(normal, offset):
+        # the agreeing faces within the band of the plane alone (the others would add
+        # zeros), found and summed in one pass
+        sums, inlier = _band_sums(packed, label, n, centres, np.ascontiguousarray(normal, dtype=np.float64),
+                                  np.ascontiguousarray(offset, dtype=np.float64), agree, band)
+        mom = _packed_moments(sums, n)
         normal, mu, rms = plane_fit(mom.area, mom.first, mom.second)
         normal *= np.where(np.einsum("ij,ij->i", normal, est) < 0, -1.0, 1.0)[:, None]
-        return normal, np.einsum("ij,ij->i", normal, mu), rms, mom.area
+        return normal, np.einsum("ij,ij->i", normal, mu), rms, mom.area, inlier
 
     total = np.maximum(np.bincount(label, weights=area, minlength=n), 1e-300)
     # start from the dominant normal and the area-weighted median offset of the agreeing
@@ -432,7 +459,5 @@ def robust_planes(label, n, face_moments: Moments, normals, centres, max_angle_d
     band = 3.0 * np.hypot(sigma, floor)
     inlier = agree
     for _ in range(iterations):
-        dist = label_dot(centres, normal, label, offset)
-        inlier = agree & (np.abs(dist) <= band)
-        normal, offset, rms, in_area = fit(inlier)
+        normal, offset, rms, in_area, inlier = fit(normal, offset)
     return normal, offset, rms, inlier, in_area / total, sigma
