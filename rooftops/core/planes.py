@@ -237,13 +237,24 @@ def _select_half(val, wgt, lo, hi):
     of wgt[lo:hi] (values finite or +inf), in expected linear time with no sort: a
     histogram of the values over their range (n / 4 bins, at most 2048) finds the bin where the
     running weight reaches half, that bin's values move to the front of the slice, and
-    the search goes on among them (the slices are reordered in place)."""
+    the search goes on among them (the slices are reordered in place).  Long slices are
+    first narrowed to the values around the weighted median of an even sample of them
+    (one pass: a few per cent of the values stay, whatever their spread)."""
     need = 0.0
     for i in range(lo, hi):
         need += wgt[i]
     need *= 0.5  # the weight still to reach within val[lo:hi]
     while True:
         n = hi - lo
+        if n > _SAMPLE_MIN:
+            k, below = _narrow(val, wgt, lo, hi, need)
+            if k > lo:  # the answer lies among the k - lo values moved to the front
+                if val[lo] == val[k - 1] and _all_equal(val, lo, k):
+                    return val[lo]
+                need -= below
+                if k < hi:
+                    hi = k
+                    continue
         if n <= 32:
             _insertion_sort_pairs(val, wgt, lo, hi)
             run = 0.0
@@ -288,6 +299,65 @@ def _select_half(val, wgt, lo, hi):
                 wgt[i], wgt[k] = wgt[k], wgt[i]
                 k += 1
         hi = k
+
+
+@numba.njit(cache=True, nogil=True)
+def _all_equal(val, lo, hi):
+    for i in range(lo + 1, hi):
+        if val[i] != val[lo]:
+            return False
+    return True
+
+
+#: slices longer than this are narrowed by a sample first; the sample's size
+_SAMPLE_MIN, _SAMPLE = 8192, 1024
+
+
+@numba.njit(cache=True, nogil=True)
+def _narrow(val, wgt, lo, hi, need):
+    """Move the values of val[lo:hi] in a window around the weighted median of an even
+    sample of them to the front (carrying wgt), when the running weight reaches ``need``
+    inside it: returns the window's end and the weight below it; (lo, 0) when the window
+    misses (the slice is then only reordered)."""
+    n = hi - lo
+    step = n // _SAMPLE
+    sv = np.empty(_SAMPLE)
+    sw = np.empty(_SAMPLE)
+    for j in range(_SAMPLE):
+        sv[j], sw[j] = val[lo + j * step], wgt[lo + j * step]
+    order = np.argsort(sv)
+    total = sw.sum()
+    if not total > 0:
+        return lo, 0.0
+    # the sample values where its running weight crosses half -/+ 3 / sqrt(sample)
+    margin = 3.0 / np.sqrt(_SAMPLE)
+    want = need / (total * n / _SAMPLE)  # the fraction of the slice's weight to reach, estimated
+    a_at, b_at, run = -1, -1, 0.0
+    for j in range(_SAMPLE):
+        run += sw[order[j]]
+        if a_at < 0 and run >= (want - margin) * total:
+            a_at = j
+        if run >= (want + margin) * total:
+            b_at = j
+            break
+    if a_at < 0 or b_at < 0:
+        return lo, 0.0
+    wlo, whi = sv[order[a_at]], sv[order[b_at]]
+    below = 0.0
+    inside = 0.0
+    k = lo
+    for i in range(lo, hi):
+        x = val[i]
+        if x < wlo:
+            below += wgt[i]
+        elif x <= whi:
+            inside += wgt[i]
+            val[i], val[k] = val[k], x
+            wgt[i], wgt[k] = wgt[k], wgt[i]
+            k += 1
+    if below < need <= below + inside:
+        return k, below
+    return lo, 0.0
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
