@@ -32,16 +32,9 @@ def boundary_half_edges(faces: np.ndarray, face_label: np.ndarray, topo: Topolog
 def _boundary_half_edges(faces, face_label, neighbour):
     """The half-edges of :func:`boundary_half_edges`, face by face, slot by slot."""
     m = len(faces)
-    count = 0
-    for f in range(m):
-        if face_label[f] >= 0:
-            for k in range(3):
-                g = neighbour[f, k]
-                if g < 0 or face_label[g] != face_label[f]:
-                    count += 1
-    label = np.empty(count, dtype=np.int64)
-    start = np.empty(count, dtype=np.int64)
-    end = np.empty(count, dtype=np.int64)
+    label = np.empty(3 * m, dtype=np.int64)
+    start = np.empty(3 * m, dtype=np.int64)
+    end = np.empty(3 * m, dtype=np.int64)
     i = 0
     for f in range(m):
         if face_label[f] >= 0:
@@ -52,7 +45,7 @@ def _boundary_half_edges(faces, face_label, neighbour):
                     start[i] = faces[f, (k + 1) % 3]
                     end[i] = faces[f, (k + 2) % 3]
                     i += 1
-    return label, start, end
+    return label[:i].copy(), start[:i].copy(), end[:i].copy()
 
 
 def boundary_loops(faces: np.ndarray, face_label: np.ndarray, topo: Topology) -> dict[int, list[np.ndarray]]:
