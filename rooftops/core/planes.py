@@ -107,29 +107,21 @@ def _corner_products(vertices, a, b, c, i, j):
 
 
 @numba.njit(cache=True, nogil=True)
-def _packed_sums(packed, label, n, mask):
-    """(n, rows) sums of the packed rows (rows, m) per label (m,) over the faces of ``mask``
-    (m,) bool (all faces when it is empty)."""
+def _packed_sums(packed, label, n):
+    """(n, rows) sums of the packed rows (rows, m) per label (m,)."""
     rows, m = packed.shape
     out = np.zeros((n, rows))
-    every = len(mask) == 0
     for f in range(m):
-        if every or mask[f]:
-            lab = label[f]
-            for r in range(rows):
-                out[lab, r] += packed[r, f]
+        lab = label[f]
+        for r in range(rows):
+            out[lab, r] += packed[r, f]
     return out
 
 
-_NO_MASK = np.zeros(0, dtype=np.bool_)
-
-
-def _reduce_packed(packed, label, n, mask=None) -> Moments:
-    """:class:`Moments` (n regions) of the packed (10, m) rows summed per label (m,)
-    (only over the faces of ``mask`` (m,) bool, if given)."""
-    sums = _packed_sums(np.asarray(packed, dtype=np.float64), np.asarray(label, dtype=np.int64), int(n),
-                        _NO_MASK if mask is None else np.asarray(mask, dtype=np.bool_))
-    return _packed_moments(sums, n)
+def _reduce_packed(packed, label, n) -> Moments:
+    """:class:`Moments` (n regions) of the packed (10, m) rows summed per label (m,)."""
+    return _packed_moments(_packed_sums(np.asarray(packed, dtype=np.float64), np.asarray(label, dtype=np.int64),
+                                        int(n)), n)
 
 
 def _packed_moments(sums, n) -> Moments:
