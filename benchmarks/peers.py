@@ -590,22 +590,13 @@ def plan(args) -> tuple[list[dict], list[dict], dict]:
     return tuning, scored, sweeps
 
 
-def _start_worker() -> None:
-    """As ``rooftops segment`` starts: freed memory kept for reuse (every method's runs share
-    the setting) and rooftops' compiled kernels loaded (a fixed cost of the process, not of
-    the first mesh it segments)."""
-    from rooftops.core.heap import keep_freed_memory
-    from rooftops.segment.pipeline import load_kernels
-
-    keep_freed_memory()
-    load_kernels()
-
-
 def run_all(tasks: list[dict], jobs: int, done=None) -> list[dict]:
     """Records of the tasks, in their order; ``done(records so far)`` after each one finishes."""
+    from rooftops.core.heap import keep_freed_memory
+
     out = [None] * len(tasks)
     if jobs <= 1:
-        _start_worker()
+        keep_freed_memory()  # as ``rooftops segment`` does; every method's runs share the setting
         for i, t in enumerate(tasks):
             out[i] = run_mesh(t)
             if done:
@@ -613,7 +604,7 @@ def run_all(tasks: list[dict], jobs: int, done=None) -> list[dict]:
         return out
     # biggest first, so that the last task is not the longest
     order = sorted(range(len(tasks)), key=lambda i: -tasks[i]["cost"])
-    with ProcessPoolExecutor(jobs, mp_context=get_context("spawn"), initializer=_start_worker) as pool:
+    with ProcessPoolExecutor(jobs, mp_context=get_context("spawn"), initializer=keep_freed_memory) as pool:
         futures = {pool.submit(run_mesh, tasks[i]): i for i in order}
         for fut in as_completed(futures):
             out[futures[fut]] = fut.result()

@@ -93,6 +93,18 @@ def test_mesh_caches_derived_data_and_shares_it_with_moved_vertices():
     assert np.allclose(moved.face_areas, 4.0 * mesh.face_areas)
 
 
+def test_load_kernels_starts_the_thread_pool_in_a_fresh_process():
+    import subprocess
+    import sys
+
+    # numba.threading_layer() raises until a parallel kernel has run
+    code = ("import numba; from rooftops.segment.pipeline import load_kernels; t = load_kernels(); "
+            "print(numba.threading_layer(), t >= 0, load_kernels() < t)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    layer, ran, second_faster = out.stdout.split()
+    assert layer in ("omp", "workqueue", "tbb") and ran == "True" and second_faster == "True"
+
+
 def test_load_kernels_segments_the_small_gables():
     """The start-up segmentation runs every stage on the built-in gable: two roof planes."""
     from rooftops.segment.pipeline import _small_gable, load_kernels, segment_mesh

@@ -39,18 +39,18 @@ def _small_gable(noise: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_kernels() -> float:
-    """Load the compiled kernels of every stage once per process (numba's runtime and
-    thread pool, then each kernel from its cache: about half a second, whatever the
-    mesh) by segmenting a small clean and a small noisy gable; returns the seconds it
-    took.  ``rooftops segment`` and the speed benchmarks call it before they read the
-    mesh, so that each stage's timing is the stage's own work, and report it apart."""
+    """Load the compiled kernels of every stage once per process (numba's typing
+    registries, about 0.3 s at the first kernel, its thread pool at the first parallel
+    one, then each kernel from its cache: 0.6-0.8 s in all, whatever the mesh) by
+    segmenting a small clean and a small noisy gable; returns the seconds it took.
+    ``rooftops segment`` and the speed benchmark call it before they read the mesh, so
+    that each stage's timing is the stage's own work (the fixed cost landed in the first
+    mesh's intake), and report it apart."""
     import time
 
     from rooftops.core.order import take
-    from rooftops.core.warmup import warm_up
 
     t = time.perf_counter()
-    warm_up()
     for noise in (0.0, 0.05):
         segment_mesh(*_small_gable(noise), progress=Progress(quiet=True))
     take(np.zeros((1 << 16, 1)), np.zeros(1 << 16, dtype=np.int64))  # large arrays only
