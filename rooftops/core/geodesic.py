@@ -33,7 +33,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from rooftops.core.order import lexsort_rows, take
+from rooftops.core.order import column_range, lexsort_rows, take
 from rooftops.core.topology import vertex_neighbours
 
 #: a walk takes at most this many edges from its start (a ball of a few median edges
@@ -186,12 +186,8 @@ def _best_plane(g, starts, x, mu, normal, residual, index):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _cells(v, size):
-    """(n, 3) the grid cell of each vertex of v (n, 3), n > 0: floor((v - min) / size)."""
-    lo = v[0].copy()
-    for i in range(len(v)):
-        for c in range(3):
-            lo[c] = min(lo[c], v[i, c])
+def _cells(v, lo, size):
+    """(n, 3) the grid cell of each vertex of v (n, 3): floor((v - lo) / size)."""
     out = np.empty((len(v), 3), dtype=np.int64)
     for i in numba.prange(len(v)):
         for c in range(3):
@@ -213,7 +209,8 @@ class GeodesicBalls:
         n = len(v)
         if sheet is not None and np.shape(sheet) != (n, 3):
             raise ValueError(f"geodesic balls: sheet normals must be ({n}, 3), got {np.shape(sheet)}")
-        cell = _cells(np.ascontiguousarray(v), radius if radius > 0 else 1.0) if n else np.zeros((0, 3), dtype=np.int64)
+        cell = _cells(np.ascontiguousarray(v), column_range(v)[0], radius if radius > 0 else 1.0) if n else \
+            np.zeros((0, 3), dtype=np.int64)
         self.label = lexsort_rows(cell) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)

@@ -335,8 +335,8 @@ def _used_vertices(faces, n):
 
 def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Median length of the non-zero sides of the faces (m, 3) of vertices (n, 3); 0 when none."""
-    lengths = _side_lengths(np.ascontiguousarray(vertices, dtype=np.float64),
-                            np.ascontiguousarray(faces, dtype=np.int64))
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    lengths = _lengths(vertices, faces.reshape(-1), faces[:, [1, 2, 0]].reshape(-1))  # sides (a, b), (b, c), (c, a)
     zero = len(lengths) - np.count_nonzero(lengths)
     return median(lengths, skip=zero) if zero < len(lengths) else 0.0
 
@@ -351,20 +351,6 @@ def median(x: np.ndarray, skip: int = 0) -> float:
     h = skip + n // 2
     p = np.partition(x, h)
     return float(p[h]) if n % 2 else float((p[skip:h].max() + p[h]) / 2)
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _side_lengths(vertices, faces):
-    """(3 m,) the lengths of the sides (a, b), (b, c), (c, a) of every face, face by face."""
-    out = np.empty(3 * len(faces))
-    for i in numba.prange(len(faces)):
-        for j in range(3):
-            a, b = faces[i, j], faces[i, (j + 1) % 3]
-            x = vertices[b, 0] - vertices[a, 0]
-            y = vertices[b, 1] - vertices[a, 1]
-            z = vertices[b, 2] - vertices[a, 2]
-            out[3 * i + j] = np.sqrt(x * x + y * y + z * z)
-    return out
 
 
 def _lengths(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -100,7 +100,7 @@ def lexsort_rows(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a, dtype=np.int64)
     if len(a) == 0:
         return np.zeros(0, dtype=np.int64)
-    lo, hi = _column_range(a)
+    lo, hi = column_range(a)
     span = (hi - lo).astype(np.uint64)  # int64 differences fit uint64
     if a.shape[1] > 1 and span[0] < 4 * len(a):  # a dense first column (vertex ids): bucket by it
         return _bucket_rows(a, lo[0], int(span[0]))
@@ -108,7 +108,7 @@ def lexsort_rows(a: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def _column_range(a):
+def column_range(a):
     """(k,), (k,): the least and greatest value of each column of a (n, k), n > 0, in one
     pass over the rows (numpy's reductions along the long axis of thin rows are slow)."""
     lo = a[0].copy()
@@ -210,7 +210,7 @@ def unique_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"unique_inverse: a must be an (m,) integer array, got {a.dtype} {a.shape}")
     if len(a) == 0:
         return a[:0].copy(), np.zeros(0, dtype=np.int64)
-    lo, hi = _column_range(a.reshape(-1, 1))
+    lo, hi = column_range(a.reshape(-1, 1))
     span = int(hi[0]) - int(lo[0])
     if span > 4 * len(a) + 4096:  # sparse values: numpy's sort
         uniq, inverse = np.unique(a, return_inverse=True)
@@ -251,9 +251,10 @@ def take(a: np.ndarray, index: np.ndarray) -> np.ndarray:
         index = index.astype(np.int64)
     if a.ndim not in (1, 2) or index.ndim != 1:
         raise ValueError(f"take: a must be (n,) or (n, c) and index (k,), got {a.shape} and {index.shape}")
-    if len(index) and (index.min() < -len(a) or index.max() >= len(a)):
+    low = int(index.min()) if len(index) else 0
+    if len(index) and (low < -len(a) or int(index.max()) >= len(a)):
         raise IndexError(f"take: index out of range for {len(a)} rows")
-    index = np.where(index < 0, index + len(a), index) if len(index) and index.min() < 0 else index
+    index = np.where(index < 0, index + len(a), index) if low < 0 else index
     if len(index) < 65536 or not a.dtype.isnative or a.dtype.kind not in "biuf":
         return np.ascontiguousarray(a[index])
     a = np.ascontiguousarray(a)

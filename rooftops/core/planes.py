@@ -248,13 +248,13 @@ def _select_half(val, wgt, lo, hi):
                     hi = k
                     continue
         if n <= 32:
-            _insertion_sort_pairs(val, wgt, lo, hi)
+            order = np.argsort(val[lo:hi], kind="mergesort") + lo
             run = 0.0
-            for i in range(lo, hi):
+            for i in order:
                 run += wgt[i]
                 if run >= need:
                     return val[i]
-            return val[hi - 1]
+            return val[order[-1]]
         vmin, vmax = np.inf, -np.inf
         for i in range(lo, hi):
             x = val[i]
@@ -355,18 +355,6 @@ def _narrow(val, wgt, lo, hi, need):
 @numba.njit(cache=True, nogil=True, inline="always")
 def _bin(x, vmin, scale, bins):
     return min(int((x - vmin) * scale), bins - 1) if x < np.inf else bins
-
-
-@numba.njit(cache=True, nogil=True)
-def _insertion_sort_pairs(val, wgt, lo, hi):
-    """Sort val[lo:hi] ascending in place, carrying wgt along."""
-    for i in range(lo + 1, hi):
-        x, w = val[i], wgt[i]
-        j = i - 1
-        while j >= lo and val[j] > x:
-            val[j + 1], wgt[j + 1] = val[j], wgt[j]
-            j -= 1
-        val[j + 1], wgt[j + 1] = x, w
 
 
 def weighted_median(values, weights, label, k: int, mask=None) -> np.ndarray:
