@@ -1,19 +1,25 @@
 """The same buildings at other densities and noise levels give the same roof planes (issue 15).
 
-Every archetype is meshed unevenly at three boundary spacings (median edges of about
-9-13 cm with 2 cm of Gaussian vertex noise, 20-27 cm with 1 and 3 cm, 40-55 cm with 1
-and 3 cm), segmented with the defaults and scored per plane.  The thresholds come from
+Every archetype is meshed unevenly at four boundary spacings (median edges of about
+9-13 cm with 2 cm of Gaussian vertex noise, 20-27 cm with 1 and 3 cm, 29-37 cm with 1, 2
+and 3 cm, 40-55 cm with 1 and 3 cm), segmented with the defaults and scored per plane.  The thresholds come from
 what the mesh shows (its median edge, the noise measured on it), so no setting is tuned
 per density.  The whole grid (edges of 5-7 cm too, 300k-700k faces, and every noise of
 1, 2, 3 cm) is ``benchmarks/density_grid.py``; real buildings at 10 and 25 cm are
 ``benchmarks/real_roofs.py``.
 
 Known limits, strict xfails (they fail today and must be looked at when they pass):
-the dormer's 2.8 m² slopes at 52 cm edges are 5-9 triangles each.  Under the 20 edge²
-(5.3 m²) of the area rule, they pass it as well-determined planes
-(RoofConfig.small_plane_normal_error_deg): at 1 cm noise three of them do (5 / 6 planes,
-2 / 6 before the rule and the release rule's mode start); the fourth is 5 triangles;
-at 3 cm noise no 9 triangles determine a normal to 3° (2 / 6).  (The flat roof's 0.35 m
+the dormer's 2.8 m² slopes at 52 cm edges (coarser than the issue's 40 cm) are 5-9
+triangles each.  Under the 20 edge² (5.3 m²) of the area rule, they pass it as
+well-determined planes (RoofConfig.small_plane_normal_error_deg): at 1 cm noise three of
+them do (5 / 6 planes, 2 / 6 before the rule and the release rule's mode start); the
+fourth is 5 triangles; at 3 cm noise the growing finds three of them whole, but the
+merging keeps one (the others, 7-9 faces with a face of their cheek, are no
+well-determined planes) and no 9 noisy triangles determine a normal to 3° in the roof
+rules (2 / 6).  (At 37 cm edges the dormer got 5 / 6 at 2 cm noise and 3 / 6 at 3 cm
+until the merging's guard trusted well-determined small planes on their robust fits: two
+slopes of one dormer, 15 and 19 faces, merged unguarded and the clean-up's width rule,
+2 A / P on a zigzag border, joined them to the roof.)  (The flat roof's 0.35 m
 parapet cap, one triangle wide at 27 cm edges, passed with its inner wall as a 76° plane at 3
 cm noise until the width rule measured footprints: RoofConfig.min_width.)  (The
 dormer slopes at 21 cm edges, 18 triangles each, were merged into the main roof by the
@@ -31,7 +37,8 @@ from rooftops.segment.pipeline import segment_mesh
 from rooftops.synth.buildings import ARCHETYPES, building_polygons
 from rooftops.synth.polymesh import mesh_polygons
 
-SETTINGS = [(0.28, 0.02), (0.6, 0.01), (0.6, 0.03), (1.15, 0.01), (1.15, 0.03)]  # (boundary spacing m, noise m)
+SETTINGS = [(0.28, 0.02), (0.6, 0.01), (0.6, 0.03), (0.8, 0.01), (0.8, 0.02), (0.8, 0.03), (1.15, 0.01),
+            (1.15, 0.03)]  # (boundary spacing m, noise m)
 KNOWN = {("dormer", 1.15, 0.01): "a dormer slope of 5 triangles, under the 6 of a plane fit (5 / 6)",
          ("dormer", 1.15, 0.03): "9 triangles at 3 cm noise: the slopes' normal errors exceed 3° (2 / 6)"}
 

@@ -127,3 +127,53 @@ def test_a_small_well_determined_plane_is_not_merged_away():
     assert kept.label.max() == 1 and np.array_equal(kept.label == kept.label[label == 1][0], label == 1)
     by_count = run(v, f, label, scale=0.5, rectify_iterations=0, split_sigmas=0, small_plane_normal_error_deg=0)
     assert by_count.label.max() == 0
+
+
+def _tent(pitch_deg=35.0):
+    """A 30 x 30 m plane (scale 0.5 m, as a coarse mesh) with a small tent on it, its ridge
+    along y at x = 14: a west and an east slope of 12 faces each (7.3 m², 2.4 m wide), and
+    one face of the plane at the west slope's foot labelled with it (as growing leaves a
+    face of a dormer's surroundings in its slope)."""
+    v, f, _ = grid(30)
+    inside = (v[:, 0] >= 12) & (v[:, 0] <= 16) & (v[:, 1] >= 12) & (v[:, 1] <= 15)
+    v[inside, 2] = np.tan(np.radians(pitch_deg)) * (2.0 - np.abs(v[inside, 0] - 14.0))
+    c = v[f].mean(axis=1)
+    on = (c[:, 1] > 12) & (c[:, 1] < 15)
+    label = np.where(on & (c[:, 0] > 12) & (c[:, 0] < 14), 1, np.where(on & (c[:, 0] > 14) & (c[:, 0] < 16), 2, 0))
+    assert (label == 1).sum() == 12 and (label == 2).sum() == 12
+    foreign = np.flatnonzero((c[:, 0] > 11) & (c[:, 0] < 12) & (c[:, 1] > 12) & (c[:, 1] < 13))[0]
+    label[foreign] = 1
+    return v, f, label
+
+
+def test_small_well_determined_planes_are_guarded():
+    """Two slopes of 12-13 faces 70° apart: the guard used to pass every merge of regions under
+    ``guard_min_faces`` faces, so the slopes merged and the clean-up then joined them to the
+    plane (a coarse mesh's dormer lost).  Well-determined on their robust planes (the foreign
+    face is no inlier), they are trusted: the guard keeps them apart, and the clean-up keeps
+    them."""
+    v, f, label = _tent()
+    out = run(v, f, label, scale=0.5, rectify_iterations=0, split_sigmas=0)
+    assert out.label.max() + 1 == 3
+    slopes = [np.unique(out.label[label == k]) for k in (1, 2)]
+    assert all(len(s) == 1 for s in slopes) and slopes[0][0] != slopes[1][0]
+    by_count = run(v, f, label, scale=0.5, rectify_iterations=0, split_sigmas=0, small_plane_normal_error_deg=0)
+    assert by_count.label.max() == 0
+
+
+def test_a_chamfer_between_two_planes_is_no_small_plane():
+    """A patch of faces along a crease whose plane lies between the two planes beside it (the
+    bent faces of a noisy mesh's crease) is joined to a neighbour, however well it fits a
+    plane: a fold of 40° whose 2 m wide crease is tilted 20°, 16 of its faces a region, on a
+    mesh of 0.9 m edges (its mean width 2 A / P, 1.4 m, under the 1.8 m of 2 edges; its width,
+    2.1 m, over them)."""
+    v, f, _ = grid(30)
+    x = v[:, 0] - 15.0
+    v[:, 2] = np.tan(np.radians(20)) * np.clip(x, 0.0, 2.0) + np.tan(np.radians(40)) * np.maximum(x - 2.0, 0.0)
+    c = v[f].mean(axis=1)
+    cx = c[:, 0] - 15.0
+    label = np.where(cx > 2, 2, 0)
+    label[(cx > 0) & (cx < 2) & (c[:, 1] > 10) & (c[:, 1] < 14)] = 1
+    assert (label == 1).sum() == 16
+    out = run(v, f, label, scale=0.9, rectify_iterations=0, split_sigmas=0)
+    assert out.label.max() + 1 == 2

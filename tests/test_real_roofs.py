@@ -70,19 +70,26 @@ def test_the_halves_of_a_noisy_small_plane_are_joined(bag):
     """3D BAG 0503100000031927 at 25 cm edges: a 7.4 m² dormer slope grows as two segments of
     22 and 26 faces whose fits are 9.5° apart, more than ``roof.join_angle_deg`` (4°) but
     within three standard errors of their normals at 3 cm noise.  They are one plane (before:
-    a spurious 3.6 m² plane, which a width rule on mesh edges dropped by luck, 0.49 m wide)."""
+    a spurious 3.6 m² plane, which a width rule on mesh edges dropped by luck, 0.49 m wide).
+    The merging's guard now joins them already (both halves are well-determined small
+    planes, ``merge.small_plane_normal_error_deg``, 9.5° apart: within its 12°); with the
+    halves left to the roof rules, as before, the join rule joins them."""
+    from rooftops.config import load_config
     from rooftops.synth.citymodel import labelled_mesh
 
     m = labelled_mesh(bag["0503100000031927"], edge=0.25)
     seg, s = _scores(m.vertices, m.faces, m.plane)
     assert s["n_truth"] == 5 and s["tp"] == 5 and s["n_pred"] == 5
-    # without the normals' errors the halves stay apart
-    from rooftops.config import load_config
 
-    rng = np.random.default_rng(0)
-    apart = segment_mesh(m.vertices + rng.normal(scale=NOISE, size=m.vertices.shape), m.faces,
-                         load_config(overrides=["roof.join_error_sigmas=0"]))
-    assert len(apart.roofs.planes) > 5
+    def planes(*overrides):
+        rng = np.random.default_rng(0)
+        noisy = m.vertices + rng.normal(scale=NOISE, size=m.vertices.shape)
+        return len(segment_mesh(noisy, m.faces, load_config(overrides=list(overrides))).roofs.planes)
+
+    assert planes("roof.join_error_sigmas=0") == 5  # joined in the merging
+    assert planes("merge.small_plane_normal_error_deg=0") == 5  # joined by the roof rule
+    # without the normals' errors in either, the halves stay apart
+    assert planes("merge.small_plane_normal_error_deg=0", "roof.join_error_sigmas=0") > 5
 
 
 def test_a_large_low_roof_is_no_vehicle():

@@ -113,7 +113,9 @@ class MergeConfig:
                                    doc="planarity guard: RMS distance allowed, x the two regions' own area-weighted RMS")
     guard_min_faces: int = param(30, min=0, unit="faces",
                                  doc="regions smaller than this many faces skip the guard's angle and RMS tests (too "
-                                     "small for a trustworthy plane) but must lie on the plane of the region they join")
+                                     "small for a trustworthy plane) but must lie on the plane of the region they join, "
+                                     "unless their robust plane is a well-determined small plane "
+                                     "(``small_plane_normal_error_deg``): then the guard trusts it as it trusts a large one")
     min_region_faces: int = param(30, min=0, unit="faces",
                                   doc="regions with fewer faces than this are merged into their best neighbour after "
                                       "the main merging, whatever their distance, unless they are a well-determined "
@@ -123,7 +125,12 @@ class MergeConfig:
                                                     "rectification, ``guard_min_faces``) faces still counts as a plane "
                                                     "when it covers ``split_min_area`` and its fitted normal's standard "
                                                     "error, noise / sqrt(faces x its smaller in-plane variance), is at most "
-                                                    "this: a 3 m² dormer slope of 18 faces on a coarse mesh (0 = off)")
+                                                    "this: a 3 m² dormer slope of 18 faces on a coarse mesh (0 = off).  "
+                                                    "Judged on the region's robust plane (its inliers), such a plane is "
+                                                    "also trusted by the guard and let stand by the width rule when at "
+                                                    "least ``min_width_factor`` edges wide (sqrt(12 x that variance)) and "
+                                                    "not between the planes of two trusted neighbours (a crease's bent "
+                                                    "faces)")
     min_width_factor: float = param(2.0, min=0, unit=EDGE,
                                     doc="regions whose mean width (2 x area / perimeter) is below this factor x median "
                                         "edge length are slivers along creases and are merged the same way")

@@ -179,6 +179,15 @@ def normal_error_deg(area, first, second, count, sigma):
     return np.degrees(np.arctan(np.asarray(sigma, float) / np.sqrt(np.maximum(count, 1) * spread)))
 
 
+def plane_width(area, first, second):
+    """Width (...) of surfaces from their moments (broadcasts over leading axes): that of the
+    rectangle of the same smaller in-plane variance ``lambda_1``, ``sqrt(12 lambda_1)``.  Unlike
+    the mean width 2 A / P it does not see the zigzag of mesh edges along a border: a 1.5 m
+    wide dormer slope of a coarse mesh is 1.5 m wide."""
+    _, cov = _centroid_covariance(area, first, second)
+    return np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[..., 1], 0.0))
+
+
 def well_determined(count, area, first, second, rms, floor: float, max_error_deg: float) -> np.ndarray:
     """Whether planes fitted to few faces are well determined all the same (broadcasts over
     leading axes): at least :data:`MIN_PLANE_FACES` faces and a normal standard error

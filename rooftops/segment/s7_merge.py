@@ -19,11 +19,14 @@ S_ij      size: min(1, min(A_i, A_j) / A_ref), A_ref an area in m²
 
 The pair with the smallest D_ij is merged until the smallest exceeds
 ``threshold`` or ``target_regions`` remain.  The optional planarity guard
-refuses a merge of two regions (each with at least ``guard_min_faces``
-faces) whose planes differ by more than ``guard_angle_deg`` or whose merged
+refuses a merge of two trusted regions (each with at least ``guard_min_faces``
+faces, or fewer whose robust plane is well determined) whose planes differ by more
+than ``guard_angle_deg`` or whose merged
 plane has an RMS above a limit (an absolute part, scale-relative, and a part
-relative to the two regions' own RMS, for noisy meshes).  Afterwards regions below
-``min_region_faces`` (unless a well-determined small plane) join their cheapest neighbour, boundary
+relative to the two regions' own RMS, for noisy meshes); an untrusted region must lie
+on the plane of the trusted one it joins.  Afterwards regions below
+``min_region_faces`` faces, and slivers, join their cheapest neighbour unless a
+well-determined small plane that is no crease's chamfer (:func:`_robust_small_planes`), boundary
 rectification moves boundary faces to the adjacent region whose plane fits
 them better, and faces standing off their region's plane split off into
 regions of their own (:func:`split_outliers`).
@@ -41,7 +44,8 @@ import numpy as np
 from rooftops.config import MergeConfig
 from rooftops.core.mesh import Mesh
 from rooftops.core.order import unique_inverse
-from rooftops.core.planes import MIN_PLANE_FACES, Moments, label_dot, plane_fit, robust_planes, well_determined
+from rooftops.core.planes import (MIN_PLANE_FACES, Moments, label_dot, plane_fit, plane_width, robust_planes,
+                                  well_determined)
 from rooftops.core.topology import face_centres, face_components, region_boundaries
 
 
@@ -110,11 +114,11 @@ def merge_regions(
         raise ValueError(f"merge_regions: boundary_curvature must be ({len(mesh.vertices)}, 2), got {boundary_curvature.shape}")
     topo, areas, scale = mesh.topology, mesh.face_areas, mesh.median_edge_length
     face_moments = mesh.face_moments
-    args = (mesh.edge_lengths, topo, areas, boundary_curvature, scale, config, face_moments)
+    # faces are judged by their centroids from the measured vertices
+    judged = mesh.face_centres if measured_vertices is None else face_centres(measured_vertices, mesh.faces)
+    args = (mesh.edge_lengths, topo, areas, boundary_curvature, scale, config, face_moments, normals, judged)
     label, value, merges, refused = _greedy(label, value, *args)
     if config.rectify_iterations:
-        # faces are judged by their centroids from the measured vertices
-        judged = mesh.face_centres if measured_vertices is None else face_centres(measured_vertices, mesh.faces)
         label = rectify(label, judged, topo, normals, face_moments, scale, config)
         label, value, m2, r2 = _greedy(*_compact(label, value), *args)
         merges, refused = merges + m2, refused + r2
@@ -149,7 +153,45 @@ def _small_plane(count, area, first, second, rms, floor, config: MergeConfig):
         count, area, first, second, rms, floor, config.small_plane_normal_error_deg)
 
 
-def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, face_moments):
+def _robust_small_planes(label, r, count, perimeter, face_moments, normals, centres, scale,
+                         config: MergeConfig) -> np.ndarray:
+    """(r,) whether each region that the clean-up would join to a neighbour (fewer faces than
+    ``min_region_faces`` or ``guard_min_faces``, or a mean width 2 A / P, perimeter (r,),
+    under ``min_width_factor`` edges) is a plane all the same, judged on its robust plane
+    (:func:`~rooftops.core.planes.robust_planes`): ``planar_fraction`` of its area on it, and
+    its inliers a well-determined small plane (:func:`_small_plane`) at least
+    ``min_width_factor`` edges wide (:func:`~rooftops.core.planes.plane_width`).  A 1.5 m
+    wide dormer slope of 10 faces on a mesh of 50 cm edges, which took a face of its cheek
+    while growing, is one: its plain fit (tilted by that face) is not, nor its mean width (the
+    zigzag of its border).  The bands of bent faces along a crease are not: too narrow, or
+    (along a bent crease) no plane."""
+    ok = np.zeros(r, dtype=bool)
+    if config.small_plane_normal_error_deg <= 0:
+        return ok
+    area = np.bincount(label, weights=face_moments.area, minlength=r)
+    min_width = config.min_width_factor * scale
+    few = (count < max(config.guard_min_faces, config.min_region_faces)) | (2.0 * area < min_width * perimeter)
+    candidate = few & (count >= MIN_PLANE_FACES) & (area >= config.split_min_area)
+    small = np.flatnonzero(candidate)
+    if not len(small):
+        return ok
+    at = np.flatnonzero(candidate[label])
+    index = np.full(r, -1, dtype=np.int64)
+    index[small] = np.arange(len(small))
+    sub = index[label[at]]
+    packed = face_moments.packed().take(at, axis=1)
+    floor = config.rectify_sigma_factor * scale
+    _, _, rms, inlier, share, _ = robust_planes(sub, len(small), Moments.of_packed(packed), normals[at], centres[at],
+                                                config.guard_angle_deg, floor=floor)
+    kept = np.flatnonzero(inlier)
+    mom = Moments.of_packed(packed.take(kept, axis=1)).reduce(sub[kept], len(small))
+    n_in = np.bincount(sub[kept], minlength=len(small))
+    ok[small] = ((share >= config.planar_fraction) & (plane_width(mom.area, mom.first, mom.second) >= min_width)
+                 & _small_plane(n_in, mom.area, mom.first, mom.second, rms, floor, config))
+    return ok
+
+
+def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, face_moments, normals, centres):
     """One pass of greedy merging plus the small-region clean-up.
 
     Returns face labels (indices into the returned values), region values,
@@ -160,6 +202,9 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     mom = face_moments.reduce(label, r)
     count = np.bincount(label, minlength=r)
     ri, rj, length, vsum, vcount, perimeter = region_boundaries(label, topo, boundary_value, lengths)
+    # regions whose plane the guard trusts: enough faces, or fewer that determine it well
+    small_plane = _robust_small_planes(label, r, count, perimeter, face_moments, normals, centres, scale, config)
+    trusted = (count >= config.guard_min_faces) | small_plane
 
     adj: list[dict] = [dict() for _ in range(r)]
     for a, b, L, s, c in zip(ri.tolist(), rj.tolist(), length.tolist(), vsum.tolist(), vcount.tolist()):
@@ -196,14 +241,16 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     def guarded(i, j):
         if not config.guard:
             return False
-        big, small = (i, j) if count[i] >= count[j] else (j, i)
-        if count[big] < config.guard_min_faces:
+        # the reference plane is the trusted one, or of two the one of more faces
+        first = trusted[i] > trusted[j] or (trusted[i] == trusted[j] and count[i] >= count[j])
+        big, small = (i, j) if first else (j, i)
+        if not trusted[big]:
             return False
         tol = lambda k: rms_limit**2 + config.guard_rms_ratio**2 * rms[k] ** 2  # noqa: E731
         # a small region (too small for a trustworthy normal) must lie on the big one's plane
         if off_plane(small, big) > tol(big):
             return True
-        if count[small] < config.guard_min_faces:
+        if not trusted[small]:
             return False
         # (not the reverse: a smaller plane's extrapolation over the big one is unreliable)
         if abs(float(normal[i] @ normal[j])) < max_cos:
@@ -237,6 +284,8 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
         mom.first[i] += mom.first[j]
         mom.second[i] += mom.second[j]
         count[i] += count[j]
+        trusted[i] = trusted[i] or trusted[j] or count[i] >= config.guard_min_faces
+        small_plane[i] = small_plane[i] or small_plane[j]
         del adj[i][j]
         del adj[j][i]
         for k, rec in adj[j].items():
@@ -281,7 +330,19 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
 
     floor = config.rectify_sigma_factor * scale
 
+    bend = math.radians(config.guard_angle_deg)
+
+    def chamfer(i):
+        """Whether region i's plane lies between those of two trusted neighbours (within the
+        guard angle of their arc): the band of bent faces along the crease between them."""
+        near = [k for k in adj[i] if trusted[k]]
+        to = {k: math.acos(min(1.0, abs(float(normal[i] @ normal[k])))) for k in near}
+        return any(to[j] + to[k] <= math.acos(min(1.0, abs(float(normal[j] @ normal[k])))) + bend
+                   for a, j in enumerate(near) for k in near[a + 1:])
+
     def too_small(i):
+        if small_plane[i] and not chamfer(i):
+            return False
         if 2.0 * mom.area[i] < min_width * perimeter[i]:
             return True
         if count[i] >= config.min_region_faces:

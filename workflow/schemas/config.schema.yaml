@@ -827,9 +827,11 @@ properties:
           guard_min_faces:
             type: integer
             minimum: 0
-            description: regions smaller than this many faces skip the guard's angle
+            description: 'regions smaller than this many faces skip the guard''s angle
               and RMS tests (too small for a trustworthy plane) but must lie on the
-              plane of the region they join
+              plane of the region they join, unless their robust plane is a well-determined
+              small plane (``small_plane_normal_error_deg``): then the guard trusts
+              it as it trusts a large one'
             default: 30
           min_region_faces:
             type: integer
@@ -847,7 +849,11 @@ properties:
               rectification, ``guard_min_faces``) faces still counts as a plane when
               it covers ``split_min_area`` and its fitted normal''s standard error,
               noise / sqrt(faces x its smaller in-plane variance), is at most this:
-              a 3 m² dormer slope of 18 faces on a coarse mesh (0 = off) [deg]'
+              a 3 m² dormer slope of 18 faces on a coarse mesh (0 = off).  Judged
+              on the region''s robust plane (its inliers), such a plane is also trusted
+              by the guard and let stand by the width rule when at least ``min_width_factor``
+              edges wide (sqrt(12 x that variance)) and not between the planes of
+              two trusted neighbours (a crease''s bent faces) [deg]'
             default: 3.0
           min_width_factor:
             type: number
