@@ -177,3 +177,16 @@ def test_a_chamfer_between_two_planes_is_no_small_plane():
     assert (label == 1).sum() == 16
     out = run(v, f, label, scale=0.9, rectify_iterations=0, split_sigmas=0)
     assert out.label.max() + 1 == 2
+
+
+def test_plane_width_is_the_width_of_a_rectangle():
+    """sqrt(12 lambda_1): a 10 x 10 m square is 10 m wide, its 1 m strip 1 m, whatever the length."""
+    from rooftops.core.planes import plane_width
+
+    v, f, _ = grid(11)
+    _, areas = face_normals(v, f)
+    m = Moments.of_faces(v, f, areas).reduce(np.zeros(len(f), dtype=int), 1)
+    assert np.isclose(plane_width(m.area, m.first, m.second)[0], 10.0)
+    strip = np.flatnonzero(v[f].mean(axis=1)[:, 1] < 1)
+    ms = Moments.of_faces(v, f[strip], areas[strip]).reduce(np.zeros(len(strip), dtype=int), 1)
+    assert np.isclose(plane_width(ms.area, ms.first, ms.second)[0], 1.0)
