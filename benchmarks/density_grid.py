@@ -15,7 +15,7 @@ in the suite; the densest meshes here (300k-700k faces, 15-45 s each on 2 cores)
 too slow for it.  The whole default grid takes about 20 minutes on 2 cores.  Not a test.
 
     .venv/bin/python benchmarks/density_grid.py [--spacings 0.14 0.28 0.6 1.15] [--noise 0.01 0.02 0.03]
-        [--archetypes gable dormer ...] [--json out.json]
+        [--archetypes gable dormer ...] [--even] [--json out.json]
 """
 
 from __future__ import annotations
@@ -27,8 +27,11 @@ import time
 import numpy as np
 
 
-def run(archetype: str, spacing: float, noises) -> list[dict]:
-    """Mesh ``archetype`` at ``spacing`` once; segment and score it at every noise level."""
+def run(archetype: str, spacing: float, noises, uneven: bool = True) -> list[dict]:
+    """Mesh ``archetype`` at ``spacing`` once; segment and score it at every noise level.
+    Each row also gives the median edge on the smallest roof plane (``small_edge``): the
+    uneven meshing gives a small polygon up to 1.6x the spacing's edges, so a dormer slope
+    of the 1.15 row is meshed at about 1 m though the median edge is 52 cm."""
     from rooftops.config import EvaluateConfig
     from rooftops.core.mesh import median_edge_length
     from rooftops.core.topology import face_normals
@@ -38,10 +41,13 @@ def run(archetype: str, spacing: float, noises) -> list[dict]:
     from rooftops.synth.polymesh import mesh_polygons
 
     polys, n_planes, _ = building_polygons(archetype, margin=3.0)
-    v, f, face_poly = mesh_polygons(polys, spacing, seed=0, uneven=True)
+    v, f, face_poly = mesh_polygons(polys, spacing, seed=0, uneven=uneven)
     plane = np.array([p.plane for p in polys])[face_poly]
     _, area = face_normals(v, f)
     edge = median_edge_length(v, f)
+    roof = plane >= 0
+    smallest = np.bincount(plane[roof], weights=area[roof]).argmin()
+    small_edge = median_edge_length(v, f[plane == smallest])
     ev = EvaluateConfig()
     rows = []
     for noise in noises:
@@ -51,7 +57,8 @@ def run(archetype: str, spacing: float, noises) -> list[dict]:
         seconds = time.perf_counter() - t
         s = plane_scores(plane, seg.roof_plane, area, overlap=ev.overlap, relation=ev.relation,
                          large_plane_area=ev.large_plane_area)
-        rows.append({"archetype": archetype, "spacing": spacing, "edge": round(float(edge), 4), "noise": noise,
+        rows.append({"archetype": archetype, "spacing": spacing, "uneven": uneven, "edge": round(float(edge), 4),
+                     "small_edge": round(float(small_edge), 4), "noise": noise,
                      "faces": int(len(f)), "seconds": round(seconds, 2), "true": int(n_planes), "tp": int(s["tp"]),
                      "found": int(s["n_pred"]), "exact": bool(s["tp"] == s["n_pred"] == n_planes),
                      "relations": {k: v for k, v in s["relations"].items() if v}})
@@ -82,14 +89,18 @@ def main() -> None:
     parser.add_argument("--spacings", type=float, nargs="+", default=[0.14, 0.28, 0.6, 1.15])
     parser.add_argument("--noise", type=float, nargs="+", default=[0.01, 0.02, 0.03])
     parser.add_argument("--archetypes", nargs="+", default=list(ARCHETYPES), choices=list(ARCHETYPES))
+    parser.add_argument("--even", action="store_true",
+                        help="mesh every polygon at the spacing (median edges of about 0.8 x the spacing: "
+                             "0.0625 0.125 0.25 0.5 give 5, 10, 20 and 40 cm) instead of unevenly")
     parser.add_argument("--json", help="write every run here")
     args = parser.parse_args()
     rows = []
     for sp in args.spacings:
         for a in args.archetypes:
-            for r in run(a, sp, args.noise):
+            for r in run(a, sp, args.noise, uneven=not args.even):
                 rows.append(r)
-                print(f"{r['archetype']:12s} spacing {sp:<5g} edge {r['edge']:.3f}  noise {r['noise']:<5g} "
+                print(f"{r['archetype']:12s} spacing {sp:<5g} edge {r['edge']:.3f} (smallest plane "
+                      f"{r['small_edge']:.2f})  noise {r['noise']:<5g} "
                       f"{r['faces']:>8,d} faces {r['seconds']:6.1f} s  {r['tp']}/{r['true']} found {r['found']}"
                       f"  {'exact' if r['exact'] else r['relations']}", flush=True)
     print()
