@@ -13,6 +13,7 @@ from rooftops.core.topology import face_normals
 from rooftops.evaluate.metrics import plane_scores
 from rooftops.roofs.planes import CLASSES, find_roof_planes
 from rooftops.roofs.rooftype import roof_type
+from rooftops.segment.pipeline import segment_mesh
 from rooftops.synth.buildings import ARCHETYPES
 
 from .cityjson_check import check as check_cityjson
@@ -101,6 +102,20 @@ def test_chimney_is_a_roof_object_and_a_hole(noise):
     south = next(p for p in r.planes if round(p["aspect_deg"]) % 360 == 180)
     assert sum(len(o["holes"]) for o in south["outline"]) == 1
     assert all(CLASSES[r.segment_class[s]] == "object" for s in obj["segments"])
+
+
+def test_a_tank_on_a_flat_roof_is_a_roof_object():
+    """A 2.2 x 2.2 x 1.8 m water tank on a flat roof (the `street` preset's clutter): its lid
+    and walls are one roof object, not a 4.8 m² roof plane.  The flat roof itself touched only
+    walls (the building's and the tank's), so it joined the part groups as a "lid" and the
+    whole building was one group, too large for an object: no lid is larger than an object."""
+    from rooftops.synth.scene import BuildingSpec, Clutter, SceneSpec, build_scene
+
+    tank = Clutter("tank", 0, (0.5, 0.5), (2.2, 2.2), 1.8)
+    scene = build_scene(SceneSpec((BuildingSpec("flat", clutter=(tank,)),), trees=0, cars=0, seed=0), 0.5)
+    seg = segment_mesh(scene.vertices, scene.faces)
+    assert len(seg.roofs.planes) == 1 and len(seg.roofs.objects) == 1
+    assert seg.roofs.objects[0]["area"] == pytest.approx(2.2 * 2.2 + 4 * 2.2 * 1.8, rel=0.1)
 
 
 def test_parapet_cap_is_not_a_plane():

@@ -14,7 +14,8 @@ none depends on the size of the largest plane or of the scene.
   that are not ground, do not touch the mesh border, are bounded only by
   roof planes which they rise above, and together cover at most
   ``object_max_area`` (chimneys, water tanks, antennas).  An up-facing segment belongs to such a group only
-  when it touches nothing but the group (a chimney's cap, a tank's lid);
+  when it touches nothing but the group (a chimney's cap, a tank's lid) and is no larger than
+  ``object_max_area`` (a flat roof touches nothing but walls too);
 - ``roof``: faces up, tilted at most ``max_tilt_deg``, at least ``min_area``
   (and ``min_area_edge_factor`` x median edge², enough triangles for a
   plane, or fewer triangles that determine their plane well:
@@ -287,11 +288,12 @@ def _roof_objects(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, config
     k = len(cls)
     roof = cls == ROOF
     part = (cls != GROUND) & ~adj.border & ~roof
-    # up-facing "roof" segments join a part group when they touch only parts (caps, lids)
+    # up-facing "roof" segments join a part group when they touch only parts (caps, lids) and
+    # are no larger than an object (a flat roof whose walls are all it touches is no lid)
     touches_non_part = np.zeros(k, dtype=bool)
     for a, b in ((adj.i, adj.j), (adj.j, adj.i)):
         touches_non_part[a[~part[b]]] = True
-    part |= roof & ~touches_non_part & ~adj.border
+    part |= roof & ~touches_non_part & ~adj.border & (planes.area <= config.object_max_area)
     if not part.any():
         return part
     inner = part[adj.i] & part[adj.j]
