@@ -174,8 +174,7 @@ def normal_error_deg(area, first, second, count, sigma):
     of their distances to the plane.  A small plane of a clean mesh is well determined;
     a patch of the same size on a noisy mesh, or a narrow strip, is not.
     """
-    _, cov = _centroid_covariance(area, first, second)
-    spread = np.maximum(np.linalg.eigvalsh(cov)[..., 1], 1e-300)
+    spread = np.maximum(_in_plane_variance(area, first, second), 1e-300)
     return np.degrees(np.arctan(np.asarray(sigma, float) / np.sqrt(np.maximum(count, 1) * spread)))
 
 
@@ -184,8 +183,14 @@ def plane_width(area, first, second):
     rectangle of the same smaller in-plane variance ``lambda_1``, ``sqrt(12 lambda_1)``.  Unlike
     the mean width 2 A / P it does not see the zigzag of mesh edges along a border: a 1.5 m
     wide dormer slope of a coarse mesh is 1.5 m wide."""
+    return np.sqrt(12.0 * np.maximum(_in_plane_variance(area, first, second), 0.0))
+
+
+def _in_plane_variance(area, first, second):
+    """(...) the smaller in-plane variance ``lambda_1`` of surfaces from their moments: the
+    middle eigenvalue of their area-weighted covariance."""
     _, cov = _centroid_covariance(area, first, second)
-    return np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[..., 1], 0.0))
+    return np.linalg.eigvalsh(cov)[..., 1]
 
 
 def well_determined(count, area, first, second, rms, floor: float, max_error_deg: float) -> np.ndarray:

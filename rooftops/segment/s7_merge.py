@@ -153,11 +153,11 @@ def _small_plane(count, area, first, second, rms, floor, config: MergeConfig):
         count, area, first, second, rms, floor, config.small_plane_normal_error_deg)
 
 
-def _robust_small_planes(label, r, count, perimeter, face_moments, normals, centres, scale,
+def _robust_small_planes(label, r, count, area, perimeter, face_moments, normals, centres, scale,
                          config: MergeConfig) -> np.ndarray:
     """(r,) whether each region that the clean-up would join to a neighbour (fewer faces than
-    ``min_region_faces`` or ``guard_min_faces``, or a mean width 2 A / P, perimeter (r,),
-    under ``min_width_factor`` edges) is a plane all the same, judged on its robust plane
+    ``min_region_faces`` or ``guard_min_faces``, or a mean width 2 A / P, count, area and
+    perimeter (r,), under ``min_width_factor`` edges) is a plane all the same, judged on its robust plane
     (:func:`~rooftops.core.planes.robust_planes`): ``planar_fraction`` of its area on it, and
     its inliers a well-determined small plane (:func:`_small_plane`) at least
     ``min_width_factor`` edges wide (:func:`~rooftops.core.planes.plane_width`).  A 1.5 m
@@ -168,7 +168,6 @@ def _robust_small_planes(label, r, count, perimeter, face_moments, normals, cent
     ok = np.zeros(r, dtype=bool)
     if config.small_plane_normal_error_deg <= 0:
         return ok
-    area = np.bincount(label, weights=face_moments.area, minlength=r)
     min_width = config.min_width_factor * scale
     few = (count < max(config.guard_min_faces, config.min_region_faces)) | (2.0 * area < min_width * perimeter)
     candidate = few & (count >= MIN_PLANE_FACES) & (area >= config.split_min_area)
@@ -203,7 +202,8 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     count = np.bincount(label, minlength=r)
     ri, rj, length, vsum, vcount, perimeter = region_boundaries(label, topo, boundary_value, lengths)
     # regions whose plane the guard trusts: enough faces, or fewer that determine it well
-    small_plane = _robust_small_planes(label, r, count, perimeter, face_moments, normals, centres, scale, config)
+    small_plane = _robust_small_planes(label, r, count, mom.area, perimeter, face_moments, normals, centres, scale,
+                                       config)
     trusted = (count >= config.guard_min_faces) | small_plane
 
     adj: list[dict] = [dict() for _ in range(r)]
