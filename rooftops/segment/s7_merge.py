@@ -160,10 +160,10 @@ def _robust_small_planes(label, r, count, area, perimeter, face_moments, normals
     perimeter (r,), under ``min_width_factor`` edges) is a plane all the same, judged on its robust plane
     (:func:`~rooftops.core.planes.robust_planes`): ``planar_fraction`` of its area on it, and
     its inliers a well-determined small plane (:func:`_small_plane`) at least
-    ``min_width_factor`` edges wide (:func:`~rooftops.core.planes.plane_width`).  A 1.5 m
-    wide dormer slope of 10 faces on a mesh of 50 cm edges, which took a face of its cheek
-    while growing, is one: its plain fit (tilted by that face) is not, nor its mean width (the
-    zigzag of its border).  The bands of bent faces along a crease are not: too narrow, or
+    ``min_width_factor`` edges wide (:func:`~rooftops.core.planes.plane_width`).  A dormer
+    slope of a mesh of 37 cm edges is one: 32 faces, 1.43 m wide as sqrt(12 lambda_1) where 2 A / P
+    (the zigzag of its border) gives 0.75 m; so is one of 10 faces that took a face of its
+    cheek while growing, which tilts its plain fit.  The bands of bent faces along a crease are not: too narrow, or
     (along a bent crease) no plane."""
     ok = np.zeros(r, dtype=bool)
     if config.small_plane_normal_error_deg <= 0:
