@@ -288,3 +288,35 @@ def test_hole_touching_the_outer_ring():
     assert np.array_equal(fixed.holes[0][1:], polys[0].holes[0][1:])
     m = labelled_mesh(CityBuilding("touch", polys, n_planes, origin, None, "test"), edge=0.5)
     assert len(m.faces) > 100 and (m.plane == 0).all()
+
+
+def _flat(xy, z=10.0, tilt=0.0):
+    """A roof polygon over (k, 2) corners, its height rising by ``tilt`` per metre in y."""
+    from rooftops.synth.polymesh import Polygon
+
+    xy = np.asarray(xy, float)
+    ring = np.column_stack([xy, z + tilt * xy[:, 1]])
+    return Polygon(ring, "roof", newell_normal(ring), -1, [])
+
+
+def test_coplanar_roof_polygons_joined_across_a_t_junction_and_a_few_centimetres():
+    from rooftops.synth.cityjson import roof_planes, shared_edges
+
+    # a: 0..4 x 0..2; b: 4..6 x 0..1 meets a along part of a's right edge (a T-junction);
+    # c: 0..4 x 2..3 shares a's top edge, its vertices 3 cm higher (a modelling offset)
+    a = _flat([[0, 0], [4, 0], [4, 2], [0, 2]])
+    b = _flat([[4, 0], [6, 0], [6, 1], [4, 1]])
+    c = _flat([[0, 2], [4, 2], [4, 3], [0, 3]], z=10.03)
+    d = _flat([[6, 1], [8, 1], [8, 3], [6, 3]])  # touches b at one corner only
+    polys = [a, b, c, d]
+    pairs = shared_edges([[p.outer] for p in polys])
+    assert sorted(map(tuple, pairs.tolist())) == [(0, 1), (0, 2)]
+    assert roof_planes(polys) == 2 and a.plane == b.plane == c.plane != d.plane
+    # a tilted neighbour (3 degrees) along the same edge is a plane of its own
+    e = _flat([[0, 2], [4, 2], [4, 3], [0, 3]], z=10.0 - 2 * np.tan(np.radians(3)), tilt=np.tan(np.radians(3)))
+    polys = [_flat([[0, 0], [4, 0], [4, 2], [0, 2]]), e]
+    assert len(shared_edges([[p.outer] for p in polys])) == 1
+    assert roof_planes(polys) == 2
+    # 8 cm apart across the edge: not the same edge
+    far = [_flat([[0, 0], [4, 0], [4, 2], [0, 2]]), _flat([[0, 2.08], [4, 2.08], [4, 3], [0, 3]])]
+    assert len(shared_edges([[p.outer] for p in far])) == 0

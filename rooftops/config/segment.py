@@ -152,6 +152,13 @@ class MergeConfig:
     split_min_area: float = param(1.0, min=0, unit="m²",
                                   doc="... when they cover at least this area (mesh units squared), at least "
                                       "``guard_min_faces`` faces and ``min_width_factor`` edges of mean width")
+    bent_sigmas: float = param(2.5, min=0,
+                               doc="after rectification, a region whose plane's RMS exceeds this many noise levels "
+                                   "(the median RMS of the plane regions, at least ``bent_min_rms``) is parted into "
+                                   "two planes when they fit it (two slopes a few degrees apart that grew into one "
+                                   "region on a coarse noisy mesh); 0 disables")
+    bent_min_rms: float = param(0.01, min=0, unit="m",
+                                doc="the noise level of the bent-region test is at least this (clean meshes measure none)")
     outlier_cost: float = param(9.0, min=0, doc="rectification cost of keeping a face in a non-planar region")
     smoothness: float = param(1.0, min=0, doc="rectification cost per neighbour with another label")
     rectify_sigma_factor: float = param(0.1, min=0, exclusive_min=True, unit=EDGE,

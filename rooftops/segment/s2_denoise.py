@@ -135,16 +135,60 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     # each face takes the best of its three vertices' patches by residual plus the squared
     # distance of the face's centroid to the patch plane beyond what the noise explains
     # (3 sigma / sqrt 3): a face whose corners all lie on a crease keeps to a patch on its own side
-    cand = best[faces]
     centroid = face_centres(x, faces)
-    off_face = np.abs(np.einsum("fkj,fkj->fk", centroid[:, None, :] - mu.take(cand, axis=0), normal.take(cand, axis=0)))
-    off_face = np.maximum(off_face - np.sqrt(3.0) * sigma, 0.0)
-    pick = cand[np.arange(len(faces)), np.argmin(residual[cand] + off_face**2, axis=1)]
+
+    def cost(f, cand):  # faces f, their (len f, k) candidate patches -> residual + squared excess, the excess
+        off = np.abs(np.einsum("fkj,fkj->fk", centroid[f, None, :] - mu.take(cand, axis=0), normal.take(cand, axis=0)))
+        excess = np.maximum(off - np.sqrt(3.0) * sigma, 0.0)
+        return residual[cand] + excess**2, excess
+
+    rows = np.arange(len(faces))
+    cand = best[faces]
+    score, excess = cost(slice(None), cand)
+    k = np.argmin(score, axis=1)
+    pick, pick_score, pick_excess = cand[rows, k], score[rows, k], excess[rows, k]
+    # a face that lies off the plane of every patch its corners chose, and whose own normal
+    # disagrees with that plane's beyond its noise (the border faces of a small roof between
+    # walls on a coarse mesh: each corner's best patch lies on a wall), takes the patch of a
+    # neighbour face that fits it better, a few passes in from the plane's inside.  A face's
+    # normal error at vertex noise sigma is sigma sqrt(sum |e|²) / 2A over its edges e (2 sigma
+    # / L for an equilateral face of edge L), at least the median face's; where 3 of it reach
+    # 90 degrees (dense, noisy meshes) no face's own normal can contradict its patch and
+    # nothing moves.
+    edges = np.stack([vertices[faces[:, k]] - vertices[faces[:, k - 1]] for k in range(3)], axis=1)
+    two_area = np.maximum(2.0 * mesh.face_areas, 1e-300)
+    error = PROPAGATION_SIGMAS * sigma * np.sqrt(np.einsum("fkj,fkj->f", edges, edges)) / two_area
+    error = np.maximum(error, np.median(error))  # a large face among small ones is judged as they are
+    min_cos = np.where(error < 0.5 * np.pi, np.cos(np.minimum(error, 0.5 * np.pi)), -np.inf)
+    own = mesh.face_normals
+    nb = mesh.topology.neighbour
+    for _ in range(PROPAGATION_PASSES):
+        off = np.flatnonzero((pick_excess > 0) & (np.einsum("ij,ij->i", own, normal.take(pick, axis=0)) < min_cos))
+        if not len(off):
+            break
+        cand = np.where(nb[off] >= 0, pick[np.maximum(nb[off], 0)], pick[off, None])
+        score, excess = cost(off, cand)
+        k = np.argmin(score, axis=1)
+        at = np.arange(len(off))
+        better = score[at, k] < pick_score[off]
+        if not better.any():
+            break
+        f = off[better]
+        pick[f], pick_score[f], pick_excess[f] = cand[at, k][better], score[at, k][better], excess[at, k][better]
+    face_normal = normal.take(pick, axis=0)
+    # a face that no patch of its own or its neighbours' fits (a roof strip too narrow for a
+    # patch of its own between walls) keeps its own normal, right within its noise
+    wrong = (pick_excess > 0) & (np.einsum("ij,ij->i", own, face_normal) < min_cos)
+    face_normal[wrong] = own[wrong]
     normal_best = normal.take(best, axis=0)
     offset = np.einsum("ij,ij->i", x - mu.take(best, axis=0), normal_best)
     projected = vertices - offset[:, None] * normal_best
-    return normal.take(pick, axis=0), projected
+    return face_normal, projected
 
+
+#: passes of the patch propagation of :func:`patch_normals`, and the noise levels of a
+#: face's own normal beyond which it contradicts its patch
+PROPAGATION_PASSES, PROPAGATION_SIGMAS = 3, 3.0
 
 #: faces around a vertex of more than this many faces are neighbours of each other only
 #: across edges in the bilateral filtering (a fan of 20,000 slivers would make 4e8 pairs)

@@ -85,6 +85,8 @@ def merge_regions(
     split_host_share: float = 0.4,
     split_sigmas: float = 3.0,
     split_min_area: float = 1.0,
+    bent_sigmas: float = 2.5,
+    bent_min_rms: float = 0.01,
 ) -> MergeResult:
     """Greedy RAG merging, small-region clean-up and boundary rectification.
 
@@ -127,6 +129,7 @@ def merge_regions(
             before = int(label.max())
             label, value = split_outliers(label, value, judged, topo, normals, face_moments,
                                           mesh.edge_lengths, scale, config)
+            label, value = split_bent(label, value, judged, normals, face_moments, scale, config)
             if int(label.max()) == before:
                 break
             label = rectify(label, judged, topo, normals, face_moments, scale, config)
@@ -534,3 +537,82 @@ def split_outliers(label, value, centre, topo, normals, face_moments: Moments, l
     hosts[label[moved & ~back]] = host[moved & ~back]
     value = np.concatenate([value, value[hosts[r:]]]) if n2 > r else value
     return _compact(label, value)
+
+
+def split_bent(label, value, centre, normals, face_moments: Moments, scale, config: MergeConfig,
+               iterations: int = 6):
+    """Split regions that are two planes meeting at a shallow crease into the two.
+
+    label (m,) region per face; centre (m, 3) face centroids; normals (m, 3).
+
+    On a coarse noisy mesh two slopes a few degrees apart (the two pitches of a
+    mansard or a bent roof, 5-8 degrees) grow into one region: the normal test
+    of the growing allows them and the crease leaves no curvature band the
+    clusters see.  Such a region stands out by its plane's RMS: above
+    ``bent_sigmas`` x the noise (the median RMS of the plane regions' robust
+    planes, at least ``bent_min_rms``).  Its faces are parted by their normals
+    along the direction in which they spread most, then by distance to the two
+    planes fitted to the parts (k-planes, ``iterations`` rounds).  The split stands when
+    both parts cover ``split_min_area`` and ``guard_min_faces`` faces, neither
+    part's RMS is above the flag, and the two planes' RMS is at most half the
+    one plane's; boundary rectification (:func:`rectify`) then settles the
+    border on the crease.  Returns labels and values (the new region takes its
+    host's value).
+    """
+    r = int(label.max()) + 1
+    floor = config.rectify_sigma_factor * scale
+    _, _, rms, inlier, share, _ = robust_planes(label, r, face_moments, normals, centre, config.guard_angle_deg,
+                                                floor=floor)
+    count = np.bincount(label, minlength=r)
+    planar = (share >= config.planar_fraction) & (np.bincount(label, weights=inlier, minlength=r)
+                                                  >= config.guard_min_faces)
+    if not planar.any() or config.bent_sigmas <= 0:
+        return label, value
+    limit = config.bent_sigmas * max(float(np.median(rms[planar])), config.bent_min_rms)
+    whole = face_moments.reduce(label, r)
+    _, _, rms_whole = plane_fit(whole.area, whole.first, whole.second)
+    flagged = (rms_whole > limit) & (count >= 2 * config.guard_min_faces) & (whole.area >= 2 * config.split_min_area)
+    if not flagged.any():
+        return label, value
+    at = np.flatnonzero(flagged[label])
+    lab = label[at]
+    k = np.full(r, -1)
+    k[flagged] = np.arange(int(flagged.sum()))
+    g = k[lab]  # the flagged region of each face, 0..f-1
+    nf = int(flagged.sum())
+    sub_moments = Moments.of_packed(face_moments.packed().take(at, axis=1))
+    area = sub_moments.area
+    n = normals[at]
+    # first parting: the normals' side of their mean along the direction they spread most
+    mean = np.stack([np.bincount(g, weights=area * n[:, d], minlength=nf) for d in range(3)], axis=1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
+    t = n - mean[g]
+    cov = np.zeros((nf, 3, 3))
+    np.add.at(cov, g, area[:, None, None] * t[:, :, None] * t[:, None, :])
+    axis = np.linalg.eigh(cov)[1][:, :, 2]
+    side = (np.einsum("ij,ij->i", t, axis[g]) > 0).astype(np.int64)
+    x = centre[at]
+    for _ in range(iterations):
+        mom = sub_moments.reduce(2 * g + side, 2 * nf)
+        normal, mu, _ = plane_fit(mom.area, mom.first, mom.second)
+        d = np.stack([np.abs(np.einsum("ij,ij->i", x - mu[2 * g + c], normal[2 * g + c])) for c in (0, 1)], axis=1)
+        new = np.argmin(d, axis=1)
+        if np.array_equal(new, side):
+            break
+        side = new
+    mom = sub_moments.reduce(2 * g + side, 2 * nf)
+    _, _, rms_part = plane_fit(mom.area, mom.first, mom.second)
+    n_part = np.bincount(2 * g + side, minlength=2 * nf).reshape(nf, 2)
+    a_part, rms_part = mom.area.reshape(nf, 2), rms_part.reshape(nf, 2)
+    two = np.sqrt((a_part * rms_part**2).sum(axis=1) / np.maximum(a_part.sum(axis=1), 1e-300))
+    ok = (n_part >= config.guard_min_faces).all(axis=1) & (a_part >= config.split_min_area).all(axis=1)
+    ok &= (rms_part <= limit).all(axis=1) & (two <= 0.5 * rms_whole[flagged])
+    if not ok.any():
+        return label, value
+    new_id = np.full(nf, -1)
+    new_id[ok] = r + np.arange(int(ok.sum()))
+    move = ok[g] & (side == 1)
+    label = label.copy()
+    label[at[move]] = new_id[g[move]]
+    value = np.concatenate([value, value[np.flatnonzero(flagged)[ok]]])
+    return label, value

@@ -97,8 +97,64 @@ def local_polygons(surfaces: list, origin=None) -> tuple[list, int, np.ndarray]:
     return out, roof_planes(out), origin
 
 
+def shared_edges(rings: list[list[np.ndarray]], distance: float = 0.05, min_length: float = 0.1) -> np.ndarray:
+    """(k, 2) pairs i < j of polygons whose boundaries share a stretch.
+
+    rings : per polygon, its rings ((n, 3) arrays: the outer and any holes)
+
+    Two polygons share a stretch where an edge of one and an edge of the other
+    run along each other for at least ``min_length`` (m) within ``distance``
+    (m) of each other: the same edge, or part of a longer edge of the other
+    (a T-junction).  City models join surfaces whose vertices differ by a few
+    centimetres and split one polygon's edge where another's vertex meets it;
+    an exact match of vertex pairs misses both.
+    """
+    from scipy.spatial import cKDTree
+
+    p0, p1, owner = [], [], []
+    for i, poly in enumerate(rings):
+        for ring in poly:
+            p0.append(ring)
+            p1.append(np.roll(ring, -1, axis=0))
+            owner.append(np.full(len(ring), i))
+    if len(p0) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    p0, p1, owner = np.concatenate(p0), np.concatenate(p1), np.concatenate(owner)
+    length = np.linalg.norm(p1 - p0, axis=1)
+    ok = length >= min_length
+    p0, p1, owner, length = p0[ok], p1[ok], owner[ok], length[ok]
+    if len(p0) < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    # candidate edge pairs: midpoints within half of both lengths plus the tolerance
+    mid = 0.5 * (p0 + p1)
+    pairs = cKDTree(mid).query_pairs(0.5 * length.max() * 2 + distance, output_type="ndarray")
+    a, b = pairs[:, 0], pairs[:, 1]
+    keep = owner[a] != owner[b]
+    keep &= np.linalg.norm(mid[a] - mid[b], axis=1) <= 0.5 * (length[a] + length[b]) + distance
+    a, b = a[keep], b[keep]
+    u = (p1[a] - p0[a]) / length[a][:, None]
+    t0 = np.einsum("ij,ij->i", p0[b] - p0[a], u)
+    t1 = np.einsum("ij,ij->i", p1[b] - p0[a], u)
+    lo = np.maximum(0.0, np.minimum(t0, t1))
+    hi = np.minimum(length[a], np.maximum(t0, t1))
+    span = np.where(np.abs(t1 - t0) > 1e-12, t1 - t0, 1.0)
+    near = hi - lo >= min_length
+    for t in (lo, hi):  # the overlap's two ends on edge b, against the line of edge a
+        q = p0[b] + ((t - t0) / span)[:, None] * (p1[b] - p0[b]) - p0[a]
+        off = q - np.einsum("ij,ij->i", q, u)[:, None] * u
+        near &= np.linalg.norm(off, axis=1) <= distance
+    out = np.sort(np.stack([owner[a][near], owner[b][near]], axis=1), axis=1)
+    return np.unique(out, axis=0) if len(out) else out.astype(np.int64)
+
+
 def roof_planes(polys: list[Polygon], angle_deg: float = 2.0, distance: float = 0.05) -> int:
-    """Label roof polygons: coplanar ones sharing an edge get one plane id."""
+    """Label roof polygons: coplanar ones that share an edge get one plane id.
+
+    Coplanar: normals within ``angle_deg`` and one's centre within
+    ``distance`` (m) of the other's plane.  Sharing an edge: a stretch of the
+    boundaries of at least twice ``distance`` within ``distance`` of each
+    other (:func:`shared_edges`).  Returns the number of planes.
+    """
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
@@ -107,24 +163,14 @@ def roof_planes(polys: list[Polygon], angle_deg: float = 2.0, distance: float = 
         return 0
     normals = np.array([newell_normal(polys[i].outer) for i in roofs])
     centres = np.array([polys[i].outer.mean(axis=0) for i in roofs])
-    edge_owner: dict = {}
-    pairs = []
-    for k, i in enumerate(roofs):
-        ring = np.round(polys[i].outer, 3)
-        for a, b in zip(ring, np.roll(ring, -1, axis=0)):
-            key = tuple(sorted((tuple(a), tuple(b))))
-            if key in edge_owner:
-                pairs.append((edge_owner[key], k))
-            else:
-                edge_owner[key] = k
-    rows, cols = [], []
-    for a, b in pairs:
-        same_dir = normals[a] @ normals[b] >= np.cos(np.radians(angle_deg))
-        same_off = abs(normals[a] @ (centres[b] - centres[a])) <= distance
-        if same_dir and same_off:
-            rows.append(a)
-            cols.append(b)
-    graph = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(roofs), len(roofs)))
+    pairs = shared_edges([[polys[i].outer, *polys[i].holes] for i in roofs], distance, 2.0 * distance)
+    a, b = pairs.T
+    same_dir = np.einsum("ij,ij->i", normals[a], normals[b]) >= np.cos(np.radians(angle_deg))
+    gap = centres[b] - centres[a]
+    same_off = np.minimum(np.abs(np.einsum("ij,ij->i", normals[a], gap)),
+                          np.abs(np.einsum("ij,ij->i", normals[b], gap))) <= distance
+    a, b = a[same_dir & same_off], b[same_dir & same_off]
+    graph = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(len(roofs), len(roofs)))
     n, comp = connected_components(graph, directed=False)
     for k, i in enumerate(roofs):
         polys[i].plane = int(comp[k])

@@ -904,6 +904,22 @@ properties:
               at least ``guard_min_faces`` faces and ``min_width_factor`` edges of
               mean width [m²]'
             default: 1.0
+          bent_sigmas:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: after rectification, a region whose plane's RMS exceeds this
+              many noise levels (the median RMS of the plane regions, at least ``bent_min_rms``)
+              is parted into two planes when they fit it (two slopes a few degrees
+              apart that grew into one region on a coarse noisy mesh); 0 disables
+            default: 2.5
+          bent_min_rms:
+            type: number
+            minimum: 0
+            $ref: '#/$defs/finite'
+            description: the noise level of the bent-region test is at least this
+              (clean meshes measure none)
+            default: 0.01
           outlier_cost:
             type: number
             minimum: 0
