@@ -73,7 +73,9 @@ def test_the_halves_of_a_noisy_small_plane_are_joined(bag):
     a spurious 3.6 m² plane, which a width rule on mesh edges dropped by luck, 0.49 m wide).
     The merging's guard now joins them already (both halves are well-determined small
     planes, ``merge.small_plane_normal_error_deg``, 9.5° apart: within its 12°); with the
-    halves left to the roof rules, as before, the join rule joins them."""
+    halves left to the roof rules, as before, the join rule joins them.  Since the patch
+    normals of faces that contradict their patch are mended (``rooftops.segment.s2_denoise``),
+    the slope no longer ends up in halves that need either: it is one plane with both off."""
     from rooftops.config import load_config
     from rooftops.synth.citymodel import labelled_mesh
 
@@ -88,8 +90,8 @@ def test_the_halves_of_a_noisy_small_plane_are_joined(bag):
 
     assert planes("roof.join_error_sigmas=0") == 5  # joined in the merging
     assert planes("merge.small_plane_normal_error_deg=0") == 5  # joined by the roof rule
-    # without the normals' errors in either, the halves stay apart
-    assert planes("merge.small_plane_normal_error_deg=0", "roof.join_error_sigmas=0") > 5
+    # without the normals' errors in either (the halves stayed apart before the mended normals)
+    assert planes("merge.small_plane_normal_error_deg=0", "roof.join_error_sigmas=0") == 5
 
 
 def test_a_large_low_roof_is_no_vehicle():
