@@ -190,3 +190,42 @@ def test_plane_width_is_the_width_of_a_rectangle():
     strip = np.flatnonzero(v[f].mean(axis=1)[:, 1] < 1)
     ms = Moments.of_faces(v, f[strip], areas[strip]).reduce(np.zeros(len(strip), dtype=int), 1)
     assert np.isclose(plane_width(ms.area, ms.first, ms.second)[0], 1.0)
+
+
+def test_a_region_of_two_shallow_planes_is_parted_on_its_crease():
+    """Two slopes 6° apart (a ridge at 3° each way) in one region of a coarse (40 cm) mesh
+    with 2 cm noise, beside three flat regions: the bent region's RMS stands out from the
+    noise, and it is parted on the ridge; the flat regions stay whole."""
+    from rooftops.segment.s7_merge import split_bent
+
+    v, f, rng = grid(n=60)
+    v = v * 0.4
+    c = v[f].mean(axis=1)
+    left = c[:, 0] < 12.0
+    slope = np.tan(np.radians(3.0))
+    v[:, 2] = np.where(v[:, 0] <= 12.0, slope * np.abs(v[:, 0] - 6.0), 0.0)
+    v[:, 2] += rng.normal(scale=0.02, size=len(v))
+    # faces straddling x = 12 join the two heights: leave them to the flat side
+    label = np.where(left, 0, 1 + np.minimum((c[:, 1] // 8.0).astype(int), 2))
+    mesh = Mesh(v, f)
+    value = np.zeros((4, 2))
+    normals = mesh.face_normals
+    out, out_value = split_bent(label, value, mesh.face_centres, normals, mesh.face_moments,
+                                mesh.median_edge_length, MergeConfig())
+    assert out.max() == 4 and len(out_value) == 5
+    for k in (1, 2, 3):
+        assert np.array_equal(out == k, label == k)
+    # the two parts are the two slopes, but for a band of faces along the ridge that the
+    # boundary rectification after it settles
+    east = c[:, 0] > 6.0
+    for part in (0, 4):
+        side = east[out == part]
+        assert max(side.mean(), 1 - side.mean()) > 0.9
+    # one plane (a flat region with the same noise) is not parted
+    flat = np.where(left, 0, label)
+    v2 = v.copy()
+    v2[:, 2] = rng.normal(scale=0.02, size=len(v))
+    m2 = Mesh(v2, f)
+    out2, _ = split_bent(flat, value, m2.face_centres, m2.face_normals, m2.face_moments, m2.median_edge_length,
+                         MergeConfig())
+    assert np.array_equal(out2, flat)

@@ -340,3 +340,25 @@ def test_a_narrow_piece_of_a_wide_plane_is_judged_with_it():
     r = find_roof_planes(mesh, label)
     assert r.segment_plane[2] >= 0 and len(set(r.segment_plane[:3].tolist())) == 1
     assert len(r.planes) == 1
+
+
+def test_coarse_meshes_keep_small_flat_roofs_and_shallow_creases(bag):
+    """At 40 cm edges (the density issue's coarsest), two losses of the coarse mesh:
+
+    - 3D BAG 0503100000033962: a 7.3 m² flat roof 3 m below the main roof, walls on all
+      sides, 25 faces: every corner's best patch lay on a wall, so its border faces took
+      the walls' normals and the roof grew into a wall segment;
+    - Berlin DEB_LOD2_UUID_02467df1: slopes 5-8° apart (93.6 and 161 m², 39 and 72 m²,
+      26 and 52 m²) grew as single regions, one plane each (:func:`split_bent`).
+    """
+    from rooftops.segment.s7_merge import split_bent  # noqa: F401  (named in the docstring)
+    from rooftops.synth.citymodel import labelled_mesh, read_city_buildings
+
+    m = labelled_mesh(bag["0503100000033962"], edge=0.4)
+    _, s = _scores(m.vertices, m.faces, m.plane)
+    assert s["n_truth"] == 2 and s["tp"] == 2
+    b = next(b for b in read_city_buildings(DATA / "citygml" / "berlin_lod2_61_buildings.gml")
+             if b.name.startswith("DEB_LOD2_UUID_02467df1"))
+    m = labelled_mesh(b, edge=0.4)
+    _, s = _scores(m.vertices, m.faces, m.plane)
+    assert s["n_truth"] == 25 and s["tp"] >= 18  # 15 before

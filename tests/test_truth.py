@@ -320,3 +320,11 @@ def test_coplanar_roof_polygons_joined_across_a_t_junction_and_a_few_centimetres
     # 8 cm apart across the edge: not the same edge
     far = [_flat([[0, 0], [4, 0], [4, 2], [0, 2]]), _flat([[0, 2.08], [4, 2.08], [4, 3], [0, 3]])]
     assert len(shared_edges([[p.outer] for p in far])) == 0
+
+
+def test_berlin_coplanar_polygons_a_few_centimetres_apart_are_one_plane(parsed):
+    """Berlin DEB_LOD2_UUID_2e63cf9a: two pairs of RoofSurfaces 0.5° and 0.1° apart meet
+    along an edge whose vertices differ by 2-5 cm in height; each pair is one plane (13
+    planes read as 11)."""
+    (b,) = [b for b in parsed("berlin_lod2_61_buildings.gml") if b.name.startswith("DEB_LOD2_UUID_2e63cf9a")]
+    assert b.n_planes == 11
