@@ -203,9 +203,8 @@ def test_a_region_of_two_shallow_planes_is_parted_on_its_crease():
     c = v[f].mean(axis=1)
     left = c[:, 0] < 12.0
     slope = np.tan(np.radians(3.0))
-    v[:, 2] = np.where(v[:, 0] <= 12.0, slope * np.abs(v[:, 0] - 6.0), 0.0)
+    v[:, 2] = np.where(v[:, 0] <= 12.0, slope * (6.0 - np.abs(v[:, 0] - 6.0)), 0.0)  # eaves at the flat's height
     v[:, 2] += rng.normal(scale=0.02, size=len(v))
-    # faces straddling x = 12 join the two heights: leave them to the flat side
     label = np.where(left, 0, 1 + np.minimum((c[:, 1] // 8.0).astype(int), 2))
     mesh = Mesh(v, f)
     value = np.zeros((4, 2))

@@ -154,7 +154,8 @@ class MergeConfig:
                                       "``guard_min_faces`` faces and ``min_width_factor`` edges of mean width")
     bent_sigmas: float = param(2.5, min=0,
                                doc="after rectification, a region whose plane's RMS exceeds this many noise levels "
-                                   "(the median RMS of the plane regions, at least ``bent_min_rms``) is parted into "
+                                   "(the median plane RMS of the regions of ``guard_min_faces`` faces or more, at least "
+                                   "``bent_min_rms``) is parted into "
                                    "two planes when they fit it (two slopes a few degrees apart that grew into one "
                                    "region on a coarse noisy mesh); 0 disables")
     bent_min_rms: float = param(0.01, min=0, unit="m",

@@ -549,8 +549,9 @@ def split_bent(label, value, centre, normals, face_moments: Moments, scale, conf
     mansard or a bent roof, 5-8 degrees) grow into one region: the normal test
     of the growing allows them and the crease leaves no curvature band the
     clusters see.  Such a region stands out by its plane's RMS: above
-    ``bent_sigmas`` x the noise (the median RMS of the plane regions' robust
-    planes, at least ``bent_min_rms``).  Its faces are parted by their normals
+    ``bent_sigmas`` x the noise (the median plane RMS of the regions of
+    ``guard_min_faces`` faces or more, most of them single planes; at least
+    ``bent_min_rms``).  Its faces are parted by their normals
     along the direction in which they spread most, then by distance to the two
     planes fitted to the parts (k-planes, ``iterations`` rounds).  The split stands when
     both parts cover ``split_min_area`` and ``guard_min_faces`` faces, neither
@@ -559,18 +560,16 @@ def split_bent(label, value, centre, normals, face_moments: Moments, scale, conf
     border on the crease.  Returns labels and values (the new region takes its
     host's value).
     """
-    r = int(label.max()) + 1
-    floor = config.rectify_sigma_factor * scale
-    _, _, rms, inlier, share, _ = robust_planes(label, r, face_moments, normals, centre, config.guard_angle_deg,
-                                                floor=floor)
-    count = np.bincount(label, minlength=r)
-    planar = (share >= config.planar_fraction) & (np.bincount(label, weights=inlier, minlength=r)
-                                                  >= config.guard_min_faces)
-    if not planar.any() or config.bent_sigmas <= 0:
+    if config.bent_sigmas <= 0:
         return label, value
-    limit = config.bent_sigmas * max(float(np.median(rms[planar])), config.bent_min_rms)
+    r = int(label.max()) + 1
+    count = np.bincount(label, minlength=r)
     whole = face_moments.reduce(label, r)
     _, _, rms_whole = plane_fit(whole.area, whole.first, whole.second)
+    trusted = count >= config.guard_min_faces
+    if not trusted.any():
+        return label, value
+    limit = config.bent_sigmas * max(float(np.median(rms_whole[trusted])), config.bent_min_rms)
     flagged = (rms_whole > limit) & (count >= 2 * config.guard_min_faces) & (whole.area >= 2 * config.split_min_area)
     if not flagged.any():
         return label, value
