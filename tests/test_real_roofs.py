@@ -349,7 +349,11 @@ def test_coarse_meshes_keep_small_flat_roofs_and_shallow_creases(bag):
       sides, 25 faces: every corner's best patch lay on a wall, so its border faces took
       the walls' normals and the roof grew into a wall segment;
     - Berlin DEB_LOD2_UUID_02467df1: slopes 5-8° apart (93.6 and 161 m², 39 and 72 m²,
-      26 and 52 m²) grew as single regions, one plane each (:func:`split_bent`).
+      26 and 52 m²) grew as single regions, one plane each (:func:`split_bent`);
+    - Berlin DEB_LOD2_UUID_45dfcefd: two flat roofs of 622 and 893 m², side by side and
+      0.40 m apart in height (one edge): their joint fit tilts through both and implied a
+      step of 0.20 m, under the join's 0.21 m, and the roof rules joined them; the levels'
+      own centroids give 0.40 m (``rooftops.roofs.planes._level_step``).
     """
     from rooftops.segment.s7_merge import split_bent  # noqa: F401  (named in the docstring)
     from rooftops.synth.citymodel import labelled_mesh, read_city_buildings
@@ -362,3 +366,8 @@ def test_coarse_meshes_keep_small_flat_roofs_and_shallow_creases(bag):
     m = labelled_mesh(b, edge=0.4)
     _, s = _scores(m.vertices, m.faces, m.plane)
     assert s["n_truth"] == 25 and s["tp"] >= 18  # 15 before
+    b = next(b for b in read_city_buildings(DATA / "citygml" / "berlin_lod2_61_buildings.gml")
+             if b.name.startswith("DEB_LOD2_UUID_45dfcefd"))
+    m = labelled_mesh(b, edge=0.4)
+    _, s = _scores(m.vertices, m.faces, m.plane)
+    assert s["n_truth"] == 2 and s["tp"] == 2

@@ -346,3 +346,17 @@ def test_a_coarse_small_plane_passes_the_area_rule_when_well_determined():
     assert rules["area"].tolist() == [True, False, False]
     _, rules = classify_segments(planes, adj, (0.0, 7.0), 0.52, RoofConfig(small_plane_normal_error_deg=0.0))
     assert not rules["area"].any()
+
+
+def test_the_step_between_two_levels_side_by_side_is_their_height_difference():
+    from rooftops.roofs.planes import _level_step
+
+    # two flat 20 x 20 m roofs side by side, 0.4 m apart in height; normals known to 0.1°
+    up = np.array([0.0, 0.0, 1.0])
+    a, b = 400.0, 400.0
+    first_a, first_b = a * np.array([10.0, 10.0, 5.0]), b * np.array([30.0, 10.0, 5.4])
+    assert _level_step(a, b, first_a, first_b, up, up, 0.1) == pytest.approx(0.4 - 20 * np.tan(np.radians(0.1)))
+    # one plane in two pieces whose normals differ within their uncertainty: no step
+    tilt = np.array([np.sin(np.radians(0.5)), 0.0, np.cos(np.radians(0.5))])
+    first_b = b * np.array([30.0, 10.0, 5.0 + 20 * np.tan(np.radians(0.5))])
+    assert _level_step(a, b, first_a, first_b, tilt, tilt, 1.0) <= 0.0

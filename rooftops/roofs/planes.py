@@ -529,6 +529,9 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
         n_ab, _, rms_ab = plane_fit(area[a] + area[b], first[a] + first[b], second[a] + second[b])
         if _step(area[a], area[b], rms[a], rms[b], rms_ab) > max_step:
             continue
+        if _level_step(area[a], area[b], first[a], first[b], normal[a], normal[b],
+                       np.hypot(error[a], error[b]) * config.join_error_sigmas) > max_step:
+            continue
         parent[b] = a
         area[a] += area[b]
         first[a] += first[b]
@@ -546,6 +549,23 @@ def join_planes(cls: np.ndarray, planes: SegmentPlanes, adj: Adjacency, scale: f
     rank[order] = np.arange(len(order))
     ids[roof] = rank[root[roof]]
     return ids
+
+
+def _level_step(area_a, area_b, first_a, first_b, normal_a, normal_b, slack_deg) -> float:
+    """The offset between two near-parallel planes along their mean normal, at their centroids,
+    less what a tilt of ``slack_deg`` (the normals' uncertainty) explains over the
+    centroids' distance across it.
+
+    The joint fit of :func:`_step` tilts through two levels of a step that are apart
+    sideways as well (two flat roofs 40 cm apart, one beside the other), and implies a
+    step of half the true one; the levels' own centroids do not tilt.
+    """
+    n = area_a * normal_a + area_b * (normal_b if normal_a @ normal_b >= 0 else -normal_b)
+    n = n / max(float(np.linalg.norm(n)), 1e-300)
+    d = first_b / max(area_b, 1e-300) - first_a / max(area_a, 1e-300)
+    along = abs(float(n @ d))
+    across = float(np.linalg.norm(d - (n @ d) * n))
+    return along - across * np.tan(np.radians(min(slack_deg, 89.0)))
 
 
 def _step(area_a, area_b, rms_a, rms_b, rms_ab) -> float:
