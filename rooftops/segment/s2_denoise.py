@@ -98,7 +98,11 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     three vertices' -- near a crease that is a patch lying wholly on the
     face's own side, so the crease stays sharp while the noise is averaged
     over the whole patch.  Projecting every vertex onto the plane of its
-    best patch removes the noise across the surface the same way.
+    best patch removes the noise across the surface the same way.  A face
+    off its patch's plane whose own normal contradicts it beyond the face's
+    noise takes a neighbour face's patch that fits it better, or keeps its
+    own normal (the border faces of a small walled roof on a coarse mesh,
+    whose corners' patches all lie on the walls).
     """
     from rooftops.segment.s4_curvature import ball_radius
 
@@ -155,9 +159,8 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     # / L for an equilateral face of edge L), at least the median face's; where 3 of it reach
     # 90 degrees (dense, noisy meshes) no face's own normal can contradict its patch and
     # nothing moves.
-    edges = np.stack([vertices[faces[:, k]] - vertices[faces[:, k - 1]] for k in range(3)], axis=1)
-    two_area = np.maximum(2.0 * mesh.face_areas, 1e-300)
-    error = PROPAGATION_SIGMAS * sigma * np.sqrt(np.einsum("fkj,fkj->f", edges, edges)) / two_area
+    squared = (mesh.edge_lengths.take(mesh.topology.face_edges) ** 2).sum(axis=1)
+    error = PROPAGATION_SIGMAS * sigma * np.sqrt(squared) / np.maximum(2.0 * mesh.face_areas, 1e-300)
     error = np.maximum(error, np.median(error))  # a large face among small ones is judged as they are
     min_cos = np.where(error < 0.5 * np.pi, np.cos(np.minimum(error, 0.5 * np.pi)), -np.inf)
     own = mesh.face_normals

@@ -586,8 +586,8 @@ def split_bent(label, value, centre, normals, face_moments: Moments, scale, conf
     mean = np.stack([np.bincount(g, weights=area * n[:, d], minlength=nf) for d in range(3)], axis=1)
     mean /= np.maximum(np.linalg.norm(mean, axis=1), 1e-300)[:, None]
     t = n - mean[g]
-    cov = np.zeros((nf, 3, 3))
-    np.add.at(cov, g, area[:, None, None] * t[:, :, None] * t[:, None, :])
+    cov = np.stack([np.bincount(g, weights=area * t[:, i] * t[:, j], minlength=nf)
+                    for i in range(3) for j in range(3)], axis=1).reshape(nf, 3, 3)
     axis = np.linalg.eigh(cov)[1][:, :, 2]
     side = (np.einsum("ij,ij->i", t, axis[g]) > 0).astype(np.int64)
     x = centre[at]
