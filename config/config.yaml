@@ -159,7 +159,7 @@ segment:
     split_host_share: 0.4  # a region whose robust plane holds this share of its area is a host that faces off that plane split from (two levels of a step: the larger holds about half)
     split_sigmas: 3.0  # after rectification, connected faces of a plane region farther than this many noise levels from its plane become a region of their own (a dormer cheek, a step, an annex roof the merging took in); 0 disables
     split_min_area: 1.0  # ... when they cover at least this area (mesh units squared), at least ``guard_min_faces`` faces and ``min_width_factor`` edges of mean width [m²]
-    bent_sigmas: 2.5  # after rectification, a region whose plane's RMS exceeds this many noise levels (the median RMS of the plane regions, at least ``bent_min_rms``) is parted into two planes when they fit it (two slopes a few degrees apart that grew into one region on a coarse noisy mesh); 0 disables
+    bent_sigmas: 2.5  # after rectification, a region whose plane's RMS exceeds this many noise levels (the median plane RMS of the regions of ``guard_min_faces`` faces or more, at least ``bent_min_rms``) is parted into two planes when they fit it (two slopes a few degrees apart that grew into one region on a coarse noisy mesh); 0 disables
     bent_min_rms: 0.01  # the noise level of the bent-region test is at least this (clean meshes measure none)
     outlier_cost: 9.0  # rectification cost of keeping a face in a non-planar region
     smoothness: 1.0  # rectification cost per neighbour with another label

@@ -909,9 +909,10 @@ properties:
             minimum: 0
             $ref: '#/$defs/finite'
             description: after rectification, a region whose plane's RMS exceeds this
-              many noise levels (the median RMS of the plane regions, at least ``bent_min_rms``)
-              is parted into two planes when they fit it (two slopes a few degrees
-              apart that grew into one region on a coarse noisy mesh); 0 disables
+              many noise levels (the median plane RMS of the regions of ``guard_min_faces``
+              faces or more, at least ``bent_min_rms``) is parted into two planes
+              when they fit it (two slopes a few degrees apart that grew into one
+              region on a coarse noisy mesh); 0 disables
             default: 2.5
           bent_min_rms:
             type: number
