@@ -355,7 +355,6 @@ def test_coarse_meshes_keep_small_flat_roofs_and_shallow_creases(bag):
       step of 0.20 m, under the join's 0.21 m, and the roof rules joined them; the levels'
       own centroids give 0.40 m (``rooftops.roofs.planes._level_step``).
     """
-    from rooftops.segment.s7_merge import split_bent  # noqa: F401  (named in the docstring)
     from rooftops.synth.citymodel import labelled_mesh, read_city_buildings
 
     m = labelled_mesh(bag["0503100000033962"], edge=0.4)

@@ -593,14 +593,15 @@ def split_bent(label, value, centre, normals, face_moments: Moments, scale, conf
     x = centre[at]
     for _ in range(iterations):
         mom = sub_moments.reduce(2 * g + side, 2 * nf)
-        normal, mu, _ = plane_fit(mom.area, mom.first, mom.second)
+        normal, mu, rms_part = plane_fit(mom.area, mom.first, mom.second)
         d = np.stack([np.abs(np.einsum("ij,ij->i", x - mu[2 * g + c], normal[2 * g + c])) for c in (0, 1)], axis=1)
         new = np.argmin(d, axis=1)
         if np.array_equal(new, side):
             break
         side = new
-    mom = sub_moments.reduce(2 * g + side, 2 * nf)
-    _, _, rms_part = plane_fit(mom.area, mom.first, mom.second)
+    else:  # the last round moved faces: the parts' fits of the final sides
+        mom = sub_moments.reduce(2 * g + side, 2 * nf)
+        _, _, rms_part = plane_fit(mom.area, mom.first, mom.second)
     n_part = np.bincount(2 * g + side, minlength=2 * nf).reshape(nf, 2)
     a_part, rms_part = mom.area.reshape(nf, 2), rms_part.reshape(nf, 2)
     two = np.sqrt((a_part * rms_part**2).sum(axis=1) / np.maximum(a_part.sum(axis=1), 1e-300))

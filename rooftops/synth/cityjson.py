@@ -111,15 +111,12 @@ def shared_edges(rings: list[list[np.ndarray]], distance: float = 0.05, min_leng
     """
     from scipy.spatial import cKDTree
 
-    p0, p1, owner = [], [], []
-    for i, poly in enumerate(rings):
-        for ring in poly:
-            p0.append(ring)
-            p1.append(np.roll(ring, -1, axis=0))
-            owner.append(np.full(len(ring), i))
-    if len(p0) < 2:
+    flat = [(i, ring) for i, poly in enumerate(rings) for ring in poly]
+    if not flat:
         return np.zeros((0, 2), dtype=np.int64)
-    p0, p1, owner = np.concatenate(p0), np.concatenate(p1), np.concatenate(owner)
+    p0 = np.concatenate([ring for _, ring in flat])
+    p1 = np.concatenate([np.roll(ring, -1, axis=0) for _, ring in flat])
+    owner = np.concatenate([np.full(len(ring), i) for i, ring in flat])
     length = np.linalg.norm(p1 - p0, axis=1)
     ok = length >= min_length
     p0, p1, owner, length = p0[ok], p1[ok], owner[ok], length[ok]
@@ -127,8 +124,7 @@ def shared_edges(rings: list[list[np.ndarray]], distance: float = 0.05, min_leng
         return np.zeros((0, 2), dtype=np.int64)
     # candidate edge pairs: midpoints within half of both lengths plus the tolerance
     mid = 0.5 * (p0 + p1)
-    pairs = cKDTree(mid).query_pairs(0.5 * length.max() * 2 + distance, output_type="ndarray")
-    a, b = pairs[:, 0], pairs[:, 1]
+    a, b = cKDTree(mid).query_pairs(length.max() + distance, output_type="ndarray").T
     keep = owner[a] != owner[b]
     keep &= np.linalg.norm(mid[a] - mid[b], axis=1) <= 0.5 * (length[a] + length[b]) + distance
     a, b = a[keep], b[keep]
@@ -143,8 +139,7 @@ def shared_edges(rings: list[list[np.ndarray]], distance: float = 0.05, min_leng
         q = p0[b] + ((t - t0) / span)[:, None] * (p1[b] - p0[b]) - p0[a]
         off = q - np.einsum("ij,ij->i", q, u)[:, None] * u
         near &= np.linalg.norm(off, axis=1) <= distance
-    out = np.sort(np.stack([owner[a][near], owner[b][near]], axis=1), axis=1)
-    return np.unique(out, axis=0) if len(out) else out.astype(np.int64)
+    return np.unique(np.sort(np.stack([owner[a][near], owner[b][near]], axis=1), axis=1), axis=0)
 
 
 def roof_planes(polys: list[Polygon], angle_deg: float = 2.0, distance: float = 0.05) -> int:
