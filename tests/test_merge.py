@@ -228,3 +228,43 @@ def test_a_region_of_two_shallow_planes_is_parted_on_its_crease():
     out2, _ = split_bent(flat, value, m2.face_centres, m2.face_normals, m2.face_moments, m2.median_edge_length,
                          MergeConfig())
     assert np.array_equal(out2, flat)
+
+
+def _plain_greedy(v, f, label, value, boundary, small_area, threshold):
+    """ALGORITHM.md §5 merging from scratch: every weight recomputed from the face labels
+    after every merge (region values area-weighted), the cheapest pair merged into the
+    smaller label, until the cheapest exceeds ``threshold``."""
+    topo, areas = topology(f), face_normals(v, f)[1]
+    lengths = np.linalg.norm(v[topo.edges[:, 1]] - v[topo.edges[:, 0]], axis=1)
+    label, orig = label.copy(), label.copy()
+    while True:
+        ids, lab = np.unique(label, return_inverse=True)
+        area = np.bincount(lab, weights=areas)
+        val = np.stack([np.bincount(lab, weights=areas * value[orig, d]) for d in range(2)], axis=1) / area[:, None]
+        i, j, length, vsum, vcount, per = region_boundaries(lab, topo, boundary, lengths)
+        c = vsum / vcount[:, None]
+        dc = np.linalg.norm(val[i] - c, axis=1) + np.linalg.norm(val[j] - c, axis=1)
+        d = dc * (1 - length / (2 * np.minimum(per[i], per[j]))) * np.minimum(1, np.minimum(area[i], area[j]) / small_area)
+        best = np.argmin(d) if len(d) else None
+        if best is None or d[best] > threshold:
+            return lab
+        label[label == ids[j[best]]] = ids[i[best]]
+
+
+def test_the_heap_merges_as_the_plain_greedy_rule_does():
+    # 100 regions of random curvature on a grid, random boundary curvature: the heap's
+    # lazily refreshed per-region keys must give the very partition of the plain rule
+    v, f, rng = grid(41, seed=3)
+    centre = v[f].mean(axis=1)
+    label = (centre[:, 0] // 4).astype(int) * 10 + (centre[:, 1] // 4).astype(int)
+    label = np.unique(label, return_inverse=True)[1]
+    value = rng.random((label.max() + 1, 2))
+    boundary = rng.random((len(v), 2))
+    cfg = dict(threshold=0.38, small_area=20.0, guard=False, rectify_iterations=0, min_region_faces=1, min_width_factor=0)
+    out = merge_regions(Mesh(v, f, scale=1.0), label, value, boundary_curvature=boundary,
+                        **asdict(MergeConfig(**cfg)))
+    plain = _plain_greedy(v, f, label, value, boundary, 20.0, 0.38)
+    assert 10 < out.label.max() + 1 < 60, out.label.max() + 1  # many merges, not all
+    # the same partition (labels may be numbered differently)
+    pairs = np.unique(np.c_[out.label, plain], axis=0)
+    assert len(pairs) == out.label.max() + 1 == plain.max() + 1

@@ -209,31 +209,35 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
                                        config)
     trusted = (count >= config.guard_min_faces) | small_plane
 
+    # the region adjacency graph: adj[i][k] is the pair's index into the arrays of its
+    # common border (length, boundary-curvature sum (2,) and count), which merge as regions do
     adj: list[dict] = [dict() for _ in range(r)]
-    for a, b, L, s, c in zip(ri.tolist(), rj.tolist(), length.tolist(), vsum.tolist(), vcount.tolist()):
-        rec = [L, s, c]  # boundary length, curvature sum (2,) as a list, count
-        adj[a][b] = rec
-        adj[b][a] = rec
+    for p, (a, b) in enumerate(zip(ri.tolist(), rj.tolist())):
+        adj[a][b] = p
+        adj[b][a] = p
+    border = np.asarray(length, float).copy()
+    curv_sum = np.asarray(vsum, float).copy()
+    curv_count = np.asarray(vcount, float).copy()
 
     a_ref = config.small_area
     max_cos = np.cos(np.radians(config.guard_angle_deg))
     rms_limit = config.guard_rms_factor * scale
     alive = np.ones(r, dtype=bool)
     version = np.zeros(r, dtype=np.int64)
+    # a refused pair stays refused until one of its regions changes: refused[p] is the
+    # sum of the two regions' versions when the guard refused it (-1: never)
+    refused_at = np.full(len(border), -1, dtype=np.int64)
+    never = refused_at.copy()
     normal, _, rms = plane_fit(mom.area, mom.first, mom.second)
-    # the heap's weights in plain floats (numpy scalars cost microseconds each, and the
-    # heap sees hundreds of thousands of pairs on a fine noisy mesh)
-    val, per, area_l = value.tolist(), perimeter.tolist(), mom.area.tolist()
 
-    def weight(i, j, rec):
-        L, s, c = rec
-        c = max(c, 1.0)
-        c0, c1 = s[0] / c, s[1] / c
-        (a0, a1), (b0, b1) = val[i], val[j]
-        dc = math.sqrt((a0 - c0) ** 2 + (a1 - c1) ** 2) + math.sqrt((b0 - c0) ** 2 + (b1 - c1) ** 2)
-        n_ij = 1.0 - L / (2.0 * max(min(per[i], per[j]), 1e-300))
-        s_ij = min(1.0, min(area_l[i], area_l[j]) / a_ref) if a_ref > 0 else 1.0
-        return dc * n_ij * s_ij
+    def cheapest(i, refusals):
+        """(D, k): region i's cheapest neighbour k that ``refusals`` does not exclude (k = -1: none)."""
+        nb = adj[i]
+        if not nb:
+            return math.inf, -1
+        ks = np.fromiter(nb.keys(), np.int64, len(nb))
+        ps = np.fromiter(nb.values(), np.int64, len(nb))
+        return _cheapest(i, ks, ps, value, perimeter, mom.area, border, curv_sum, curv_count, a_ref, refusals, version)
 
     def off_plane(j, i):
         """Mean squared distance of region j's surface to region i's plane."""
@@ -263,26 +267,15 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
         own = (a_i * rms[i] ** 2 + a_j * rms[j] ** 2) / max(a_i + a_j, 1e-300)
         return float(merged_rms) ** 2 > rms_limit**2 + config.guard_rms_ratio**2 * own
 
-    heap = []
-    for i in range(r):
-        for j, rec in adj[i].items():
-            if i < j:
-                heap.append((weight(i, j, rec), i, j, 0, 0))
-    heapq.heapify(heap)
     parent = np.arange(r)
     regions, merges, refused = r, 0, 0
     target = max(config.target_regions, 1)
 
     def absorb(i, j):
         """Merge region j into i."""
-        a_i, a_j = area_l[i], area_l[j]
-        total = max(a_i + a_j, 1e-300)
-        val[i] = [(val[i][0] * a_i + val[j][0] * a_j) / total, (val[i][1] * a_i + val[j][1] * a_j) / total]
-        value[i] = val[i]
-        L_ij = adj[i][j][0]
-        per[i] = per[i] + per[j] - 2.0 * L_ij
-        perimeter[i] = per[i]
-        area_l[i] = a_i + a_j
+        a_i, a_j = mom.area[i], mom.area[j]
+        value[i] = (value[i] * a_i + value[j] * a_j) / max(a_i + a_j, 1e-300)
+        perimeter[i] += perimeter[j] - 2.0 * border[adj[i][j]]
         mom.area[i] += a_j
         mom.first[i] += mom.first[j]
         mom.second[i] += mom.second[j]
@@ -291,15 +284,16 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
         small_plane[i] = small_plane[i] or small_plane[j]
         del adj[i][j]
         del adj[j][i]
-        for k, rec in adj[j].items():
+        for k, p in adj[j].items():
             del adj[k][j]
-            if k in adj[i]:
-                old = adj[i][k]
-                merged = [old[0] + rec[0], [old[1][0] + rec[1][0], old[1][1] + rec[1][1]], old[2] + rec[2]]
+            q = adj[i].get(k)
+            if q is None:  # j's border with k becomes i's
+                adj[i][k] = adj[k][i] = q = p
             else:
-                merged = rec
-            adj[i][k] = merged
-            adj[k][i] = merged
+                border[q] += border[p]
+                curv_sum[q] += curv_sum[p]
+                curv_count[q] += curv_count[p]
+            refused_at[q] = -1
         adj[j] = {}
         alive[j] = False
         parent[j] = i
@@ -308,24 +302,43 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
         version[i] += 1
         version[j] += 1
 
-    def push_all(i):
-        for k, rec in adj[i].items():
-            a, b = (i, k) if i < k else (k, i)
-            heapq.heappush(heap, (weight(a, b, rec), a, b, version[a], version[b]))
-
+    # Greedy merging, exact, with one heap entry per region: its cheapest pair when the
+    # region last changed.  A pair's weight changes only when one of its regions does, and
+    # then that region's fresh entry holds it, so the smallest key never exceeds the
+    # cheapest pair's weight; a popped region whose pairs have since grown dearer than the
+    # next key goes back with its current cheapest.  A merge costs one pass over the merged
+    # region's neighbours (compiled), not a heap push per neighbour: on a fragmented noisy
+    # mesh a roof region absorbs thousands of pieces, each with hundreds of neighbours.
+    heap = []
+    for i in range(r):
+        d, k = cheapest(i, refused_at)
+        if k >= 0:
+            heap.append((d, i, 0))
+    heapq.heapify(heap)
     while heap and regions > target:
-        d, i, j, vi, vj = heapq.heappop(heap)
-        if not (alive[i] and alive[j]) or vi != version[i] or vj != version[j]:
+        _, i, v = heapq.heappop(heap)
+        if not alive[i] or v != version[i]:
+            continue
+        d, k = cheapest(i, refused_at)
+        if k < 0:
+            continue
+        if heap and d > heap[0][0]:
+            heapq.heappush(heap, (d, i, v))
             continue
         if d > config.threshold:
             break
-        if guarded(i, j):
+        a, b = (i, k) if i < k else (k, i)
+        if guarded(a, b):
             refused += 1
+            refused_at[adj[a][b]] = version[a] + version[b]
+            heapq.heappush(heap, (d, i, v))  # its next cheapest pair at the next pop
             continue
-        absorb(i, j)
+        absorb(a, b)
         regions -= 1
         merges += 1
-        push_all(i)
+        d, k = cheapest(a, refused_at)
+        if k >= 0:
+            heapq.heappush(heap, (d, a, version[a]))
 
     # small regions, and slivers narrower than min_width (mean width 2 A / P),
     # join their cheapest neighbour whatever the distance
@@ -355,8 +368,7 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     for i in np.argsort(count, kind="stable"):
         if not alive[i] or not too_small(i) or not adj[i]:
             continue
-        j = min(adj[i], key=lambda k: (weight(min(i, k), max(i, k), adj[i][k]), k))
-        absorb(j, i)
+        absorb(cheapest(i, never)[1], i)
         merges += 1
 
     # resolve the union-find and renumber by decreasing area
@@ -367,6 +379,29 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
             break
         root = nxt
     return root[label], value, merges, refused
+
+
+@numba.njit(cache=True, nogil=True)
+def _cheapest(i, ks, ps, value, perimeter, area, border, curv_sum, curv_count, a_ref, refused_at, version):
+    """(D_ik, k) of region i's cheapest neighbour among ks (q,) over pairs ps (q,), skipping
+    the pairs the guard refused since their regions last changed; ties go to the smaller
+    k; (inf, -1) when none is left.  value (r, 2), perimeter and area (r,); the pairs'
+    border length, boundary-curvature sum (p, 2) and count (p,)."""
+    best, best_k = np.inf, -1
+    for t in range(len(ks)):
+        k, p = ks[t], ps[t]
+        if refused_at[p] == version[i] + version[k]:
+            continue
+        c = max(curv_count[p], 1.0)
+        c0, c1 = curv_sum[p, 0] / c, curv_sum[p, 1] / c
+        dc = (math.sqrt((value[i, 0] - c0) ** 2 + (value[i, 1] - c1) ** 2)
+              + math.sqrt((value[k, 0] - c0) ** 2 + (value[k, 1] - c1) ** 2))
+        n_ik = 1.0 - border[p] / (2.0 * max(min(perimeter[i], perimeter[k]), 1e-300))
+        s_ik = min(1.0, min(area[i], area[k]) / a_ref) if a_ref > 0 else 1.0
+        w = dc * n_ik * s_ik
+        if w < best or (w == best and k < best_k):
+            best, best_k = w, k
+    return best, best_k
 
 
 def rectify(label, centre, topo, normals, face_moments: Moments, scale, config: MergeConfig):
