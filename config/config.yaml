@@ -126,6 +126,8 @@ segment:
     normal_iterations: 5  # bilateral normal filtering iterations after the patch normals
     sigma_spatial: 2.0  # spatial Gaussian width, as a factor of the median edge length
     sigma_normal: 0.2  # range Gaussian width on normal differences (|n_i - n_j|, 0..2)
+    propagation_passes: 3  # passes in which a face that lies off its patch's plane and whose own normal contradicts it takes a neighbour face's better-fitting patch (0: none)
+    propagation_sigmas: 3.0  # a face's own normal contradicts its patch beyond this many of its normal errors (sigma sqrt(sum |e|²) / 2A at the measured vertex noise sigma, at least the median face's)
   sharp:  # sharp edges
     angle_deg: 25.0  # an edge is sharp when the angle between its two face normals exceeds this [deg]
     enrich: true  # subdivide triangles whose three vertices are all sharp (ALGORITHM.md §1)

@@ -47,6 +47,13 @@ class DenoiseConfig:
                                  doc="spatial Gaussian width, as a factor of the median edge length")
     sigma_normal: float = param(0.2, min=0, exclusive_min=True,
                                 doc="range Gaussian width on normal differences (|n_i - n_j|, 0..2)")
+    propagation_passes: int = param(3, min=0,
+                                    doc="passes in which a face that lies off its patch's plane and whose own normal "
+                                        "contradicts it takes a neighbour face's better-fitting patch (0: none)")
+    propagation_sigmas: float = param(3.0, min=0, exclusive_min=True,
+                                      doc="a face's own normal contradicts its patch beyond this many of its normal "
+                                          "errors (sigma sqrt(sum |e|²) / 2A at the measured vertex noise sigma, at "
+                                          "least the median face's)")
 
 
 @config_class

@@ -79,7 +79,8 @@ def patch_centres(vertices: np.ndarray, spacing: float) -> np.ndarray:
     return np.sort(order[first])
 
 
-def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float = 0.5):
+def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float = 0.5, *, passes: int = 3,
+                  sigmas: float = 3.0):
     """Robust face normals (m, 3) from the most planar nearby patch, and
     vertices (n, 3) projected onto their best patch's plane.
 
@@ -100,9 +101,10 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     over the whole patch.  Projecting every vertex onto the plane of its
     best patch removes the noise across the surface the same way.  A face
     off its patch's plane whose own normal contradicts it beyond the face's
-    noise takes a neighbour face's patch that fits it better, or keeps its
-    own normal (the border faces of a small walled roof on a coarse mesh,
-    whose corners' patches all lie on the walls).
+    noise (``sigmas`` of its normal error) takes a neighbour face's patch that
+    fits it better, in up to ``passes`` passes, or keeps its own normal (the
+    border faces of a small walled roof on a coarse mesh, whose corners'
+    patches all lie on the walls).
     """
     from rooftops.segment.s4_curvature import ball_radius
 
@@ -160,12 +162,12 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     # 90 degrees (dense, noisy meshes) no face's own normal can contradict its patch and
     # nothing moves.
     squared = (mesh.edge_lengths.take(mesh.topology.face_edges) ** 2).sum(axis=1)
-    error = PROPAGATION_SIGMAS * sigma * np.sqrt(squared) / np.maximum(2.0 * mesh.face_areas, 1e-300)
+    error = sigmas * sigma * np.sqrt(squared) / np.maximum(2.0 * mesh.face_areas, 1e-300)
     error = np.maximum(error, np.median(error))  # a large face among small ones is judged as they are
     min_cos = np.where(error < 0.5 * np.pi, np.cos(np.minimum(error, 0.5 * np.pi)), -np.inf)
     own = mesh.face_normals
     nb = mesh.topology.neighbour
-    for _ in range(PROPAGATION_PASSES):
+    for _ in range(passes):
         off = np.flatnonzero((pick_excess > 0) & (np.einsum("ij,ij->i", own, normal.take(pick, axis=0)) < min_cos))
         if not len(off):
             break
@@ -188,10 +190,6 @@ def patch_normals(mesh: Mesh, radius: float, sigma: float = 0.0, spacing: float 
     projected = vertices - offset[:, None] * normal_best
     return face_normal, projected
 
-
-#: passes of the patch propagation of :func:`patch_normals`, and the noise levels of a
-#: face's own normal beyond which it contradicts its patch
-PROPAGATION_PASSES, PROPAGATION_SIGMAS = 3, 3.0
 
 #: faces around a vertex of more than this many faces are neighbours of each other only
 #: across edges in the bilateral filtering (a fan of 20,000 slivers would make 4e8 pairs)
@@ -311,6 +309,8 @@ def filter_normals(
     normal_iterations: int = 5,
     sigma_spatial: float = 2.0,
     sigma_normal: float = 0.2,
+    propagation_passes: int = 3,
+    propagation_sigmas: float = 3.0,
 ) -> tuple[Mesh, np.ndarray, dict]:
     """Geometry for the analysis: (mesh, face normals (m, 3), info dict).
 
@@ -322,7 +322,8 @@ def filter_normals(
     """
     config = DenoiseConfig(mode=mode, auto_threshold_deg=auto_threshold_deg, normal_error_deg=normal_error_deg,
                            min_patch_radius_factor=min_patch_radius_factor, max_patch_radius_factor=max_patch_radius_factor,
-                           patch_spacing_factor=patch_spacing_factor, normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal)
+                           patch_spacing_factor=patch_spacing_factor, normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal,
+                           propagation_passes=propagation_passes, propagation_sigmas=propagation_sigmas)
     scale = mesh.median_edge_length
     normals, topo = mesh.face_normals, mesh.topology
     cos = edge_cosines(normals, topo)[topo.manifold]
@@ -336,7 +337,8 @@ def filter_normals(
     areas = mesh.face_areas  # of the measured faces
     radius, sigma = patch_radius(mesh, config)
     info.update(patch_radius=radius, vertex_noise=sigma)
-    normals, projected = patch_normals(mesh, radius, sigma, config.patch_spacing_factor)
+    normals, projected = patch_normals(mesh, radius, sigma, config.patch_spacing_factor,
+                                       passes=config.propagation_passes, sigmas=config.propagation_sigmas)
     denoised = mesh.with_vertices(projected)
     indptr, indices, ws = _face_neighbours(denoised, areas, config.sigma_spatial * scale)
     # the bilateral iterations (compiled: one pass over the pattern each, the range kernel

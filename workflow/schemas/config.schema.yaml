@@ -670,6 +670,21 @@ properties:
             description: range Gaussian width on normal differences (|n_i - n_j|,
               0..2)
             default: 0.2
+          propagation_passes:
+            type: integer
+            minimum: 0
+            description: 'passes in which a face that lies off its patch''s plane
+              and whose own normal contradicts it takes a neighbour face''s better-fitting
+              patch (0: none)'
+            default: 3
+          propagation_sigmas:
+            type: number
+            exclusiveMinimum: 0
+            $ref: '#/$defs/finite'
+            description: a face's own normal contradicts its patch beyond this many
+              of its normal errors (sigma sqrt(sum |e|²) / 2A at the measured vertex
+              noise sigma, at least the median face's)
+            default: 3.0
       sharp:
         description: sharp edges
         type: object
