@@ -370,3 +370,21 @@ def test_coarse_meshes_keep_small_flat_roofs_and_shallow_creases(bag):
     m = labelled_mesh(b, edge=0.4)
     _, s = _scores(m.vertices, m.faces, m.plane)
     assert s["n_truth"] == 2 and s["tp"] == 2
+
+
+def test_every_roof_plane_has_its_outline():
+    """Berlin DEB_LOD2_UUID_4e3dbf4b5b and 002837e8 at 40 cm: an 82 m² slope whose border
+    touches itself, so that ``make_valid`` returned a collection of a MultiPolygon and lines
+    that the outline read as no polygon, and a 3.2 m² plane of 8 faces smaller than the
+    outline's old part limit (20 median edges²): both had no outline and an area of 0 in
+    roofs.json, CityJSON and GeoJSON."""
+    from rooftops.synth.citymodel import labelled_mesh, read_city_buildings
+
+    found = {b.name[-10:]: b for b in read_city_buildings(DATA / "citygml" / "berlin_lod2_61_buildings.gml")
+             if b.name[-10:] in ("4e3dbf4b5b", "0e002837e8")}
+    for name, b in sorted(found.items()):
+        m = labelled_mesh(b, edge=0.4)
+        seg, _ = _scores(m.vertices, m.faces, m.plane)
+        ratio = [p["area"] / p["mesh_area"] for p in seg.roofs.planes]
+        assert len(ratio) >= 4 and min(ratio) > 0.5, (name, ratio)
+        assert all(p["outline"] for p in seg.roofs.planes)

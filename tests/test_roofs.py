@@ -360,3 +360,14 @@ def test_the_step_between_two_levels_side_by_side_is_their_height_difference():
     tilt = np.array([np.sin(np.radians(0.5)), 0.0, np.cos(np.radians(0.5))])
     first_b = b * np.array([30.0, 10.0, 5.0 + 20 * np.tan(np.radians(0.5))])
     assert _level_step(a, b, first_a, first_b, tilt, tilt, 1.0) <= 0.0
+
+
+def test_outlines_keep_the_polygons_of_self_touching_loops_and_small_planes():
+    from rooftops.roofs.outline import loops_to_polygon
+
+    # two squares touching at a corner, with a spike out and back: make_valid gives a
+    # collection of a MultiPolygon and a LineString
+    loop = np.array([(0, 0), (1, 0), (1, 1), (2, 1), (2, 2), (1, 2), (1, 1), (0, 1), (-0.5, 1), (0, 1)], float)
+    assert np.isclose(loops_to_polygon([loop], 0.01, 0.5, 1e-4).area, 2.0)
+    # a plane smaller than the part limit keeps its largest part
+    assert np.isclose(loops_to_polygon([np.array([(0, 0), (1, 0), (1, 0.5), (0, 0.5)], float)], 0.01, 3.0, 1e-4).area, 0.5)

@@ -25,6 +25,7 @@ import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
 from rooftops import __version__
+from rooftops.roofs.outline import polygons
 
 #: CityJSON vertices are integers times this scale (1 mm in metres)
 CITYJSON_SCALE = 0.001
@@ -68,7 +69,7 @@ def footprint(planes: list) -> MultiPolygon:
     if not parts:
         return MultiPolygon()
     merged = shapely.make_valid(shapely.union_all([shapely.make_valid(p) for p in parts]))
-    return MultiPolygon([g for g in getattr(merged, "geoms", [merged]) if isinstance(g, Polygon) and g.area > 0])
+    return MultiPolygon([g for g in polygons(merged) if g.area > 0])
 
 
 def georeference_metadata(georeference) -> dict:
@@ -135,15 +136,13 @@ def citymodel(roofs, name: str = "building", reference_system: str | None = None
     foot = footprint(roofs.planes)
     if gap > 0 and not foot.is_empty:
         foot = shapely.make_valid(foot.buffer(gap).buffer(-gap))
-    for g in getattr(foot, "geoms", [foot]):
-        if isinstance(g, Polygon) and not g.is_empty:
-            g = shapely.geometry.polygon.orient(g, sign=-1.0)  # faces down: clockwise seen from above
+    def lift(ring):
+        xy = np.asarray(ring.coords)[:-1]
+        return np.c_[xy, np.full(len(xy), z0)]
 
-            def lift(ring):
-                xy = np.asarray(ring.coords)[:-1]
-                return np.c_[xy, np.full(len(xy), z0)]
-
-            add((lift(g.exterior), [lift(h) for h in g.interiors]), {"type": "GroundSurface"})
+    for g in polygons(foot):
+        g = shapely.geometry.polygon.orient(g, sign=-1.0)  # faces down: clockwise seen from above
+        add((lift(g.exterior), [lift(h) for h in g.interiors]), {"type": "GroundSurface"})
 
     b = roofs.building
     building_id = f"{name}"

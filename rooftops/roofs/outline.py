@@ -100,17 +100,25 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(normal, e1)
 
 
+def polygons(geom) -> list[Polygon]:
+    """The polygons of any shapely geometry, nested collections flattened (``make_valid`` of a
+    self-touching loop returns a GeometryCollection of a MultiPolygon and the lines where it
+    touches itself)."""
+    if isinstance(geom, Polygon):
+        return [] if geom.is_empty else [geom]
+    return [p for g in getattr(geom, "geoms", ()) for p in polygons(g)]
+
+
 def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: float, min_hole_area: float) -> MultiPolygon:
     """Polygons with holes from closed 2D loops (L, 2), by even-odd nesting.
 
     Self-touching or self-intersecting loops are repaired (``make_valid``);
     the result is simplified with ``tolerance`` (topology preserved), parts
-    smaller than ``min_area`` and holes smaller than ``min_hole_area`` are
-    dropped, and rings are oriented outer
+    smaller than ``min_area`` (but the largest) and holes smaller than
+    ``min_hole_area`` are dropped, and rings are oriented outer
     counter-clockwise, holes clockwise.
     """
-    rings = [MultiPolygon([g for g in getattr(ring, "geoms", [ring]) if isinstance(g, Polygon)])
-             for ring in shapely.make_valid([Polygon(xy) for xy in loops_xy])]
+    rings = [MultiPolygon(polygons(ring)) for ring in shapely.make_valid([Polygon(xy) for xy in loops_xy])]
     # even-odd: the symmetric difference of all loops, pairwise in a balanced tree (one
     # region growing loop by loop costs the square of the loop count: the speckle holes of
     # a noisy roof are hundreds)
@@ -120,14 +128,12 @@ def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: flo
     if region is None or region.is_empty:
         return MultiPolygon()
     region = shapely.make_valid(region).simplify(tolerance, preserve_topology=True)
-    parts = []
-    for g in getattr(region, "geoms", [region]):
-        if isinstance(g, Polygon) and g.area >= min_area:
-            holes = [h for h in g.interiors if Polygon(h).area >= min_hole_area]
-            parts.append(shapely.geometry.polygon.orient(Polygon(g.exterior, holes), sign=1.0))
-        elif isinstance(g, MultiPolygon):
-            parts += [shapely.geometry.polygon.orient(p, 1.0) for p in g.geoms if p.area >= min_area]
-    return MultiPolygon(parts)
+    found = polygons(region)
+    # the largest part stays when none reaches min_area (a plane speckled into small pieces
+    # keeps an outline)
+    kept = [g for g in found if g.area >= min_area] or sorted(found, key=lambda g: -g.area)[:1]
+    return MultiPolygon([shapely.geometry.polygon.orient(
+        Polygon(g.exterior, [h for h in g.interiors if Polygon(h).area >= min_hole_area]), sign=1.0) for g in kept])
 
 
 def plane_outline(loops_xyz: list[np.ndarray], normal: np.ndarray, point: np.ndarray, tolerance: float, min_area: float):

@@ -664,7 +664,7 @@ def find_roof_planes(
     classify = partial(classify_segments, seg, adj, z_range, scale, config, lowest, noise, dominant)
     cls, rules = classify()
     tolerance = config.outline_tolerance_factor * scale
-    min_part = config.min_area_edge_factor * scale**2  # outline parts smaller than the smallest plane are dropped
+    min_part = config.min_area  # outline parts smaller than the smallest plane are dropped
 
     def narrow_only(rules):
         return ~rules["width"] & np.logical_and.reduce([ok for r, ok in rules.items() if r not in ("width", "carried")])
