@@ -109,12 +109,14 @@ def polygons(geom) -> list[Polygon]:
     return [p for g in getattr(geom, "geoms", ()) for p in polygons(g)]
 
 
-def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: float, min_hole_area: float) -> MultiPolygon:
+def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: float, min_hole_area: float,
+                     keep_largest: bool = True) -> MultiPolygon:
     """Polygons with holes from closed 2D loops (L, 2), by even-odd nesting.
 
     Self-touching or self-intersecting loops are repaired (``make_valid``);
     the result is simplified with ``tolerance`` (topology preserved), parts
-    smaller than ``min_area`` (but the largest) and holes smaller than
+    smaller than ``min_area`` (but the largest, with ``keep_largest``: a plane
+    speckled into small pieces keeps an outline) and holes smaller than
     ``min_hole_area`` are dropped, and rings are oriented outer
     counter-clockwise, holes clockwise.
     """
@@ -129,14 +131,13 @@ def loops_to_polygon(loops_xy: list[np.ndarray], tolerance: float, min_area: flo
         return MultiPolygon()
     region = shapely.make_valid(region).simplify(tolerance, preserve_topology=True)
     found = polygons(region)
-    # the largest part stays when none reaches min_area (a plane speckled into small pieces
-    # keeps an outline)
-    kept = [g for g in found if g.area >= min_area] or sorted(found, key=lambda g: -g.area)[:1]
+    kept = [g for g in found if g.area >= min_area] or (sorted(found, key=lambda g: -g.area)[:1] if keep_largest else [])
     return MultiPolygon([shapely.geometry.polygon.orient(
         Polygon(g.exterior, [h for h in g.interiors if Polygon(h).area >= min_hole_area]), sign=1.0) for g in kept])
 
 
-def plane_outline(loops_xyz: list[np.ndarray], normal: np.ndarray, point: np.ndarray, tolerance: float, min_area: float):
+def plane_outline(loops_xyz: list[np.ndarray], normal: np.ndarray, point: np.ndarray, tolerance: float, min_area: float,
+                  keep_largest: bool = True):
     """3D outline of a plane from its boundary loops (L, 3).
 
     normal (3,) the plane's unit normal, point (3,) a point on it.  Returns a
@@ -147,7 +148,7 @@ def plane_outline(loops_xyz: list[np.ndarray], normal: np.ndarray, point: np.nda
     """
     e1, e2 = plane_basis(normal)
     loops_xy = [np.stack([(xyz - point) @ e1, (xyz - point) @ e2], axis=1) for xyz in loops_xyz]
-    shape = loops_to_polygon(loops_xy, tolerance, min_area, tolerance**2)
+    shape = loops_to_polygon(loops_xy, tolerance, min_area, tolerance**2, keep_largest)
 
     def lift(ring) -> np.ndarray:
         xy = np.asarray(ring.coords)[:-1]

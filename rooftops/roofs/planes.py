@@ -437,7 +437,7 @@ def outline_widths(mesh: Mesh, labels: np.ndarray, which: np.ndarray, planes: Se
         if int(s) not in loops:
             continue
         polygons, area = plane_outline([mesh.vertices[r] for r in loops[int(s)]], planes.normal[s], planes.centre[s],
-                                       tolerance, min_part)
+                                       tolerance, min_part, keep_largest=False)
         rings = [ring for outer, holes in polygons for ring in (outer, *holes)]
         perimeter = sum(float(np.hypot(*(np.roll(r[:, :2], -1, axis=0) - r[:, :2]).T).sum()) for r in rings)
         out[n] = 2.0 * area * abs(planes.normal[s, 2]) / perimeter if perimeter > 0 else 0.0
@@ -664,7 +664,10 @@ def find_roof_planes(
     classify = partial(classify_segments, seg, adj, z_range, scale, config, lowest, noise, dominant)
     cls, rules = classify()
     tolerance = config.outline_tolerance_factor * scale
-    min_part = config.min_area  # outline parts smaller than the smallest plane are dropped
+    # the width rule measures outlines without their parts under 20 median edges² (the area
+    # rule's face-count part: a candidate that fails the width rule and is no larger has no
+    # width); the outlines written out drop only parts under the smallest plane (min_area)
+    min_part = config.min_area_edge_factor * scale**2
 
     def narrow_only(rules):
         return ~rules["width"] & np.logical_and.reduce([ok for r, ok in rules.items() if r not in ("width", "carried")])
@@ -693,7 +696,7 @@ def find_roof_planes(
     _, obj_id = np.unique(np.where(obj, comp, -1), return_inverse=True)
     obj_id = np.where(obj, obj_id - (0 if obj.all() else 1), -1)
 
-    planes = plane_records(mesh, face_plane, p, normals, tolerance, min_part, config, offset)
+    planes = plane_records(mesh, face_plane, p, normals, tolerance, config.min_area, config, offset)
     adjacent = np.zeros((p, p), dtype=bool)
     pa, pb = plane_of_segment[adj.i], plane_of_segment[adj.j]
     both = (pa >= 0) & (pb >= 0) & (pa != pb)
@@ -735,7 +738,8 @@ def find_roof_planes(
     outlines = {}
     loops = boundary_loops(faces, others, topo)
     for s, rings in loops.items():
-        outlines[int(s)], _ = plane_outline([vertices[r] for r in rings], seg.normal[s], seg.centre[s], tolerance, min_part)
+        outlines[int(s)], _ = plane_outline([vertices[r] for r in rings], seg.normal[s], seg.centre[s], tolerance,
+                                             config.min_area)
         outlines[int(s)] = [(o + offset, [h + offset for h in hs]) for o, hs in outlines[int(s)]]
     return RoofPlanes(cls, plane_of_segment, obj_id, planes, objects, building, outlines, rules)
 
