@@ -224,7 +224,7 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     rms_limit = config.guard_rms_factor * scale
     alive = np.ones(r, dtype=bool)
     version = np.zeros(r, dtype=np.int64)
-    # a refused pair stays refused until one of its regions changes: refused[p] is the
+    # a refused pair stays refused until one of its regions changes: refused_at[p] is the
     # sum of the two regions' versions when the guard refused it (-1: never)
     refused_at = np.full(len(border), -1, dtype=np.int64)
     never = refused_at.copy()
