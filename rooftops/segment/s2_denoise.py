@@ -15,6 +15,8 @@ through unchanged.
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numba
 import numpy as np
 
@@ -320,10 +322,8 @@ def filter_normals(
     iterations.  The options are those of :class:`~rooftops.config.DenoiseConfig`
     (lengths x ``mesh.median_edge_length``).
     """
-    config = DenoiseConfig(mode=mode, auto_threshold_deg=auto_threshold_deg, normal_error_deg=normal_error_deg,
-                           min_patch_radius_factor=min_patch_radius_factor, max_patch_radius_factor=max_patch_radius_factor,
-                           patch_spacing_factor=patch_spacing_factor, normal_iterations=normal_iterations, sigma_spatial=sigma_spatial, sigma_normal=sigma_normal,
-                           propagation_passes=propagation_passes, propagation_sigmas=propagation_sigmas)
+    options = locals()
+    config = DenoiseConfig(**{f.name: options[f.name] for f in fields(DenoiseConfig)})
     scale = mesh.median_edge_length
     normals, topo = mesh.face_normals, mesh.topology
     cos = edge_cosines(normals, topo)[topo.manifold]

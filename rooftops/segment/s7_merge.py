@@ -227,17 +227,16 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     # a refused pair stays refused until one of its regions changes: refused_at[p] is the
     # sum of the two regions' versions when the guard refused it (-1: never)
     refused_at = np.full(len(border), -1, dtype=np.int64)
-    never = refused_at.copy()
     normal, _, rms = plane_fit(mom.area, mom.first, mom.second)
 
-    def cheapest(i, refusals):
-        """(D, k): region i's cheapest neighbour k that ``refusals`` does not exclude (k = -1: none)."""
+    def cheapest(i):
+        """(D, k): region i's cheapest neighbour k over the pairs not refused (k = -1: none)."""
         nb = adj[i]
         if not nb:
             return math.inf, -1
         ks = np.fromiter(nb.keys(), np.int64, len(nb))
         ps = np.fromiter(nb.values(), np.int64, len(nb))
-        return _cheapest(i, ks, ps, value, perimeter, mom.area, border, curv_sum, curv_count, a_ref, refusals, version)
+        return _cheapest(i, ks, ps, value, perimeter, mom.area, border, curv_sum, curv_count, a_ref, refused_at, version)
 
     def off_plane(j, i):
         """Mean squared distance of region j's surface to region i's plane."""
@@ -310,16 +309,19 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     # region's neighbours (compiled), not a heap push per neighbour: on a fragmented noisy
     # mesh a roof region absorbs thousands of pieces, each with hundreds of neighbours.
     heap = []
-    for i in range(r):
-        d, k = cheapest(i, refused_at)
+
+    def push(i):
+        d, k = cheapest(i)
         if k >= 0:
-            heap.append((d, i, 0))
-    heapq.heapify(heap)
+            heapq.heappush(heap, (d, i, version[i]))
+
+    for i in range(r):
+        push(i)
     while heap and regions > target:
         _, i, v = heapq.heappop(heap)
         if not alive[i] or v != version[i]:
             continue
-        d, k = cheapest(i, refused_at)
+        d, k = cheapest(i)
         if k < 0:
             continue
         if heap and d > heap[0][0]:
@@ -336,12 +338,11 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
         absorb(a, b)
         regions -= 1
         merges += 1
-        d, k = cheapest(a, refused_at)
-        if k >= 0:
-            heapq.heappush(heap, (d, a, version[a]))
+        push(a)
 
     # small regions, and slivers narrower than min_width (mean width 2 A / P),
     # join their cheapest neighbour whatever the distance
+    refused_at[:] = -1  # whatever the guard refused
     min_width = config.min_width_factor * scale
 
     floor = config.rectify_sigma_factor * scale
@@ -368,7 +369,7 @@ def _greedy(label, value, lengths, topo, areas, boundary_value, scale, config, f
     for i in np.argsort(count, kind="stable"):
         if not alive[i] or not too_small(i) or not adj[i]:
             continue
-        absorb(cheapest(i, never)[1], i)
+        absorb(cheapest(i)[1], i)
         merges += 1
 
     # resolve the union-find and renumber by decreasing area
