@@ -67,3 +67,59 @@ def test_weighted_median_mask_is_inf_and_no_weight_off_the_mask():
     assert got[4] == np.inf and got[7] == 0.0
     values[~mask] = np.nan  # values off the mask are never read
     np.testing.assert_array_equal(weighted_median(values, weights, label, 9, mask=mask), got)
+
+
+
+def _at_threads(k, fn):
+    """fn() with numba's parallel kernels on k threads."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(k)
+    try:
+        return fn()
+    finally:
+        numba.set_num_threads(before)
+
+
+def test_per_region_sums_in_parallel_runs_are_the_same_floats_at_any_thread_count():
+    import numba
+
+    from rooftops.core.planes import Moments, area_normal_sums
+
+    rng = np.random.default_rng(5)
+    m, k = 200_000, 40
+    label = rng.integers(0, k, size=m)
+    area, normals = rng.random(m), rng.normal(size=(m, 3))
+    vertices, faces = rng.normal(size=(1000, 3)), rng.integers(0, 1000, size=(m, 3))
+
+    def sums():
+        mom = Moments.of_faces(vertices, faces, area).reduce(label, k)
+        return area_normal_sums(label, k, area, normals), mom.area, mom.first, mom.second
+
+    threads = {t: _at_threads(t, sums) for t in sorted({1, numba.config.NUMBA_NUM_THREADS})}
+    for got in threads.values():
+        for a, b in zip(got, threads[1]):
+            np.testing.assert_array_equal(a, b)
+    # and the sums of numpy's bincount, to rounding
+    want = np.stack([np.bincount(label, weights=area * normals[:, d], minlength=k) for d in range(3)], axis=1)
+    np.testing.assert_allclose(threads[1][0], want, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(threads[1][1], np.bincount(label, weights=area, minlength=k), rtol=1e-12)
+
+
+def test_curvature_vertex_terms_are_the_same_floats_at_any_thread_count():
+    import numba
+
+    from rooftops.core.mesh import Mesh
+    from rooftops.segment.s4_curvature import curvature_tensor
+    from rooftops.synth.buildings import building_mesh
+
+    b = building_mesh("gable", target_faces=20000, seed=0, noise=0.02)
+    mesh = Mesh(vertices=b.vertices, faces=b.faces)
+    sharp = np.zeros(len(mesh.topology.edges), dtype=bool)
+    sharp[::7] = True
+    runs = {t: _at_threads(t, lambda: curvature_tensor(mesh, sharp_edges=sharp))
+            for t in sorted({1, numba.config.NUMBA_NUM_THREADS})}
+    for c in runs.values():
+        for name in ("k_min", "k_max", "normal", "boundary"):
+            np.testing.assert_array_equal(getattr(c, name), getattr(runs[1], name))

@@ -4,7 +4,9 @@ numpy's stable sorts are merge sorts (``np.lexsort``: one per column), several
 times slower than its vectorised quicksort.  :func:`stable_argsort` gives the
 stable order of values from the quicksort's, its runs of equal values put in
 index order by one compiled pass; :func:`lexsort_rows` sorts integer rows by
-counting and radix passes, linear in their number.
+counting and radix passes, linear in their number.  Sums per region over a pass
+of a mesh's faces run in parallel over a fixed number of runs of faces
+(:func:`run_count`), each in order, the runs added in order (:func:`add_runs`).
 """
 
 from __future__ import annotations
@@ -268,4 +270,25 @@ def _take(a, index):
         r = index[i]
         for j in range(a.shape[1]):
             out[i, j] = a[r, j]
+    return out
+
+
+#: a pass that sums per region is split into this many runs of faces at most (:func:`run_count`)
+SUM_RUNS = 8
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def run_count(m, n):
+    """Runs for a parallel pass over m items that sums into n per-region rows: :data:`SUM_RUNS`,
+    or fewer where a run's own (n, k) array would outweigh its 4 n items.  A count fixed by
+    m and n, not by the threads, so the sums are the same floats on every machine."""
+    return max(1, min(SUM_RUNS, m // max(4 * n, 1)))
+
+
+@numba.njit(cache=True, nogil=True)
+def add_runs(part):
+    """(n, ...) the sum of the runs' arrays part (c, n, ...), added in run order."""
+    out = part[0].copy()
+    for c in range(1, len(part)):
+        out += part[c]
     return out

@@ -2,9 +2,10 @@
 
 The per-face passes that every stage repeats (moments summed per region, the
 mean shift of face normals, weighted medians per region) are compiled
-kernels (numba): one pass over the faces each, in face order, so that they
-sum the same floats in the same order as ``np.bincount`` and ``np.cumsum``
-would, without their temporaries.
+kernels (numba): one pass over the faces each, without numpy's temporaries,
+in parallel over runs of faces, each summed in face order into its own
+per-region array, the runs added in order (:func:`rooftops.core.order.run_count`:
+the floats are the same whatever the thread count).
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from rooftops.core.order import add_runs, run_count
+
 #: a plane fit of fewer faces than this is no plane model, however well it fits
 MIN_PLANE_FACES = 6
-
 
 @dataclass
 class Moments:
@@ -106,16 +108,19 @@ def _corner_products(vertices, a, b, c, i, j):
     return vertices[a, i] * vertices[a, j] + vertices[b, i] * vertices[b, j] + vertices[c, i] * vertices[c, j]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _packed_sums(packed, label, n):
     """(n, rows) sums of the packed rows (rows, m) per label (m,)."""
     rows, m = packed.shape
-    out = np.zeros((n, rows))
-    for f in range(m):
-        lab = label[f]
-        for r in range(rows):
-            out[lab, r] += packed[r, f]
-    return out
+    runs = run_count(m, n)
+    size = -(-m // runs)
+    part = np.zeros((runs, n, rows))
+    for c in numba.prange(runs):
+        for f in range(c * size, min(m, (c + 1) * size)):
+            lab = label[f]
+            for r in range(rows):
+                part[c, lab, r] += packed[r, f]
+    return add_runs(part)
 
 
 def _reduce_packed(packed, label, n) -> Moments:
@@ -129,24 +134,27 @@ def _packed_moments(sums, n) -> Moments:
     return Moments(sums[:, 0], sums[:, 1:4], sums[:, [4, 5, 6, 5, 7, 8, 6, 8, 9]].reshape(n, 3, 3))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _band_sums(packed, label, n, centres, normal, offset, agree, band):
     """(n, rows) sums of the packed rows (rows, m) per label (m,) over the faces of ``agree``
     (m,) whose centre (m, 3) lies within ``band`` of its label's plane (normal (n, 3),
     offset (n,); the distance in :func:`label_dot`'s order), and those faces (m,) bool."""
     rows, m = packed.shape
-    out = np.zeros((n, rows))
+    runs = run_count(m, n)
+    size = -(-m // runs)
+    part = np.zeros((runs, n, rows))
     inlier = np.zeros(m, dtype=np.bool_)
-    for f in range(m):
-        if agree[f]:
-            lab = label[f]
-            d = ((centres[f, 0] * normal[lab, 0] + centres[f, 2] * normal[lab, 2]) + centres[f, 1] * normal[lab, 1]
-                 - offset[lab])
-            if abs(d) <= band:
-                inlier[f] = True
-                for r in range(rows):
-                    out[lab, r] += packed[r, f]
-    return out, inlier
+    for c in numba.prange(runs):
+        for f in range(c * size, min(m, (c + 1) * size)):
+            if agree[f]:
+                lab = label[f]
+                d = ((centres[f, 0] * normal[lab, 0] + centres[f, 2] * normal[lab, 2]) + centres[f, 1] * normal[lab, 1]
+                     - offset[lab])
+                if abs(d) <= band:
+                    inlier[f] = True
+                    for r in range(rows):
+                        part[c, lab, r] += packed[r, f]
+    return add_runs(part), inlier
 
 
 def plane_fit(area, first, second):
@@ -209,25 +217,37 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
 def _weighted_median(values, weights, label, k, mask):
     m = len(values)
     every = len(mask) == 0
-    # the faces of each label together (a counting sort by label; the faces off the mask
-    # left out), then a selection in each label's own slice, labels in parallel
+    # the faces of each label together, in face order (a counting sort by label, runs of
+    # faces in parallel; the faces off the mask left out), then a selection in each
+    # label's own slice, labels in parallel
+    runs = run_count(m, k)
+    size = -(-m // runs)
+    count = np.zeros((runs, k), dtype=np.int64)
+    seen = np.zeros((runs, k), dtype=np.bool_)
+    for c in numba.prange(runs):
+        for f in range(c * size, min(m, (c + 1) * size)):
+            seen[c, label[f]] = True
+            if every or mask[f]:
+                count[c, label[f]] += 1
     end = np.zeros(k + 1, dtype=np.int64)
     has = np.zeros(k, dtype=np.bool_)
-    for f in range(m):
-        has[label[f]] = True
-        if every or mask[f]:
-            end[label[f] + 1] += 1
+    fill = np.empty((runs, k), dtype=np.int64)  # where each run's faces of each label go
     for i in range(k):
-        end[i + 1] += end[i]
-    fill = end[:-1].copy()
+        p = end[i]
+        for c in range(runs):
+            fill[c, i] = p
+            p += count[c, i]
+            has[i] |= seen[c, i]
+        end[i + 1] = p
     val = np.empty(end[k])
     wgt = np.empty(end[k])
-    for f in range(m):
-        if every or mask[f]:
-            p = fill[label[f]]
-            val[p] = values[f]
-            wgt[p] = weights[f]
-            fill[label[f]] += 1
+    for c in numba.prange(runs):
+        for f in range(c * size, min(m, (c + 1) * size)):
+            if every or mask[f]:
+                p = fill[c, label[f]]
+                val[p] = values[f]
+                wgt[p] = weights[f]
+                fill[c, label[f]] = p + 1
     out = np.zeros(k)
     for i in numba.prange(k):
         if end[i + 1] > end[i]:
@@ -405,25 +425,28 @@ def _mode_normals(label, n, normals, area):
     return s / np.maximum(np.linalg.norm(s, axis=1), 1e-300)[:, None]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _shifted_sums(label, n, weight, normals, est, cos_min):
     """(n, 3) sums of weight (m,) x normals (m, 3) per label (m,) over the faces whose
     normal's dot product with their label's ``est`` (n, 3) is at least ``cos_min``."""
-    out = np.zeros((n, 3))
-    for f in range(len(label)):
-        lab = label[f]
-        if normals[f, 0] * est[lab, 0] + normals[f, 1] * est[lab, 1] + normals[f, 2] * est[lab, 2] >= cos_min:
-            w = weight[f]
-            out[lab, 0] += w * normals[f, 0]
-            out[lab, 1] += w * normals[f, 1]
-            out[lab, 2] += w * normals[f, 2]
-    return out
+    m = len(label)
+    runs = run_count(m, n)
+    size = -(-m // runs)
+    part = np.zeros((runs, n, 3))
+    for c in numba.prange(runs):
+        for f in range(c * size, min(m, (c + 1) * size)):
+            lab = label[f]
+            if normals[f, 0] * est[lab, 0] + normals[f, 1] * est[lab, 1] + normals[f, 2] * est[lab, 2] >= cos_min:
+                w = weight[f]
+                part[c, lab, 0] += w * normals[f, 0]
+                part[c, lab, 1] += w * normals[f, 1]
+                part[c, lab, 2] += w * normals[f, 2]
+    return add_runs(part)
 
 
 def area_normal_sums(label, n: int, area, normals) -> np.ndarray:
     """(n, 3) Σ area x normal over the faces of each label 0..n-1 (label (m,), area (m,),
-    normals (m, 3)): the same floats as ``np.bincount(label, weights=normals[:, d] * area)``
-    per axis, in one pass."""
+    normals (m, 3)), in one pass."""
     return _shifted_sums(np.asarray(label, dtype=np.int64), int(n), np.asarray(area, dtype=np.float64),
                          np.ascontiguousarray(normals, dtype=np.float64), np.zeros((int(n), 3)), -np.inf)
 

@@ -12,7 +12,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from rooftops.core.order import insertion_sort, unique_inverse
+from rooftops.core.order import add_runs, insertion_sort, run_count, unique_inverse
 
 
 @dataclass(frozen=True)
@@ -457,24 +457,28 @@ def region_boundaries(label: np.ndarray, topo: Topology, vertex_value: np.ndarra
     return uniq // r, uniq % r, length, vsum, vcount, perimeter
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _borders(label, r, count, edge_faces, face_edges, plen):
     """(e,) key i r + j (i < j) of the edges between regions i and j (-1 elsewhere), and
     the regions' perimeters (r,): their faces' border edges (boundary, non-manifold,
-    between regions), summed in half-edge order."""
+    between regions), summed in half-edge order over runs of faces (:func:`rooftops.core.order.run_count`)."""
     key = np.full(len(count), -1, dtype=np.int64)
-    for e in range(len(count)):
+    for e in numba.prange(len(count)):
         if count[e] == 2:
             li, lj = label[edge_faces[e, 0]], label[edge_faces[e, 1]]
             if li != lj:
                 key[e] = min(li, lj) * r + max(li, lj)
-    perimeter = np.zeros(r)
-    for f in range(len(face_edges)):
-        for k in range(3):
-            e = face_edges[f, k]
-            if count[e] != 2 or key[e] >= 0:
-                perimeter[label[f]] += plen[e]
-    return key, perimeter
+    m = len(face_edges)
+    runs = run_count(m, r)
+    size = -(-m // runs)
+    part = np.zeros((runs, r))
+    for c in numba.prange(runs):
+        for f in range(c * size, min(m, (c + 1) * size)):
+            for k in range(3):
+                e = face_edges[f, k]
+                if count[e] != 2 or key[e] >= 0:
+                    part[c, label[f]] += plen[e]
+    return key, add_runs(part)
 
 
 def face_components(neighbour: np.ndarray, group: np.ndarray, joins: np.ndarray | None = None) -> np.ndarray:

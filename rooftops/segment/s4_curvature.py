@@ -159,43 +159,58 @@ def curvature_tensor(
     return Curvature(k_min, k_max, d_min, d_max, vnormal, boundary, float(radius))
 
 
-@numba.njit(cache=True, nogil=True)
 def _vertex_terms(vertices, faces, edges, normals, areas, beta, length, sharp):
     """Area-weighted unit vertex normals (n, 3) and the per-vertex terms (n, 13) of
-    :func:`curvature_tensor`, each vertex's sums taken in face and in edge order."""
+    :func:`curvature_tensor`, each vertex's sums taken in face and in edge order
+    (in parallel over ranges of vertices: the same floats whatever the thread count)."""
+    return _vertex_sums(vertices, faces, edges, normals, areas, beta, length, sharp, numba.get_num_threads())
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _vertex_sums(vertices, faces, edges, normals, areas, beta, length, sharp, threads):
     n = len(vertices)
     vnormal = np.zeros((n, 3))
     out = np.zeros((n, 13))
-    for f in range(len(faces)):
-        for k in range(3):
-            v = faces[f, k]
+    size = -(-n // max(threads, 1))
+    # each thread reads every face and edge and adds only to its own vertices (lo..hi)
+    for t in numba.prange(threads):
+        lo, hi = t * size, min(n, (t + 1) * size)
+        for f in range(len(faces)):
+            for k in range(3):
+                v = faces[f, k]
+                if lo <= v < hi:
+                    for d in range(3):
+                        vnormal[v, d] += normals[f, d] * areas[f]
+                    out[v, 12] += areas[f]
+        for v in range(lo, hi):
+            norm = max(np.sqrt(vnormal[v, 0] * vnormal[v, 0] + vnormal[v, 1] * vnormal[v, 1]
+                               + vnormal[v, 2] * vnormal[v, 2]), 1e-300)
             for d in range(3):
-                vnormal[v, d] += normals[f, d] * areas[f]
-            out[v, 12] += areas[f]
-    for v in range(n):
-        norm = max(np.sqrt(vnormal[v, 0] * vnormal[v, 0] + vnormal[v, 1] * vnormal[v, 1]
-                           + vnormal[v, 2] * vnormal[v, 2]), 1e-300)
-        for d in range(3):
-            vnormal[v, d] /= norm
-        out[v, 12] /= 3.0
-    unit = np.empty(3)
-    for e in range(len(edges)):
-        a, b = edges[e, 0], edges[e, 1]
-        scale = max(length[e], 1e-300)
-        for d in range(3):
-            unit[d] = (vertices[b, d] - vertices[a, d]) / scale
-        smooth = 0.0 if sharp[e] else beta[e] * length[e]
-        sharp_part = beta[e] * length[e] - smooth
-        col = 0
-        for i in range(3):
-            for j in range(i, 3):
-                t = 0.5 * (smooth * (unit[i] * unit[j]))
-                out[a, col] += t
-                out[b, col] += t
-                t = 0.5 * (sharp_part * (unit[i] * unit[j]))
-                out[a, col + 6] += t
-                out[b, col + 6] += t
-                col += 1
+                vnormal[v, d] /= norm
+            out[v, 12] /= 3.0
+        unit = np.empty(3)
+        for e in range(len(edges)):
+            a, b = edges[e, 0], edges[e, 1]
+            mine_a, mine_b = lo <= a < hi, lo <= b < hi
+            if not (mine_a or mine_b):
+                continue
+            scale = max(length[e], 1e-300)
+            for d in range(3):
+                unit[d] = (vertices[b, d] - vertices[a, d]) / scale
+            smooth = 0.0 if sharp[e] else beta[e] * length[e]
+            sharp_part = beta[e] * length[e] - smooth
+            col = 0
+            for i in range(3):
+                for j in range(i, 3):
+                    t_s = 0.5 * (smooth * (unit[i] * unit[j]))
+                    t_p = 0.5 * (sharp_part * (unit[i] * unit[j]))
+                    if mine_a:
+                        out[a, col] += t_s
+                        out[a, col + 6] += t_p
+                    if mine_b:
+                        out[b, col] += t_s
+                        out[b, col + 6] += t_p
+                    col += 1
     return vnormal, out
 
 
