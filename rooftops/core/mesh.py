@@ -335,8 +335,7 @@ def _used_vertices(faces, n):
 
 def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Median length of the non-zero sides of the faces (m, 3) of vertices (n, 3); 0 when none."""
-    faces = np.ascontiguousarray(faces, dtype=np.int64)
-    lengths = _lengths(vertices, faces.reshape(-1), faces[:, [1, 2, 0]].reshape(-1))  # sides (a, b), (b, c), (c, a)
+    lengths = _side_lengths(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
     zero = len(lengths) - np.count_nonzero(lengths)
     return median(lengths, skip=zero) if zero < len(lengths) else 0.0
 
@@ -368,6 +367,20 @@ def _edge_lengths(vertices, a, b):
         y = vertices[b[i], 1] - vertices[a[i], 1]
         z = vertices[b[i], 2] - vertices[a[i], 2]
         out[i] = np.sqrt(x * x + y * y + z * z)
+    return out
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _side_lengths(vertices, faces):
+    """(3m,) the lengths of the sides (a, b), (b, c), (c, a) of each face (m, 3), face by face."""
+    out = np.empty(3 * len(faces))
+    for f in numba.prange(len(faces)):
+        for k in range(3):
+            a, b = faces[f, k], faces[f, (k + 1) % 3]
+            x = vertices[b, 0] - vertices[a, 0]
+            y = vertices[b, 1] - vertices[a, 1]
+            z = vertices[b, 2] - vertices[a, 2]
+            out[3 * f + k] = np.sqrt(x * x + y * y + z * z)
     return out
 
 

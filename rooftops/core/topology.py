@@ -318,7 +318,7 @@ def vertex_neighbours(edges: np.ndarray, n_vertices: int) -> tuple[np.ndarray, n
     """The neighbours of each vertex along (e, 2) edges as CSR arrays, indptr (n + 1,)
     and indices (nnz,) int64, each row's columns sorted, no duplicates (one compiled
     counting sort: the pattern of :func:`vertex_adjacency`)."""
-    return _adjacency(np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2), int(n_vertices))
+    return _adjacency(np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2), int(n_vertices), numba.get_num_threads())
 
 
 def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> sp.csr_matrix:
@@ -327,37 +327,56 @@ def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(len(indices), dtype=bool), indices, indptr), shape=(n_vertices, n_vertices))
 
 
-@numba.njit(cache=True, nogil=True)
-def _adjacency(edges, n):
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _adjacency(edges, n, threads):
+    # a counting sort in parallel over ranges of vertices (each thread reads every edge and
+    # fills only its own vertices' rows: the rows as a serial pass fills them)
+    size = -(-n // max(threads, 1))
     start = np.zeros(n + 1, dtype=np.int64)
-    for e in range(len(edges)):
-        start[edges[e, 0] + 1] += 1
-        start[edges[e, 1] + 1] += 1
+    for t in numba.prange(threads):
+        lo, hi = t * size, min(n, (t + 1) * size)
+        for e in range(len(edges)):
+            a, b = edges[e, 0], edges[e, 1]
+            if lo <= a < hi:
+                start[a + 1] += 1
+            if lo <= b < hi:
+                start[b + 1] += 1
     for v in range(n):
         start[v + 1] += start[v]
-    fill = start[:-1].copy()
     cols = np.empty(start[n], dtype=np.int64)
-    for e in range(len(edges)):
-        a, b = edges[e, 0], edges[e, 1]
-        cols[fill[a]] = b
-        fill[a] += 1
-        cols[fill[b]] = a
-        fill[b] += 1
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    out = 0
+    distinct = np.zeros(n + 1, dtype=np.int64)
+    for t in numba.prange(threads):
+        lo, hi = t * size, min(n, (t + 1) * size)
+        fill = start[lo:hi].copy()
+        for e in range(len(edges)):
+            a, b = edges[e, 0], edges[e, 1]
+            if lo <= a < hi:
+                cols[fill[a - lo]] = b
+                fill[a - lo] += 1
+            if lo <= b < hi:
+                cols[fill[b - lo]] = a
+                fill[b - lo] += 1
+        for v in range(lo, hi):  # each row sorted, its distinct columns counted
+            a, b = start[v], start[v + 1]
+            row = cols[a:b]
+            if b - a > 32:
+                row[:] = np.sort(row)
+            else:
+                insertion_sort(row, 0, b - a)
+            for i in range(b - a):
+                if i == 0 or row[i] != row[i - 1]:
+                    distinct[v + 1] += 1
     for v in range(n):
+        distinct[v + 1] += distinct[v]
+    out = np.empty(distinct[n], dtype=np.int64)
+    for v in numba.prange(n):
         a, b = start[v], start[v + 1]
-        row = cols[a:b]
-        if b - a > 32:
-            row[:] = np.sort(row)
-        else:
-            insertion_sort(row, 0, b - a)
-        for i in range(b - a):
-            if i == 0 or row[i] != row[i - 1]:
-                cols[out] = row[i]
-                out += 1
-        indptr[v + 1] = out
-    return indptr, cols[:out].copy()
+        p = distinct[v]
+        for i in range(a, b):
+            if i == a or cols[i] != cols[i - 1]:
+                out[p] = cols[i]
+                p += 1
+    return distinct, out
 
 
 def edge_cosines(normals: np.ndarray, topo: Topology) -> np.ndarray:

@@ -53,7 +53,12 @@ def load_kernels() -> float:
     t = time.perf_counter()
     for noise in (0.0, 0.05):
         segment_mesh(*_small_gable(noise), progress=Progress(quiet=True))
-    take(np.zeros((1 << 16, 1)), np.zeros(1 << 16, dtype=np.int64))  # large arrays only
+    rows = 1 << 16  # the compiled gather serves large arrays only: its kinds of rows and indices
+    for dtype, index in ((np.float64, np.int64), (np.float32, np.int64), (np.int64, np.int64), (np.int64, np.int32)):
+        take(np.zeros((rows, 1), dtype=dtype), np.zeros(rows, dtype=index))
+    frozen = np.zeros((rows, 1))
+    frozen.flags.writeable = False  # a mesh's read-only arrays
+    take(frozen, np.zeros(rows, dtype=np.int64))
     return time.perf_counter() - t
 
 

@@ -107,29 +107,32 @@ def intake(
     keep = (~degenerate) & (twin == np.arange(len(f)))
     if not keep.any():
         raise MeshError(f"{name}: all faces are degenerate (zero area)")
-    kept_index = np.full(len(f), -1, dtype=np.int64)
-    kept_index[keep] = np.arange(int(keep.sum()))
-    input_to_kept = np.where(degenerate, -1, kept_index[twin])
-
-    # degenerate faces stand in for a kept face sharing one of their vertices
-    lost = np.flatnonzero(input_to_kept < 0)
-    if len(lost):
+    if keep.all():  # nothing to drop (a clean mesh): every face is its own
+        kept_faces, input_to_kept = f, np.arange(len(f))
+    else:
         kept_faces = f[keep]
-        vertex_face = np.full(len(new_vertices), -1, dtype=np.int64)
-        vertex_face[kept_faces.reshape(-1)] = np.repeat(np.arange(len(kept_faces)), 3)
-        cand = vertex_face[f[lost]]
-        best = cand.max(axis=1)
-        best[best < 0] = 0  # isolated degenerate face: any valid label will do
-        input_to_kept[lost] = best
+        kept_index = np.full(len(f), -1, dtype=np.int64)
+        kept_index[keep] = np.arange(len(kept_faces))
+        input_to_kept = np.where(degenerate, -1, kept_index[twin])
+        # degenerate faces stand in for a kept face sharing one of their vertices
+        lost = np.flatnonzero(input_to_kept < 0)
+        if len(lost):
+            vertex_face = np.full(len(new_vertices), -1, dtype=np.int64)
+            vertex_face[kept_faces.reshape(-1)] = np.repeat(np.arange(len(kept_faces)), 3)
+            cand = vertex_face[f[lost]]
+            best = cand.max(axis=1)
+            best[best < 0] = 0  # isolated degenerate face: any valid label will do
+            input_to_kept[lost] = best
 
-    kept_faces = f[keep]
     # drop vertices no kept face uses
     used_v = np.zeros(len(new_vertices), dtype=bool)
     used_v[kept_faces.reshape(-1)] = True
-    renumber = np.cumsum(used_v) - 1
+    if not used_v.all():
+        renumber = np.cumsum(used_v) - 1
+        new_vertices, kept_faces = new_vertices[used_v], renumber[kept_faces]
     mesh = Mesh(
-        vertices=new_vertices[used_v],
-        faces=renumber[kept_faces],
+        vertices=new_vertices,
+        faces=kept_faces,
         origin=origin,
         rotation=rotation,
         scale=scale,
