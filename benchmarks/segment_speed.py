@@ -9,7 +9,7 @@ compiled kernels, :func:`rooftops.segment.pipeline.load_kernels`, as ``rooftops
 segment`` loads them) is printed apart.  Not a test.
 
     .venv/bin/python benchmarks/segment_speed.py [--sizes 50000 200000 ...] [--archetype mansard] [--noise 0]
-        [--json out.json] [--plot out.png] [--replot out.json]
+        [--repeat 3] [--json out.json] [--plot out.png] [--replot out.json]
 
 ``--plot`` draws seconds and peak memory against faces (``--replot`` from a saved ``--json``).
 """
@@ -23,9 +23,11 @@ import sys
 import time
 
 
-def one(size: int, archetype: str, noise: float) -> dict:
-    """Build the mesh here, segment it in a fresh process that loads it from disk (as
-    ``rooftops segment`` would): the peak memory is the segmentation's, not the mesher's."""
+def one(size: int, archetype: str, noise: float, repeat: int = 1) -> dict:
+    """Build the mesh here, segment it ``repeat`` times, each in a fresh process that loads it
+    from disk (as ``rooftops segment`` would): the peak memory is the segmentation's, not the
+    mesher's.  The row is the run of the median time, with every run's seconds (``runs_s``):
+    a shared 2-core machine's runs of one and the same code spread by 10-20 %."""
     import os
     import tempfile
 
@@ -44,8 +46,15 @@ def one(size: int, archetype: str, noise: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "mesh.npz")
         np.savez(path, vertices=b.vertices, faces=b.faces)
-        out = subprocess.run([sys.executable, __file__, "--segment", path], check=True, capture_output=True, text=True)
-    row = json.loads(out.stdout.strip().splitlines()[-1])
+        runs = []
+        for _ in range(repeat):
+            out = subprocess.run([sys.executable, __file__, "--segment", path], check=True, capture_output=True,
+                                 text=True)
+            runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    runs.sort(key=lambda r: r["total_s"])
+    row = runs[(len(runs) - 1) // 2]
+    row["runs_s"] = [r["total_s"] for r in runs]
+    row["s_per_million"] = round(row["total_s"] / (row["faces"] / 1e6), 3)
     row["true_roof_planes"] = b.n_planes
     return row
 
@@ -97,6 +106,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[50_000, 200_000, 700_000, 1_400_000])
     parser.add_argument("--archetype", default="mansard")
     parser.add_argument("--noise", type=float, default=0.0)
+    parser.add_argument("--repeat", type=int, default=3, help="fresh-process runs per size; the median is reported")
     parser.add_argument("--json", help="write the rows here")
     parser.add_argument("--plot", help="a PNG of seconds and peak memory against faces")
     parser.add_argument("--replot", help="draw --plot from this saved --json instead of measuring")
@@ -110,11 +120,13 @@ def main() -> None:
         return
     rows = []
     for size in args.sizes:
-        r = one(size, args.archetype, args.noise)
+        r = one(size, args.archetype, args.noise, max(1, args.repeat))
         rows.append(r)
         stages = "  ".join(f"{k} {v:.2f}" for k, v in r["stages_s"].items())
+        spread = f" (runs {min(r['runs_s']):.2f}-{max(r['runs_s']):.2f})" if len(r["runs_s"]) > 1 else ""
         print(
-            f"{r['faces']:>9,d} faces  {r['total_s']:6.2f} s  {r['faces_per_s']:>9,d} faces/s  peak {r['peak_rss_gib']:.2f} GiB"
+            f"{r['faces']:>9,d} faces  {r['total_s']:6.2f} s{spread}  {r['s_per_million']:.2f} s/M"
+            f"  {r['faces_per_s']:>9,d} faces/s  peak {r['peak_rss_gib']:.2f} GiB"
             f"  roof planes {r['roof_planes']}/{r['true_roof_planes']}  (start-up {r['startup_s']:.2f} s)\n           {stages}",
             flush=True,
         )

@@ -217,37 +217,25 @@ def well_determined(count, area, first, second, rms, floor: float, max_error_deg
 def _weighted_median(values, weights, label, k, mask):
     m = len(values)
     every = len(mask) == 0
-    # the faces of each label together, in face order (a counting sort by label, runs of
-    # faces in parallel; the faces off the mask left out), then a selection in each
-    # label's own slice, labels in parallel
-    runs = run_count(m, k)
-    size = -(-m // runs)
-    count = np.zeros((runs, k), dtype=np.int64)
-    seen = np.zeros((runs, k), dtype=np.bool_)
-    for c in numba.prange(runs):
-        for f in range(c * size, min(m, (c + 1) * size)):
-            seen[c, label[f]] = True
-            if every or mask[f]:
-                count[c, label[f]] += 1
+    # the faces of each label together (a counting sort by label; the faces off the mask
+    # left out), then a selection in each label's own slice, labels in parallel
     end = np.zeros(k + 1, dtype=np.int64)
     has = np.zeros(k, dtype=np.bool_)
-    fill = np.empty((runs, k), dtype=np.int64)  # where each run's faces of each label go
+    for f in range(m):
+        has[label[f]] = True
+        if every or mask[f]:
+            end[label[f] + 1] += 1
     for i in range(k):
-        p = end[i]
-        for c in range(runs):
-            fill[c, i] = p
-            p += count[c, i]
-            has[i] |= seen[c, i]
-        end[i + 1] = p
+        end[i + 1] += end[i]
+    fill = end[:-1].copy()
     val = np.empty(end[k])
     wgt = np.empty(end[k])
-    for c in numba.prange(runs):
-        for f in range(c * size, min(m, (c + 1) * size)):
-            if every or mask[f]:
-                p = fill[c, label[f]]
-                val[p] = values[f]
-                wgt[p] = weights[f]
-                fill[c, label[f]] = p + 1
+    for f in range(m):
+        if every or mask[f]:
+            p = fill[label[f]]
+            val[p] = values[f]
+            wgt[p] = weights[f]
+            fill[label[f]] += 1
     out = np.zeros(k)
     for i in numba.prange(k):
         if end[i + 1] > end[i]:
