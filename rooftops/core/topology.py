@@ -54,7 +54,7 @@ def topology(faces: np.ndarray) -> Topology:
     lo, hi = _half_edges(faces)
     start = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(lo, minlength=n), out=start[1:])
-    order = _bucket(lo, hi, start)
+    order = _bucket(lo, hi, start, numba.get_num_threads())
     # int32 where every index fits (half the memory: the topology is kept while a mesh lives)
     like = np.zeros(0, dtype=np.int32 if max(n, 3 * m) < 2**31 else np.int64)
     first, edge = _number_edges(order, lo, hi, like)
@@ -82,14 +82,22 @@ def _half_edges(faces):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _bucket(lo, hi, start):
-    """The half-edges in the order of a stable sort of their (lo, hi) pairs."""
-    fill = start[:-1].copy()
+def _bucket(lo, hi, start, threads):
+    """The half-edges in the order of a stable sort of their (lo, hi) pairs: a counting
+    sort by lo in parallel over ranges of lo (each thread reads every half-edge and fills
+    only its own buckets, in half-edge order), then each bucket sorted by hi."""
+    n = len(start) - 1
+    size = -(-n // max(threads, 1))
     order = np.empty(len(lo), dtype=np.int64)
-    for i in range(len(lo)):
-        order[fill[lo[i]]] = i
-        fill[lo[i]] += 1
-    for v in numba.prange(len(start) - 1):
+    for t in numba.prange(threads):
+        first, last = t * size, min(n, (t + 1) * size)
+        fill = start[first:last].copy()
+        for i in range(len(lo)):
+            v = lo[i]
+            if first <= v < last:
+                order[fill[v - first]] = i
+                fill[v - first] += 1
+    for v in numba.prange(n):
         a, b = start[v], start[v + 1]
         if b - a > _INSERTION_MAX:
             run = order[a:b].copy()
@@ -106,22 +114,28 @@ def _bucket(lo, hi, start):
     return order
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _number_edges(order, lo, hi, like):
     """The runs of equal (lo, hi) pairs of the sorted half-edges numbered as edges: each
     edge's first position in ``order`` (e,) int64, and each half-edge's edge (3m,) of
-    ``like``'s dtype."""
+    ``like``'s dtype (the runs marked in parallel, numbered by a running count)."""
     h = len(order)
-    first = np.empty(h, dtype=np.int64)
-    edge = np.empty(h, dtype=like.dtype)
+    new = np.empty(h, dtype=np.bool_)
+    for i in numba.prange(h):
+        x = order[i]
+        new[i] = i == 0 or hi[x] != hi[order[i - 1]] or lo[x] != lo[order[i - 1]]
+    number = np.empty(h, dtype=np.int64)
     ne = 0
     for i in range(h):
-        x = order[i]
-        if i == 0 or hi[x] != hi[order[i - 1]] or lo[x] != lo[order[i - 1]]:
-            first[ne] = i
-            ne += 1
-        edge[x] = ne - 1
-    return first[:ne].copy(), edge
+        ne += new[i]
+        number[i] = ne - 1
+    first = np.empty(ne, dtype=np.int64)
+    edge = np.empty(h, dtype=like.dtype)
+    for i in numba.prange(h):
+        edge[order[i]] = number[i]
+        if new[i]:
+            first[number[i]] = i
+    return first, edge
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
