@@ -6,7 +6,10 @@ stable order of values from the quicksort's, its runs of equal values put in
 index order by one compiled pass; :func:`lexsort_rows` sorts integer rows by
 counting and radix passes, linear in their number.  Sums per region over a pass
 of a mesh's faces run in parallel over a fixed number of runs of faces
-(:func:`run_count`), each in order, the runs added in order (:func:`add_runs`).
+(:func:`run_count`), each in order, the runs added in order (:func:`add_runs`);
+scatters into per-vertex arrays run in parallel over ranges of vertices, each
+thread reading every item and writing only its own range (:func:`owner_range`:
+the order of a serial pass, whatever the thread count).
 """
 
 from __future__ import annotations
@@ -292,3 +295,10 @@ def add_runs(part):
     for c in range(1, len(part)):
         out += part[c]
     return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def owner_range(t, threads, n):
+    """(lo, hi): the share of 0..n-1 that thread t of ``threads`` owns in a parallel scatter."""
+    size = -(-n // max(threads, 1))
+    return t * size, min(n, (t + 1) * size)

@@ -20,6 +20,7 @@ from rooftops.core.order import add_runs, run_count
 #: a plane fit of fewer faces than this is no plane model, however well it fits
 MIN_PLANE_FACES = 6
 
+
 @dataclass
 class Moments:
     """Area moments per region, enough for an exact area-weighted plane fit.

@@ -12,7 +12,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from rooftops.core.order import add_runs, insertion_sort, run_count, unique_inverse
+from rooftops.core.order import add_runs, insertion_sort, owner_range, run_count, unique_inverse
 
 
 @dataclass(frozen=True)
@@ -87,10 +87,9 @@ def _bucket(lo, hi, start, threads):
     sort by lo in parallel over ranges of lo (each thread reads every half-edge and fills
     only its own buckets, in half-edge order), then each bucket sorted by hi."""
     n = len(start) - 1
-    size = -(-n // max(threads, 1))
     order = np.empty(len(lo), dtype=np.int64)
     for t in numba.prange(threads):
-        first, last = t * size, min(n, (t + 1) * size)
+        first, last = owner_range(t, threads, n)
         fill = start[first:last].copy()
         for i in range(len(lo)):
             v = lo[i]
@@ -345,10 +344,9 @@ def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> sp.csr_matrix:
 def _adjacency(edges, n, threads):
     # a counting sort in parallel over ranges of vertices (each thread reads every edge and
     # fills only its own vertices' rows: the rows as a serial pass fills them)
-    size = -(-n // max(threads, 1))
     start = np.zeros(n + 1, dtype=np.int64)
     for t in numba.prange(threads):
-        lo, hi = t * size, min(n, (t + 1) * size)
+        lo, hi = owner_range(t, threads, n)
         for e in range(len(edges)):
             a, b = edges[e, 0], edges[e, 1]
             if lo <= a < hi:
@@ -360,7 +358,7 @@ def _adjacency(edges, n, threads):
     cols = np.empty(start[n], dtype=np.int64)
     distinct = np.zeros(n + 1, dtype=np.int64)
     for t in numba.prange(threads):
-        lo, hi = t * size, min(n, (t + 1) * size)
+        lo, hi = owner_range(t, threads, n)
         fill = start[lo:hi].copy()
         for e in range(len(edges)):
             a, b = edges[e, 0], edges[e, 1]

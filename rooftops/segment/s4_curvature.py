@@ -23,6 +23,7 @@ import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
 from rooftops.core.geodesic import GeodesicBalls
+from rooftops.core.order import owner_range
 from rooftops.core.mesh import Mesh
 from rooftops.core.topology import dihedral_angles, vertex_adjacency
 
@@ -171,10 +172,9 @@ def _vertex_sums(vertices, faces, edges, normals, areas, beta, length, sharp, th
     n = len(vertices)
     vnormal = np.zeros((n, 3))
     out = np.zeros((n, 13))
-    size = -(-n // max(threads, 1))
     # each thread reads every face and edge and adds only to its own vertices (lo..hi)
     for t in numba.prange(threads):
-        lo, hi = t * size, min(n, (t + 1) * size)
+        lo, hi = owner_range(t, threads, n)
         for f in range(len(faces)):
             for k in range(3):
                 v = faces[f, k]
