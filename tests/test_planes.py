@@ -69,7 +69,6 @@ def test_weighted_median_mask_is_inf_and_no_weight_off_the_mask():
     np.testing.assert_array_equal(weighted_median(values, weights, label, 9, mask=mask), got)
 
 
-
 def _at_threads(k, fn):
     """fn() with numba's parallel kernels on k threads."""
     import numba

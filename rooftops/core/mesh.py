@@ -363,11 +363,17 @@ def _lengths(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _edge_lengths(vertices, a, b):
     out = np.empty(len(a))
     for i in numba.prange(len(a)):
-        x = vertices[b[i], 0] - vertices[a[i], 0]
-        y = vertices[b[i], 1] - vertices[a[i], 1]
-        z = vertices[b[i], 2] - vertices[a[i], 2]
-        out[i] = np.sqrt(x * x + y * y + z * z)
+        out[i] = _distance(vertices, a[i], b[i])
     return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _distance(vertices, a, b):
+    """|vertices[b] - vertices[a]|."""
+    x = vertices[b, 0] - vertices[a, 0]
+    y = vertices[b, 1] - vertices[a, 1]
+    z = vertices[b, 2] - vertices[a, 2]
+    return np.sqrt(x * x + y * y + z * z)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
@@ -376,11 +382,7 @@ def _side_lengths(vertices, faces):
     out = np.empty(3 * len(faces))
     for f in numba.prange(len(faces)):
         for k in range(3):
-            a, b = faces[f, k], faces[f, (k + 1) % 3]
-            x = vertices[b, 0] - vertices[a, 0]
-            y = vertices[b, 1] - vertices[a, 1]
-            z = vertices[b, 2] - vertices[a, 2]
-            out[3 * f + k] = np.sqrt(x * x + y * y + z * z)
+            out[3 * f + k] = _distance(vertices, faces[f, k], faces[f, (k + 1) % 3])
     return out
 
 

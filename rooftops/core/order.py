@@ -8,7 +8,7 @@ counting and radix passes, linear in their number.  Sums per region over a pass
 of a mesh's faces run in parallel over a fixed number of runs of faces
 (:func:`run_count`), each in order, the runs added in order (:func:`add_runs`);
 scatters into per-vertex arrays run in parallel over ranges of vertices, each
-thread reading every item and writing only its own range (:func:`owner_range`:
+thread reading every item and writing only its own range (:func:`run_range`:
 the order of a serial pass, whatever the thread count).
 """
 
@@ -298,7 +298,8 @@ def add_runs(part):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def owner_range(t, threads, n):
-    """(lo, hi): the share of 0..n-1 that thread t of ``threads`` owns in a parallel scatter."""
-    size = -(-n // max(threads, 1))
-    return t * size, min(n, (t + 1) * size)
+def run_range(c, runs, n):
+    """(lo, hi): run c of ``runs`` equal runs of 0..n-1 (the items one run of a parallel sum
+    takes, or the vertices one thread owns in a parallel scatter)."""
+    size = -(-n // max(runs, 1))
+    return c * size, min(n, (c + 1) * size)

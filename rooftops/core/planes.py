@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from rooftops.core.order import add_runs, run_count
+from rooftops.core.order import add_runs, run_count, run_range
 
 #: a plane fit of fewer faces than this is no plane model, however well it fits
 MIN_PLANE_FACES = 6
@@ -114,10 +114,10 @@ def _packed_sums(packed, label, n):
     """(n, rows) sums of the packed rows (rows, m) per label (m,)."""
     rows, m = packed.shape
     runs = run_count(m, n)
-    size = -(-m // runs)
     part = np.zeros((runs, n, rows))
     for c in numba.prange(runs):
-        for f in range(c * size, min(m, (c + 1) * size)):
+        lo, hi = run_range(c, runs, m)
+        for f in range(lo, hi):
             lab = label[f]
             for r in range(rows):
                 part[c, lab, r] += packed[r, f]
@@ -142,11 +142,11 @@ def _band_sums(packed, label, n, centres, normal, offset, agree, band):
     offset (n,); the distance in :func:`label_dot`'s order), and those faces (m,) bool."""
     rows, m = packed.shape
     runs = run_count(m, n)
-    size = -(-m // runs)
     part = np.zeros((runs, n, rows))
     inlier = np.zeros(m, dtype=np.bool_)
     for c in numba.prange(runs):
-        for f in range(c * size, min(m, (c + 1) * size)):
+        lo, hi = run_range(c, runs, m)
+        for f in range(lo, hi):
             if agree[f]:
                 lab = label[f]
                 d = ((centres[f, 0] * normal[lab, 0] + centres[f, 2] * normal[lab, 2]) + centres[f, 1] * normal[lab, 1]
@@ -420,10 +420,10 @@ def _shifted_sums(label, n, weight, normals, est, cos_min):
     normal's dot product with their label's ``est`` (n, 3) is at least ``cos_min``."""
     m = len(label)
     runs = run_count(m, n)
-    size = -(-m // runs)
     part = np.zeros((runs, n, 3))
     for c in numba.prange(runs):
-        for f in range(c * size, min(m, (c + 1) * size)):
+        lo, hi = run_range(c, runs, m)
+        for f in range(lo, hi):
             lab = label[f]
             if normals[f, 0] * est[lab, 0] + normals[f, 1] * est[lab, 1] + normals[f, 2] * est[lab, 2] >= cos_min:
                 w = weight[f]

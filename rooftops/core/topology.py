@@ -12,7 +12,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 
-from rooftops.core.order import add_runs, insertion_sort, owner_range, run_count, unique_inverse
+from rooftops.core.order import add_runs, insertion_sort, run_count, run_range, unique_inverse
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def _bucket(lo, hi, start, threads):
     n = len(start) - 1
     order = np.empty(len(lo), dtype=np.int64)
     for t in numba.prange(threads):
-        first, last = owner_range(t, threads, n)
+        first, last = run_range(t, threads, n)
         fill = start[first:last].copy()
         for i in range(len(lo)):
             v = lo[i]
@@ -346,7 +346,7 @@ def _adjacency(edges, n, threads):
     # fills only its own vertices' rows: the rows as a serial pass fills them)
     start = np.zeros(n + 1, dtype=np.int64)
     for t in numba.prange(threads):
-        lo, hi = owner_range(t, threads, n)
+        lo, hi = run_range(t, threads, n)
         for e in range(len(edges)):
             a, b = edges[e, 0], edges[e, 1]
             if lo <= a < hi:
@@ -358,7 +358,7 @@ def _adjacency(edges, n, threads):
     cols = np.empty(start[n], dtype=np.int64)
     distinct = np.zeros(n + 1, dtype=np.int64)
     for t in numba.prange(threads):
-        lo, hi = owner_range(t, threads, n)
+        lo, hi = run_range(t, threads, n)
         fill = start[lo:hi].copy()
         for e in range(len(edges)):
             a, b = edges[e, 0], edges[e, 1]
@@ -501,10 +501,10 @@ def _borders(label, r, count, edge_faces, face_edges, plen):
                 key[e] = min(li, lj) * r + max(li, lj)
     m = len(face_edges)
     runs = run_count(m, r)
-    size = -(-m // runs)
     part = np.zeros((runs, r))
     for c in numba.prange(runs):
-        for f in range(c * size, min(m, (c + 1) * size)):
+        lo, hi = run_range(c, runs, m)
+        for f in range(lo, hi):
             for k in range(3):
                 e = face_edges[f, k]
                 if count[e] != 2 or key[e] >= 0:

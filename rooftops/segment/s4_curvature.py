@@ -23,8 +23,8 @@ import scipy.sparse as sp
 
 from rooftops.config import CurvatureConfig
 from rooftops.core.geodesic import GeodesicBalls
-from rooftops.core.order import owner_range
 from rooftops.core.mesh import Mesh
+from rooftops.core.order import run_range
 from rooftops.core.topology import dihedral_angles, vertex_adjacency
 
 
@@ -164,6 +164,7 @@ def _vertex_terms(vertices, faces, edges, normals, areas, beta, length, sharp):
     """Area-weighted unit vertex normals (n, 3) and the per-vertex terms (n, 13) of
     :func:`curvature_tensor`, each vertex's sums taken in face and in edge order
     (in parallel over ranges of vertices: the same floats whatever the thread count)."""
+    # the thread count comes in as an argument: read inside, it would keep numba from caching the kernel
     return _vertex_sums(vertices, faces, edges, normals, areas, beta, length, sharp, numba.get_num_threads())
 
 
@@ -174,7 +175,7 @@ def _vertex_sums(vertices, faces, edges, normals, areas, beta, length, sharp, th
     out = np.zeros((n, 13))
     # each thread reads every face and edge and adds only to its own vertices (lo..hi)
     for t in numba.prange(threads):
-        lo, hi = owner_range(t, threads, n)
+        lo, hi = run_range(t, threads, n)
         for f in range(len(faces)):
             for k in range(3):
                 v = faces[f, k]
