@@ -133,10 +133,11 @@ def _gather(s, g, stamp, queue, near):
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _ball_sums(g, starts, values, rowptr, chunks):
-    """(k, c) sums of values (n, c) over the balls of ``starts`` (k,), (k,) member counts,
-    and, where ``rowptr`` (k + 1,) is given (else empty), the members as CSR columns
-    (rowptr[-1],) (each row in gathering order)."""
+def _ball_sums(g, starts, values, dest, rowptr, chunks):
+    """(k, c) sums of values (n, c) over the balls of ``starts`` (k,) and (k,) member counts,
+    those of ball i in row ``dest[i]`` (a permutation of 0..k-1), and, where ``rowptr``
+    (k + 1,) is given (else empty), the members as CSR columns (rowptr[-1],) (row i the
+    ball of ``starts[i]``, in gathering order)."""
     n, c = values.shape
     k = len(starts)
     out = np.zeros((k, c))
@@ -150,11 +151,12 @@ def _ball_sums(g, starts, values, rowptr, chunks):
         near = np.full(19, -1, dtype=np.int64)
         for i in range(chunk * size, min(k, (chunk + 1) * size)):
             m = _gather(starts[i], g, stamp, queue, near)
+            row = dest[i]
             for q in range(m):
                 u = queue[q]
                 for j in range(c):
-                    out[i, j] += values[u, j]
-            count[i] = m
+                    out[row, j] += values[u, j]
+            count[row] = m
             if fill:
                 cols[rowptr[i]:rowptr[i] + m] = queue[:m]
     return out, count, cols
@@ -214,7 +216,9 @@ class GeodesicBalls:
         self.label = lexsort_rows(cell) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)
-        indptr, indices = vertex_neighbours(take(self.rank, np.asarray(edges).reshape(-1)).reshape(-1, 2), n)
+        rank = self.rank.astype(np.int32) if n < 2**31 else self.rank  # the graph in int32 where it fits
+        indptr, indices = vertex_neighbours(take(rank, np.asarray(edges).reshape(-1)).reshape(-1, 2), n)
+        del rank
         cell = take(cell, self.label)
         dims = cell.max(axis=0) + 1 if n else np.ones(3, dtype=np.int64)
         key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
@@ -235,31 +239,33 @@ class GeodesicBalls:
         order = np.argsort(starts, kind="stable")
         return starts[order], order
 
-    def _sums(self, starts, values, rowptr=np.zeros(0, dtype=np.int64)):
-        vals = take(np.asarray(values, dtype=np.float64), self.label)
-        return _ball_sums(self.g, starts, vals, rowptr, _chunks(len(starts)))
+    def relabel(self, values: np.ndarray) -> np.ndarray:
+        """``values`` (n, ...) of the vertices in the balls' own vertex order (row i: vertex
+        ``label[i]``): what :meth:`sums` takes with ``relabelled=True`` (a caller that frees
+        its own array then holds one copy, not two)."""
+        return take(np.asarray(values, dtype=np.float64), self.label)
 
-    def sums(self, starts: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sums(self, starts: np.ndarray, values: np.ndarray, *, relabelled: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Sums (k, c) of ``values`` (n, c) over the balls of ``starts`` (k,), and the balls'
-        member counts (k,) int64."""
+        member counts (k,) int64, in the order of ``starts``; ``relabelled``: ``values``
+        are already in the balls' vertex order (:meth:`relabel`)."""
         values = np.asarray(values)
         if values.ndim != 2 or len(values) != self.n:
             raise ValueError(f"geodesic balls: values must be ({self.n}, c), got {values.shape}")
         walk, order = self._starts(starts)
-        sums, count, _ = self._sums(walk, values)
-        back = np.empty_like(order)  # ball of each caller's start
-        back[order] = np.arange(len(order))
-        return take(sums, back), take(count, back)
+        vals = np.ascontiguousarray(values, dtype=np.float64) if relabelled else self.relabel(values)
+        sums, count, _ = _ball_sums(self.g, walk, vals, order, np.zeros(0, dtype=np.int64), _chunks(len(walk)))
+        return sums, count
 
     def members(self, starts: np.ndarray) -> sp.csr_matrix:
         """(k, n) CSR of ones (float32, indices sorted): row i the ball of ``starts[i]``.  For
         tests and small row sets: the sums and the best ball need no matrix."""
         walk, order = self._starts(starts)
-        none = np.zeros((self.n, 0))
-        _, count, _ = self._sums(walk, none)
+        none, same = np.zeros((self.n, 0)), np.arange(len(walk))
+        _, count, _ = _ball_sums(self.g, walk, none, same, np.zeros(0, dtype=np.int64), _chunks(len(walk)))
         ptr = np.zeros(len(count) + 1, dtype=np.int64)
         np.cumsum(count, out=ptr[1:])
-        _, _, cols = self._sums(walk, none, ptr)
+        _, _, cols = _ball_sums(self.g, walk, none, same, ptr, _chunks(len(walk)))
         at = np.lexsort((self.label[cols], np.repeat(order, count)))
         rowptr = np.zeros(len(count) + 1, dtype=np.int64)
         rowptr[1:][order] = count

@@ -27,7 +27,7 @@ from rooftops.core.errors import (  # MeshError: defined there, imported from he
     rounding_step,
 )
 from rooftops.core.order import lexsort_rows
-from rooftops.core.topology import Topology, face_centres, face_normals, topology, vertex_face_matrix
+from rooftops.core.topology import Topology, face_areas, face_centres, face_normals, topology, vertex_face_matrix
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,17 +105,14 @@ class Mesh:
         return topology(self.faces)
 
     @cached_property
-    def _normals_areas(self) -> tuple[np.ndarray, np.ndarray]:
-        normals, areas = face_normals(self.vertices, self.faces)
-        return _readonly(normals), _readonly(areas)
-
-    @property
     def face_normals(self) -> np.ndarray:
-        return self._normals_areas[0]
+        normals, areas = face_normals(self.vertices, self.faces)
+        self.__dict__.setdefault("face_areas", _readonly(areas))  # the same floats as face_areas'
+        return _readonly(normals)
 
-    @property
+    @cached_property
     def face_areas(self) -> np.ndarray:
-        return self._normals_areas[1]
+        return _readonly(face_areas(self.vertices, self.faces))
 
     @cached_property
     def face_moments(self):
@@ -385,8 +382,3 @@ def _side_lengths(vertices, faces):
             out[3 * f + k] = _distance(vertices, faces[f, k], faces[f, (k + 1) % 3])
     return out
 
-
-def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(m,) triangle areas of vertices (n, 3), faces (m, 3) (those of
-    :func:`rooftops.core.topology.face_normals`; a :class:`Mesh` caches them)."""
-    return face_normals(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))[1]

@@ -289,6 +289,12 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     return _face_normals(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
 
 
+def face_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m,) triangle areas of vertices (n, 3), faces (m, 3): those of :func:`face_normals`,
+    in one pass that writes no normals."""
+    return _face_areas(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _face_centres(vertices, faces):
     out = np.empty((len(faces), 3))
@@ -299,18 +305,21 @@ def _face_centres(vertices, faces):
     return out
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _cross(vertices, a, b, c):
+    """(b - a) x (c - a) of the corners a, b, c."""
+    ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+    wx, wy, wz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+    return uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def _face_normals(vertices, faces):
     m = len(faces)
     normals = np.empty((m, 3))
     areas = np.empty(m)
     for f in numba.prange(m):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        ux, uy, uz = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
-        wx, wy, wz = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
-        x = uy * wz - uz * wy
-        y = uz * wx - ux * wz
-        z = ux * wy - uy * wx
+        x, y, z = _cross(vertices, faces[f, 0], faces[f, 1], faces[f, 2])
         norm = np.sqrt(x * x + y * y + z * z)
         d = max(norm, 1e-300)
         normals[f, 0] = x / d
@@ -318,6 +327,16 @@ def _face_normals(vertices, faces):
         normals[f, 2] = z / d
         areas[f] = 0.5 * norm
     return normals, areas
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _face_areas(vertices, faces):
+    """(m,) the areas of :func:`_face_normals` (the same floats), without the normals."""
+    areas = np.empty(len(faces))
+    for f in numba.prange(len(faces)):
+        x, y, z = _cross(vertices, faces[f, 0], faces[f, 1], faces[f, 2])
+        areas[f] = 0.5 * np.sqrt(x * x + y * y + z * z)
+    return areas
 
 
 def vertex_face_matrix(faces: np.ndarray, n_vertices: int, weights: np.ndarray | None = None) -> sp.csr_matrix:
@@ -328,10 +347,14 @@ def vertex_face_matrix(faces: np.ndarray, n_vertices: int, weights: np.ndarray |
 
 
 def vertex_neighbours(edges: np.ndarray, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
-    """The neighbours of each vertex along (e, 2) edges as CSR arrays, indptr (n + 1,)
-    and indices (nnz,) int64, each row's columns sorted, no duplicates (one compiled
-    counting sort: the pattern of :func:`vertex_adjacency`)."""
-    return _adjacency(np.ascontiguousarray(edges, dtype=np.int64).reshape(-1, 2), int(n_vertices), numba.get_num_threads())
+    """The neighbours of each vertex along (e, 2) edges (int32 or int64) as CSR arrays, indptr
+    (n + 1,) int64 and indices (nnz,), each row's columns sorted, no duplicates (one compiled
+    counting sort: the pattern of :func:`vertex_adjacency`); the indices are int32 where
+    the vertex ids fit in it, else int64."""
+    edges = np.asarray(edges)
+    edges = np.ascontiguousarray(edges, dtype=edges.dtype if edges.dtype in (np.int32, np.int64) else np.int64)
+    like = np.zeros(0, dtype=np.int32 if n_vertices < 2**31 else np.int64)
+    return _adjacency(edges.reshape(-1, 2), int(n_vertices), numba.get_num_threads(), like)
 
 
 def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> sp.csr_matrix:
@@ -341,7 +364,7 @@ def vertex_adjacency(edges: np.ndarray, n_vertices: int) -> sp.csr_matrix:
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _adjacency(edges, n, threads):
+def _adjacency(edges, n, threads, like):
     # a counting sort in parallel over ranges of vertices (each thread reads every edge and
     # fills only its own vertices' rows: the rows as a serial pass fills them)
     start = np.zeros(n + 1, dtype=np.int64)
@@ -355,7 +378,7 @@ def _adjacency(edges, n, threads):
                 start[b + 1] += 1
     for v in range(n):
         start[v + 1] += start[v]
-    cols = np.empty(start[n], dtype=np.int64)
+    cols = np.empty(start[n], dtype=like.dtype)
     distinct = np.zeros(n + 1, dtype=np.int64)
     for t in numba.prange(threads):
         lo, hi = run_range(t, threads, n)
@@ -380,7 +403,7 @@ def _adjacency(edges, n, threads):
                     distinct[v + 1] += 1
     for v in range(n):
         distinct[v + 1] += distinct[v]
-    out = np.empty(distinct[n], dtype=np.int64)
+    out = np.empty(distinct[n], dtype=like.dtype)
     for v in numba.prange(n):
         a, b = start[v], start[v + 1]
         p = distinct[v]

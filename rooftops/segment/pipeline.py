@@ -54,7 +54,8 @@ def load_kernels() -> float:
     for noise in (0.0, 0.05):
         segment_mesh(*_small_gable(noise), progress=Progress(quiet=True))
     rows = 1 << 16  # the compiled gather serves large arrays only: its kinds of rows and indices
-    for dtype, index in ((np.float64, np.int64), (np.float32, np.int64), (np.int64, np.int64), (np.int64, np.int32)):
+    for dtype, index in ((np.float64, np.int64), (np.float32, np.int64), (np.int64, np.int64), (np.int64, np.int32),
+                         (np.int32, np.int32)):
         take(np.zeros((rows, 1), dtype=dtype), np.zeros(rows, dtype=index))
     frozen = np.zeros((rows, 1))
     frozen.flags.writeable = False  # a mesh's read-only arrays

@@ -16,7 +16,7 @@ import numpy as np
 
 from rooftops.config import SharpConfig
 from rooftops.core.mesh import Mesh
-from rooftops.core.topology import edge_cosines, face_centres, split_topology
+from rooftops.core.topology import edge_cosines, face_areas, face_centres, split_topology
 
 
 @dataclass(frozen=True)
@@ -97,6 +97,12 @@ def enrich(mesh: Mesh, sharp_vertices: np.ndarray) -> EnrichedMesh:
     out = EnrichedMesh(new_vertices, np.concatenate([new_faces, extra]), mesh.origin, mesh.rotation,
                        scale=mesh.median_edge_length, parent=parent, n_added=len(idx))
     out.__dict__["topology"] = split_topology(mesh.topology, faces, idx, n)  # the same arrays, without a sort
+    # the areas of the faces not split are the mesh's (the same floats): only the sub-triangles' are new
+    areas = np.concatenate([mesh.face_areas, np.empty(len(extra))])
+    sub = np.r_[idx, np.arange(m, len(out.faces))]
+    areas[sub] = face_areas(out.vertices, out.faces[sub])
+    areas.flags.writeable = False  # as a mesh's cached data
+    out.__dict__["face_areas"] = areas
     return out
 
 

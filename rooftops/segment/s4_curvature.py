@@ -68,25 +68,6 @@ def ball_radius(mesh: Mesh, radius: float) -> float:
     return float(min(radius, np.sqrt(MAX_BALL_VERTICES / (np.pi * mesh.vertex_density))))
 
 
-def neighbourhood_sums(mesh: Mesh, radius: float, vnormal: np.ndarray, values: np.ndarray, *,
-                       neighbourhood: str = "geodesic", rings: int = 2) -> np.ndarray:
-    """Σ over u in B(v) of values[u], (n, k), for every vertex v.
-
-    Geodesic: B(v) holds the vertices reached from v along mesh edges without
-    leaving the ball of ``radius``: the Euclidean ball except where it also
-    catches another sheet of the surface (vertices whose normals ``vnormal``
-    (n, 3) point away from v's), and there the walk; the sums are taken ball
-    by ball as each is gathered (:class:`rooftops.core.geodesic.GeodesicBalls`: no
-    n x n matrix, no list of vertex pairs).  ``neighbourhood="ring"``: the
-    ``rings``-ring instead (a sparse product).
-    """
-    n = len(mesh.vertices)
-    if neighbourhood == "ring":
-        return _rings(mesh, np.arange(n), rings) @ values
-    balls = GeodesicBalls(mesh.vertices, mesh.topology.edges, ball_radius(mesh, radius), sheet=vnormal)
-    return balls.sums(np.arange(n), values)[0]
-
-
 def _rings(mesh: Mesh, starts, steps):
     """Rows ``starts`` of the ``steps``-ring neighbourhood matrix, (len(starts), n),
     by a breadth-first walk along mesh edges in sparse set algebra."""
@@ -144,9 +125,15 @@ def curvature_tensor(
                                         beta, mesh.edge_lengths, sharp_edge)
     del beta
     # one pass over the neighbourhoods: the 12 tensor sums and area(B)
-    summed = neighbourhood_sums(mesh, radius, vnormal, per_vertex, neighbourhood=config.neighbourhood,
-                                rings=config.rings)
-    del per_vertex
+    if config.neighbourhood == "ring":
+        summed = _rings(mesh, np.arange(len(vertices)), config.rings) @ per_vertex
+    else:
+        balls = GeodesicBalls(vertices, topo.edges, radius, sheet=vnormal)
+        terms = balls.relabel(per_vertex)
+        del per_vertex  # (n, 13): one copy at a time
+        # the sums over the geodesic balls, taken ball by ball as each is gathered (no n x n matrix)
+        summed = balls.sums(np.arange(len(vertices)), terms, relabelled=True)[0]
+        del balls, terms
     area = np.maximum(summed[:, 12], 1e-300)
     t_smooth = summed[:, :6] / area[:, None]
     t_full = t_smooth + summed[:, 6:12] / area[:, None]
