@@ -183,7 +183,7 @@ def split_topology(topo: Topology, faces: np.ndarray, split: np.ndarray, n_verti
     return Topology(edges, face_edges, count, edge_faces, _neighbours(face_edges, count, edge_faces, like))
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, parallel=True)
 def _split_edges(faces, split, n, edges, face_edges, count, edge_faces, like):
     m, s, e = len(faces), len(split), len(edges)
     # new edges per vertex (one per split face on it), and where each bucket's edges start
@@ -196,9 +196,10 @@ def _split_edges(faces, split, n, edges, face_edges, count, edge_faces, like):
     # old edge i -> i + (new edges in the buckets before its low vertex's); bucket v's new
     # edges follow its old ones: they start after the old edges up to v and the new before v
     old = np.empty(e, dtype=np.int64)
+    for i in numba.prange(e):
+        old[i] = i + new[edges[i, 0]]
     upto = np.zeros(n + 1, dtype=np.int64)  # old edges in the buckets up to v
     for i in range(e):
-        old[i] = i + new[edges[i, 0]]
         upto[edges[i, 0] + 1] += 1
     for v in range(n):
         upto[v + 1] += upto[v]
@@ -207,8 +208,8 @@ def _split_edges(faces, split, n, edges, face_edges, count, edge_faces, like):
     out_edges = np.empty((total, 2), dtype=like.dtype)
     out_count = np.empty(total, dtype=like.dtype)
     out_faces = np.full((total, 2), -1, dtype=like.dtype)
-    for i in range(e):
-        out_edges[old[i]] = edges[i]
+    for i in numba.prange(e):
+        out_edges[old[i], 0], out_edges[old[i], 1] = edges[i, 0], edges[i, 1]
         out_count[old[i]] = count[i]
     # the sub-face that takes over each slot of a split face (slot 2 keeps the face)
     host = np.full(m, -1, dtype=np.int64)
@@ -235,12 +236,12 @@ def _split_edges(faces, split, n, edges, face_edges, count, edge_faces, like):
         out_fe[f, 0], out_fe[f, 1], out_fe[f, 2] = b, a, old[face_edges[f, 2]]
         out_fe[g, 0], out_fe[g, 1], out_fe[g, 2] = c, b, old[face_edges[f, 0]]
         out_fe[h, 0], out_fe[h, 1], out_fe[h, 2] = a, c, old[face_edges[f, 1]]
-    for f in range(m):
+    for f in numba.prange(m):
         if host[f] < 0:
             for k in range(3):
                 out_fe[f, k] = old[face_edges[f, k]]
     # the two faces of the old manifold edges, each replaced by its sub-face, in face order
-    for i in range(e):
+    for i in numba.prange(e):
         if count[i] != 2:
             continue
         pair0 = pair1 = -1
