@@ -206,6 +206,53 @@ def _lexsort_rows(a, lo, span):
     return order
 
 
+#: bits of a cell index per axis in :func:`spatial_order`'s codes (3 x 21 = 63: an int64)
+MORTON_BITS = 21
+
+
+def spatial_order(points: np.ndarray, cell: float) -> np.ndarray:
+    """(n,) int64: an order of points (n, 3) along a Z-order (Morton) curve of cubic cells
+    of size ``cell`` (doubled until the points' extent fits :data:`MORTON_BITS` bits per
+    axis), the points of one cell in index order: points near each other in space come
+    near each other in the order, so the passes over a mesh renumbered by it read
+    memory in runs, not across the whole mesh.  Radix passes, linear in n."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"spatial_order: points must be (n, 3), got {points.shape}")
+    if not cell > 0:
+        raise ValueError(f"spatial_order: the cell size must be positive, got {cell}")
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    lo, hi = column_range(points)
+    size = float(cell)
+    while float((hi - lo).max()) / size >= 2**MORTON_BITS - 1:
+        size *= 2.0
+    return lexsort_rows(_morton_codes(points, lo, size)[:, None])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _spread(x):
+    """The 21 low bits of x moved to every third bit (bit i to bit 3 i)."""
+    x &= 0x1FFFFF
+    x = (x | (x << 32)) & 0x1F00000000FFFF
+    x = (x | (x << 16)) & 0x1F0000FF0000FF
+    x = (x | (x << 8)) & 0x100F00F00F00F00F
+    x = (x | (x << 4)) & 0x10C30C30C30C30C3
+    x = (x | (x << 2)) & 0x1249249249249249
+    return x
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _morton_codes(points, lo, size):
+    out = np.empty(len(points), dtype=np.int64)
+    for i in numba.prange(len(points)):
+        x = np.int64((points[i, 0] - lo[0]) / size)
+        y = np.int64((points[i, 1] - lo[1]) / size)
+        z = np.int64((points[i, 2] - lo[2]) / size)
+        out[i] = _spread(x) | (_spread(y) << 1) | (_spread(z) << 2)
+    return out
+
+
 def unique_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(a, return_inverse=True)`` for an integer array a (m,): the distinct
     values ascending (k,) and each item's index among them (m,) int64.  Labels span

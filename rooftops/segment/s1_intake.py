@@ -2,7 +2,10 @@
 
 Merges duplicate vertices, drops zero-area and duplicate faces and moves the
 mesh to a local origin, remembering how every input face maps to a kept face
-so that outputs line up with the input file face by face.
+so that outputs line up with the input file face by face.  The kept mesh is
+renumbered along a space-filling curve (:func:`rooftops.core.order.spatial_order`),
+its faces by their vertices: the later stages read it in runs of memory, and
+the result does not depend on the order of the input's vertices and faces.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 from rooftops.config import IntakeConfig
 from rooftops.core.georef import Georeference
 from rooftops.core.mesh import Mesh, MeshError, face_areas, median_edge_length, unique_rows
-from rooftops.core.order import lexsort_rows
+from rooftops.core.order import lexsort_rows, spatial_order, take
 
 
 @dataclass(frozen=True)
@@ -97,7 +100,16 @@ def intake(
     tol = config.merge_tolerance * scale
     keys = np.round(local / tol).astype(np.int64) if tol > 0 else local
     first, vmap = unique_rows(keys)
-    new_vertices = local[first]
+    # the merged vertices numbered along a space-filling curve (cells of the median edge), and
+    # below the faces by their vertices: every later pass reads the mesh in runs of memory
+    # (a mesher's order scatters a face's corners over the whole mesh), and the segmentation
+    # does not depend on the order of the input's vertices and faces
+    along = spatial_order(take(local, first), scale)
+    rank = np.empty(len(along), dtype=np.int64)
+    rank[along] = np.arange(len(along))
+    first, vmap = take(first, along), take(rank, vmap)
+    del along, rank
+    new_vertices = take(local, first)
     f, sorted_f, repeated = _remap(faces, vmap)
 
     # drop degenerate faces (repeated vertex or zero area) and duplicates
@@ -107,12 +119,13 @@ def intake(
     keep = (~degenerate) & (twin == np.arange(len(f)))
     if not keep.any():
         raise MeshError(f"{name}: all faces are degenerate (zero area)")
+    kept = order if keep.all() else order[keep[order]]  # the kept faces by vertex triple
+    kept_faces = take(f, kept)
+    kept_index = np.full(len(f), -1, dtype=np.int64)
+    kept_index[kept] = np.arange(len(kept))
     if keep.all():  # nothing to drop (a clean mesh): every face is its own
-        kept_faces, input_to_kept = f, np.arange(len(f))
+        input_to_kept = kept_index
     else:
-        kept_faces = f[keep]
-        kept_index = np.full(len(f), -1, dtype=np.int64)
-        kept_index[keep] = np.arange(len(kept_faces))
         input_to_kept = np.where(degenerate, -1, kept_index[twin])
         # degenerate faces stand in for a kept face sharing one of their vertices
         lost = np.flatnonzero(input_to_kept < 0)
@@ -149,7 +162,7 @@ def intake(
         "faces": int(len(mesh.faces)),
         "median_edge_length": scale,
     }
-    return Intake(mesh, np.flatnonzero(keep), input_to_kept, vertices, faces, stats, georeference)
+    return Intake(mesh, kept, input_to_kept, vertices, faces, stats, georeference)
 
 
 @numba.njit(cache=True, nogil=True)
