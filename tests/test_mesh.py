@@ -92,5 +92,7 @@ def test_median_is_numpys(n):
         if zero < n:
             assert median(x, skip=zero) == np.median(x[x > 0])
         assert median(x) == np.median(x)
+        y = x.copy()
+        assert median(y, overwrite=True) == np.median(x) and np.array_equal(np.sort(y), np.sort(x))
     with pytest.raises(ValueError, match="no values left"):
         median(np.zeros(3), skip=3)

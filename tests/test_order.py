@@ -84,3 +84,40 @@ def test_take_is_numpys_fancy_indexing(shape, dtype):
     assert got.dtype == a.dtype and got.flags.c_contiguous
     with pytest.raises(IndexError, match="out of range"):
         take(a, np.array([len(a)]))
+
+
+def _morton(cells):
+    """Reference Z-order codes of (n, 3) non-negative integer cells, bit by bit."""
+    code = np.zeros(len(cells), dtype=np.int64)
+    for bit in range(21):
+        for axis in range(3):
+            code |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return code
+
+
+def test_spatial_order_follows_the_z_order_curve_ties_in_index_order():
+    from rooftops.core.order import spatial_order
+
+    rng = np.random.default_rng(0)
+    points = np.round(rng.random((20_000, 3)) * 5.0, 1)  # many points share a cell of 0.25
+    order = spatial_order(points, 0.25)
+    cells = np.floor((points - points.min(axis=0)) / 0.25).astype(np.int64)
+    assert np.array_equal(order, np.argsort(_morton(cells), kind="stable"))
+    # neighbours in space are neighbours in the order: on a 100 x 100 grid, a point's grid
+    # neighbour is a few dozen places away on average, against 10,000 in row order
+    g = np.stack(np.meshgrid(np.arange(100.0), np.arange(100.0), [0.0], indexing="ij"), -1).reshape(-1, 3)
+    rank = np.empty(len(g), dtype=np.int64)
+    rank[spatial_order(g[::-1], 1.0)] = np.arange(len(g))
+    assert np.abs(np.diff(rank[::-1].reshape(100, 100), axis=0)).mean() < 100
+
+
+def test_spatial_order_coarsens_the_cell_where_the_extent_needs_more_bits():
+    from rooftops.core.order import spatial_order
+
+    points = np.array([[0.0, 0, 0], [1e6, 0, 0], [0.5e6, 1e-3, 0], [2e-3, 0, 0]])
+    order = spatial_order(points, 1e-3)  # 1e9 cells across: the cell doubles to fit 21 bits
+    assert sorted(order) == [0, 1, 2, 3] and order[0] == 0 and order[-1] == 1
+    with pytest.raises(ValueError, match="positive"):
+        spatial_order(points, 0.0)
+    with pytest.raises(ValueError, match=r"\(n, 3\)"):
+        spatial_order(points[:, :2], 1.0)

@@ -38,7 +38,10 @@ def test_noisy_buildings(archetype):
     seg = segmented(archetype, NOISE)
     on_roof, cover = plane_scores(b, seg.segment, building(archetype).vertices)
     assert on_roof == b.n_planes
-    assert cover.min() >= 0.95
+    # the noise moves the border faces: the worst plane's cover depends on the K-means
+    # sample (noisy mansard, SegmentConfig seeds 0-11: 0.934-0.950, mean 0.946, and the
+    # same spread before the intake's renumbering: 0.934-0.950, mean 0.945)
+    assert cover.min() >= 0.93
 
 
 def test_deterministic():
@@ -57,6 +60,21 @@ def test_outputs_follow_the_input_faces():
     assert seg.segment[-2] == seg.segment[0]
     assert (seg.segment >= 0).all()
     assert sum(s["faces"] for s in seg.segments) == len(faces)
+
+
+def test_the_segmentation_does_not_depend_on_the_order_of_the_input():
+    """Intake renumbers the mesh along a space-filling curve, its faces by their vertices: the
+    same surface given with its vertices and faces shuffled gets the same segments and roof
+    planes, face for face, down to their numbers."""
+    b = building("dormer", NOISE)
+    rng = np.random.default_rng(3)
+    vperm, fperm = rng.permutation(len(b.vertices)), rng.permutation(len(b.faces))
+    rank = np.empty_like(vperm)
+    rank[vperm] = np.arange(len(vperm))
+    a = segment_mesh(b.vertices, b.faces)
+    c = segment_mesh(b.vertices[vperm], rank[b.faces][fperm])
+    assert np.array_equal(a.segment[fperm], c.segment) and np.array_equal(a.roof_plane[fperm], c.roof_plane)
+    assert a.segments == c.segments
 
 
 def test_stage_options_are_the_config_fields_with_their_defaults():

@@ -334,18 +334,22 @@ def median_edge_length(vertices: np.ndarray, faces: np.ndarray) -> float:
     """Median length of the non-zero sides of the faces (m, 3) of vertices (n, 3); 0 when none."""
     lengths = _side_lengths(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(faces, dtype=np.int64))
     zero = len(lengths) - np.count_nonzero(lengths)
-    return median(lengths, skip=zero) if zero < len(lengths) else 0.0
+    return median(lengths, skip=zero, overwrite=True) if zero < len(lengths) else 0.0
 
 
-def median(x: np.ndarray, skip: int = 0) -> float:
+def median(x: np.ndarray, skip: int = 0, overwrite: bool = False) -> float:
     """``np.median`` of the values of a 1-D float array ``x`` but its ``skip`` least (the
     same float, by one partition: numpy's median partitions at two places, several times
-    slower)."""
+    slower).  ``overwrite``: partition ``x`` itself (reordered) rather than a copy."""
     n = len(x) - skip
     if n <= 0:
         raise ValueError(f"median: no values left of {len(x)} after skipping {skip}")
     h = skip + n // 2
-    p = np.partition(x, h)
+    if overwrite:
+        x.partition(h)
+        p = x
+    else:
+        p = np.partition(x, h)
     return float(p[h]) if n % 2 else float((p[skip:h].max() + p[h]) / 2)
 
 
