@@ -254,18 +254,21 @@ class GeodesicBalls:
             raise ValueError(f"geodesic balls: values must be ({self.n}, c), got {values.shape}")
         walk, order = self._starts(starts)
         vals = np.ascontiguousarray(values, dtype=np.float64) if relabelled else self.relabel(values)
-        sums, count, _ = _ball_sums(self.g, walk, vals, order, np.zeros(0, dtype=np.int64), _chunks(len(walk)))
+        sums, count, _ = self._sums(walk, vals, order)
         return sums, count
+
+    def _sums(self, walk, values, dest, rowptr=np.zeros(0, dtype=np.int64)):
+        return _ball_sums(self.g, walk, values, dest, rowptr, _chunks(len(walk)))
 
     def members(self, starts: np.ndarray) -> sp.csr_matrix:
         """(k, n) CSR of ones (float32, indices sorted): row i the ball of ``starts[i]``.  For
         tests and small row sets: the sums and the best ball need no matrix."""
         walk, order = self._starts(starts)
         none, same = np.zeros((self.n, 0)), np.arange(len(walk))
-        _, count, _ = _ball_sums(self.g, walk, none, same, np.zeros(0, dtype=np.int64), _chunks(len(walk)))
+        _, count, _ = self._sums(walk, none, same)
         ptr = np.zeros(len(count) + 1, dtype=np.int64)
         np.cumsum(count, out=ptr[1:])
-        _, _, cols = _ball_sums(self.g, walk, none, same, ptr, _chunks(len(walk)))
+        _, _, cols = self._sums(walk, none, same, ptr)
         at = np.lexsort((self.label[cols], np.repeat(order, count)))
         rowptr = np.zeros(len(count) + 1, dtype=np.int64)
         rowptr[1:][order] = count
