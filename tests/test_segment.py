@@ -40,7 +40,7 @@ def test_noisy_buildings(archetype):
     assert on_roof == b.n_planes
     # the noise moves the border faces: the worst plane's cover depends on the K-means
     # sample (noisy mansard, SegmentConfig seeds 0-11: 0.934-0.950, mean 0.946, and the
-    # same spread before the intake's renumbering: 0.934-0.950, mean 0.945)
+    # same before the intake's renumbering: 0.934-0.950, mean 0.946)
     assert cover.min() >= 0.93
 
 
