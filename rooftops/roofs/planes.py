@@ -620,7 +620,7 @@ def find_roof_planes(
     release_sigmas: float = 3.0,
     max_normal_spread_deg: float = 20.0,
     max_rms_sigmas: float = 20.0,
-    max_rms_factor: float = 0.5,
+    max_rms_factor: float = 0.25,
     max_rms: float = 0.3,
     min_height_above_ground: float = 2.0,
     vehicle_max_area: float = 15.0,

@@ -1063,7 +1063,7 @@ properties:
             minimum: 0
             $ref: '#/$defs/finite'
             description: '... or this factor x median edge length, whichever is larger'
-            default: 0.5
+            default: 0.25
           max_rms:
             type: number
             minimum: 0
