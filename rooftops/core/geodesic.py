@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from rooftops.core.order import column_range, lexsort_rows, take
-from rooftops.core.topology import vertex_neighbours
+from rooftops.core.topology import index_like, vertex_neighbours
 
 #: a walk takes at most this many edges from its start (a ball of a few median edges
 #: is crossed in a handful; the limit only bounds walks along slivers)
@@ -216,7 +216,7 @@ class GeodesicBalls:
         self.label = lexsort_rows(cell) if n else np.zeros(0, dtype=np.int64)  # new label -> vertex
         self.rank = np.empty(n, dtype=np.int64)
         self.rank[self.label] = np.arange(n)
-        rank = self.rank.astype(np.int32) if n < 2**31 else self.rank  # the graph in int32 where it fits
+        rank = self.rank.astype(index_like(n).dtype)  # the graph in int32 where it fits
         indptr, indices = vertex_neighbours(take(rank, np.asarray(edges).reshape(-1)).reshape(-1, 2), n)
         del rank
         cell = take(cell, self.label)

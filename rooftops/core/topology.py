@@ -56,11 +56,17 @@ def topology(faces: np.ndarray) -> Topology:
     np.cumsum(np.bincount(lo, minlength=n), out=start[1:])
     order = _bucket(lo, hi, start, numba.get_num_threads())
     # int32 where every index fits (half the memory: the topology is kept while a mesh lives)
-    like = np.zeros(0, dtype=np.int32 if max(n, 3 * m) < 2**31 else np.int64)
+    like = index_like(max(n, 3 * m))
     first, edge = _number_edges(order, lo, hi, like)
     edges, count, edge_faces = _edge_arrays(order, first, lo, hi, like)
     face_edges = edge.reshape(m, 3)
     return Topology(edges, face_edges, count, edge_faces, _neighbours(face_edges, count, edge_faces, like))
+
+
+def index_like(largest: int) -> np.ndarray:
+    """An empty int32 array where every index up to ``largest`` fits in int32, else int64:
+    the kernels' output index type (half the memory of int64 for the arrays a mesh keeps)."""
+    return np.zeros(0, dtype=np.int32 if largest < 2**31 else np.int64)
 
 
 #: buckets longer than this are sorted by a merge sort, not by insertion
@@ -177,7 +183,7 @@ def split_topology(topo: Topology, faces: np.ndarray, split: np.ndarray, n_verti
     faces = np.ascontiguousarray(faces, dtype=np.int64)
     split = np.asarray(split, dtype=np.int64)
     n = int(n_vertices) + len(split)
-    like = np.zeros(0, dtype=np.int32 if max(n, 3 * (len(faces) + 2 * len(split))) < 2**31 else np.int64)
+    like = index_like(max(n, 3 * (len(faces) + 2 * len(split))))
     edges, face_edges, count, edge_faces = _split_edges(
         faces, split, int(n_vertices), topo.edges, topo.face_edges, topo.edge_count, topo.edge_faces, like)
     return Topology(edges, face_edges, count, edge_faces, _neighbours(face_edges, count, edge_faces, like))
@@ -354,7 +360,7 @@ def vertex_neighbours(edges: np.ndarray, n_vertices: int) -> tuple[np.ndarray, n
     the vertex ids fit in it, else int64."""
     edges = np.asarray(edges)
     edges = np.ascontiguousarray(edges, dtype=edges.dtype if edges.dtype in (np.int32, np.int64) else np.int64)
-    like = np.zeros(0, dtype=np.int32 if n_vertices < 2**31 else np.int64)
+    like = index_like(n_vertices)
     return _adjacency(edges.reshape(-1, 2), int(n_vertices), numba.get_num_threads(), like)
 
 

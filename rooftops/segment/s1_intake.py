@@ -104,12 +104,12 @@ def intake(
     # below the faces by their vertices: every later pass reads the mesh in runs of memory
     # (a mesher's order scatters a face's corners over the whole mesh), and the segmentation
     # does not depend on the order of the input's vertices and faces
-    along = spatial_order(take(local, first), scale)
+    merged = take(local, first)
+    along = spatial_order(merged, scale)
     rank = np.empty(len(along), dtype=np.int64)
     rank[along] = np.arange(len(along))
-    first, vmap = take(first, along), take(rank, vmap)
-    del along, rank
-    new_vertices = take(local, first)
+    new_vertices, vmap = take(merged, along), take(rank, vmap)
+    del merged, along, rank
     f, sorted_f, repeated = _remap(faces, vmap)
 
     # drop degenerate faces (repeated vertex or zero area) and duplicates
