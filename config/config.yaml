@@ -179,8 +179,8 @@ segment:
     release_sigmas: 3.0  # ... farther than this many noise levels (the robust noise level of the mesh's segments, with a floor of a tenth of the median edge)
     max_normal_spread_deg: 20.0  # and their (filtered) face normals agree with the plane: the area-weighted median angle between them is at most this (a few degrees on a noisy plane, 45 for two perpendicular walls in one segment, more in a tree crown)
     max_rms_sigmas: 20.0  # and they are planes: RMS distance of their faces at most this many noise levels (the robust noise level of the mesh's segments; a tree crown's facets lie metres off any plane) ...
-    max_rms_factor: 0.5  # ... or this factor x median edge length, whichever is larger
-    max_rms: 0.15  # ... and never above this: no roof plane is rougher (a tree crown is) [m]
+    max_rms_factor: 0.25  # ... or this factor x median edge length, whichever is larger
+    max_rms: 0.3  # ... and never above this: no roof plane is rougher (a tree crown is) [m]
     min_height_above_ground: 2.0  # and their mean height is at least this above the ground (mesh units: metres; the roofs of cars in a reconstructed scene stay below it) ...
     vehicle_max_area: 15.0  # ... a rule only for candidates smaller than this (a vehicle's roof: a pickup is 5.5 x 2 m, 11 m², a car's roof 2-4 m², the synthetic cars' box tops 7.9 m²); larger ones need only be ``ground_max_height`` above the ground (a 20 m² annex roof 1.45 m up, Fürth DEBY_LOD2_2870516)
     isolated_max_area: 50.0  # a roof candidate smaller than this must share at least ``min_carrier_contact`` of its border with walls or other roof candidates (the planar bits of a tree crown are bordered by the crown) [m²]

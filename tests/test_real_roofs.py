@@ -274,7 +274,7 @@ def test_a_speckle_far_off_its_segments_plane_leaves_it(noise):
     speck = face_poly == 1
     assert mesh.face_areas[speck].sum() < 4 * mesh.median_edge_length**2  # a speckle by the old rule
     assert segment_planes(mesh, one).rms[0] > 0.05
-    planarity = (20.0, 0.5, 0.15)  # the roof defaults: max_rms_sigmas, max_rms_factor, max_rms
+    planarity = (20.0, 0.25, 0.3)  # the roof defaults: max_rms_sigmas, max_rms_factor, max_rms
     out = release_off_plane(mesh, one, normals, planarity=planarity)
     assert (out[speck] != 0).all() and (out[~speck] == 0).all()
     assert segment_planes(mesh, out).rms[0] < max(3 * noise, 0.01)

@@ -214,9 +214,9 @@ class RoofConfig:
                                   doc="and they are planes: RMS distance of their faces at most this many noise levels "
                                       "(the robust noise level of the mesh's segments; a tree crown's facets lie metres off "
                                       "any plane) ...")
-    max_rms_factor: float = param(0.5, min=0, unit=EDGE,
+    max_rms_factor: float = param(0.25, min=0, unit=EDGE,
                                   doc="... or this factor x median edge length, whichever is larger")
-    max_rms: float = param(0.15, min=0, unit="m",
+    max_rms: float = param(0.3, min=0, unit="m",
                            doc="... and never above this: no roof plane is rougher (a tree crown is)")
     min_height_above_ground: float = param(2.0, min=0, unit="m",
                                            doc="and their mean height is at least this above the ground (mesh units: "

@@ -1063,14 +1063,14 @@ properties:
             minimum: 0
             $ref: '#/$defs/finite'
             description: '... or this factor x median edge length, whichever is larger'
-            default: 0.5
+            default: 0.25
           max_rms:
             type: number
             minimum: 0
             $ref: '#/$defs/finite'
             description: '... and never above this: no roof plane is rougher (a tree
               crown is) [m]'
-            default: 0.15
+            default: 0.3
           min_height_above_ground:
             type: number
             minimum: 0
